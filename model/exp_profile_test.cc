@@ -1,0 +1,80 @@
+#include "model/exp_profile.h"
+
+#include <gtest/gtest.h>
+
+namespace lucent {
+namespace {
+
+TEST(ExpProfile, WorkedExample) {
+  const ExpProfile p{{2.0, 1.0}, {3.0, 0.5}};
+  EXPECT_NEAR(p.Eval(1.0), 2 * std::exp(-3.0) + std::exp(-0.5), 1e-15);
+  EXPECT_NEAR(p.Eval(1.0), 0.7061, 1e-4);
+  EXPECT_NEAR(p.LogEval(1.0), std::log(p.Eval(1.0)), 1e-14);
+  EXPECT_TRUE(p.IsValid());
+}
+
+TEST(ExpProfile, LogEvalDoesNotUnderflow) {
+  const ExpProfile p{{1e-8, 1e-12}, {50.0, 40.0}};
+  // exp(-40 * 30) underflows to 0 in double; the log form stays finite.
+  EXPECT_EQ(p.Eval(30.0), 0.0);
+  EXPECT_NEAR(p.LogEval(30.0), std::log(1e-12) - 40.0 * 30.0, 1e-9);
+}
+
+TEST(ExpProfile, InvalidProfilesAreRecognised) {
+  EXPECT_FALSE((ExpProfile{{1.0, 1.0}, {1.0, 2.0}}.IsValid()));  // not decreasing
+  EXPECT_FALSE((ExpProfile{{-1.0}, {1.0}}.IsValid()));
+  EXPECT_FALSE((ExpProfile{{1.0}, {0.0}}.IsValid()));
+  EXPECT_FALSE((ExpProfile{{}, {}}.IsValid()));
+}
+
+TEST(DirectionAngle, FollowsPixelAxes) {
+  EXPECT_DOUBLE_EQ(DirectionAngle(1, 0), 0.0);
+  EXPECT_DOUBLE_EQ(DirectionAngle(0, 1), kTwoPi / 4);  // y down: "below" is a quarter turn
+  EXPECT_DOUBLE_EQ(DirectionAngle(-1, 0), kTwoPi / 2);
+  EXPECT_DOUBLE_EQ(DirectionAngle(0, -1), 3 * kTwoPi / 4);
+  EXPECT_GE(DirectionAngle(1, -1e-300), 0.0);
+  EXPECT_LT(DirectionAngle(1, -1e-300), kTwoPi);
+}
+
+TEST(HatWeights, SumToOneAndPeakAtCentres) {
+  for (int L : {1, 2, 4, 8, 16}) {
+    for (int i = 0; i < 1000; ++i) {
+      const double theta = kTwoPi * i / 1000.0;
+      double sum = 0.0;
+      for (int l = 0; l < L; ++l) {
+        const double w = HatWeight(theta, l, L);
+        EXPECT_GE(w, 0.0);
+        EXPECT_LE(w, 1.0);
+        sum += w;
+      }
+      EXPECT_NEAR(sum, 1.0, 1e-12) << "L=" << L << " theta=" << theta;
+    }
+    for (int l = 0; l < L; ++l) EXPECT_NEAR(HatWeight(kTwoPi * l / L, l, L), 1.0, 1e-12);
+  }
+  // Half-way between centres 0 and 1 of L = 8 both weigh 1/2; segment 2 weighs nothing.
+  EXPECT_NEAR(HatWeight(kTwoPi / 16, 0, 8), 0.5, 1e-12);
+  EXPECT_NEAR(HatWeight(kTwoPi / 16, 1, 8), 0.5, 1e-12);
+  EXPECT_EQ(HatWeight(kTwoPi / 16, 2, 8), 0.0);
+  // The last segment wraps to segment 0.
+  EXPECT_NEAR(HatWeight(kTwoPi * 15 / 16, 7, 8), 0.5, 1e-12);
+  EXPECT_NEAR(HatWeight(kTwoPi * 15 / 16, 0, 8), 0.5, 1e-12);
+}
+
+TEST(PointModel, SharedFalloffScalesChannelsAndBlendsSegments) {
+  PointModel m;
+  m.num_segments = 4;
+  m.num_channels = 3;
+  m.shared_falloff = true;
+  m.channel_scale = {1.0, 0.5, 0.25};
+  for (int l = 0; l < 4; ++l) m.profiles.push_back(ExpProfile{{1.0 + l}, {1.0}});
+  const double r = 0.7;
+  // theta half-way between segments 1 and 2: the mean of profiles 2 and 3.
+  const double theta = kTwoPi * 1.5 / 4;
+  const double expected = 0.5 * (2.0 + 3.0) * std::exp(-r);
+  EXPECT_NEAR(m.Eval(0, r, theta), expected, 1e-14);
+  EXPECT_NEAR(m.Eval(1, r, theta), 0.5 * expected, 1e-14);
+  EXPECT_NEAR(m.Eval(2, r, theta), 0.25 * expected, 1e-14);
+}
+
+}  // namespace
+}  // namespace lucent
