@@ -20,7 +20,15 @@ if(LUCENT_BUILD_TESTS)
   enable_testing()
 endif()
 
-add_compile_options(-Wall -Wextra -Wno-unused-parameter)
+# -Wno-maybe-uninitialized: GCC 12 warns inside its own AVX-512 intrinsics that Eigen uses.
+add_compile_options(-Wall -Wextra -Wno-unused-parameter -Wno-maybe-uninitialized)
+# The fitters spend their time in Eigen's vectorised exp/log and small matrix products: AVX2 and
+# FMA halve the cost of a fit (docs/performance.md). Lucent is built from source on the machine
+# that runs it, so the default is to tune for that machine.
+option(LUCENT_NATIVE_ARCH "Compile with -march=native" ON)
+if(LUCENT_NATIVE_ARCH)
+  add_compile_options(-march=native)
+endif()
 
 # The layers, in link order (STYLE.md): model <- storage <- nodes <- graph <- apps; synth uses
 # model and storage.

@@ -12,6 +12,7 @@ std::string_view ToString(FitFailure failure) {
     case FitFailure::kNotConverged: return "not converged";
     case FitFailure::kNumerical: return "numerical failure";
     case FitFailure::kInvalidOptions: return "invalid options";
+    case FitFailure::kMalformedSamples: return "malformed samples";
   }
   return "unknown";
 }

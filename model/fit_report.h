@@ -19,6 +19,7 @@ enum class FitFailure {
   kNotConverged,         // The solver hit its iteration limit.
   kNumerical,            // The solver produced non-finite values.
   kInvalidOptions,       // The options failed Check().
+  kMalformedSamples,     // The sample arrays disagree in size.
 };
 
 std::string_view ToString(FitFailure failure);

@@ -1,0 +1,726 @@
+#include "model/exp_fitter.h"
+
+#include "model/exp_solve.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <sstream>
+
+#include <Eigen/Core>
+#include <Eigen/QR>
+
+namespace lucent {
+namespace {
+
+using internal::ExpSumCost;
+using internal::FromParams;
+using internal::Params;
+using internal::RunSolver;
+using internal::SolveData;
+using internal::SolveOutcome;
+using internal::ToParams;
+using internal::Falloffs;
+
+constexpr double kInf = std::numeric_limits<double>::infinity();
+// The share of Rd above which a term counts as visible in a sample.
+constexpr double kVisibleShare = 0.2;
+
+// Least-squares line z = alpha + beta r through the selected points; false if degenerate.
+bool FitLine(const Eigen::ArrayXd& r, const Eigen::ArrayXd& z, double* alpha, double* beta) {
+  const int n = static_cast<int>(r.size());
+  if (n < 2) return false;
+  const double rm = r.mean(), zm = z.mean();
+  const double srr = (r - rm).square().sum();
+  if (!(srr > 1e-300)) return false;
+  *beta = ((r - rm) * (z - zm)).sum() / srr;
+  *alpha = zm - *beta * rm;
+  return std::isfinite(*alpha) && std::isfinite(*beta);
+}
+
+// Start values by peeling exponentials off the log-profile from the tail inwards: the slowest
+// term is a line through the far samples; it is subtracted, and the next term is a line through
+// the residual of the next window towards the spot. Windows are quadratically spaced in r since
+// faster terms live close to the spot.
+Params PeelStart(const Eigen::ArrayXd& r, const Eigen::ArrayXd& log_target, int n,
+                 const std::vector<double>& log_scale, double window_exponent = 2.0) {
+  const double r_min = r.minCoeff(), r_max = r.maxCoeff();
+  const double span = std::max(r_max - r_min, 1e-12);
+  const double z_max = log_target.maxCoeff();
+  const Eigen::ArrayXd y = (log_target - z_max).exp();  // in (0, 1]
+  std::vector<double> c(n), d(n);
+  Eigen::ArrayXd peeled = Eigen::ArrayXd::Zero(r.size());
+  for (int k = n - 1; k >= 0; --k) {
+    const double lo = r_min + span * std::pow(double(k) / n, window_exponent);
+    const double hi = r_min + span * std::pow(double(k + 1) / n, window_exponent);
+    std::vector<double> rs, zs;
+    double mean_residual = 0.0, mean_y = 0.0;
+    int in_window = 0;
+    for (int i = 0; i < r.size(); ++i) {
+      if (r[i] < lo || r[i] > hi) continue;
+      ++in_window;
+      mean_y += y[i];
+      const double residual = y[i] - peeled[i];
+      if (residual > 0.1 * y[i]) {
+        rs.push_back(r[i]);
+        zs.push_back(std::log(residual));
+        mean_residual += residual;
+      }
+    }
+    const double slower = k + 1 < n ? d[k + 1] : 0.0;
+    double alpha = 0.0, beta = 0.0;
+    const bool line = FitLine(Eigen::Map<Eigen::ArrayXd>(rs.data(), rs.size()),
+                              Eigen::Map<Eigen::ArrayXd>(zs.data(), zs.size()), &alpha, &beta);
+    if (line && -beta > 1.5 * slower && -beta > 1e-3 / span) {
+      d[k] = -beta;
+      c[k] = std::exp(alpha);
+    } else {
+      // No usable line: a fall-off well apart from the slower term, scaled to the window.
+      d[k] = k + 1 < n ? 3.0 * slower : 1.0 / span;
+      const double r_mid = 0.5 * (lo + hi);
+      const double level = !rs.empty()     ? mean_residual / rs.size()
+                           : in_window > 0 ? 0.1 * mean_y / in_window
+                                           : 0.1;
+      c[k] = level * std::exp(d[k] * r_mid);
+    }
+    c[k] = std::clamp(c[k], 1e-300, 1e300);
+    if (!std::isfinite(c[k])) c[k] = 1.0;
+    peeled += c[k] * (-d[k] * r).exp();
+  }
+  // With the peeled fall-offs fixed, the scales that minimise the relative error
+  // sum_i ((Rd(r_i) - s_i) / s_i)^2 are a linear least-squares problem (the variable-projection
+  // view of the c_k); they are a much better start than the peeled ones when they are positive.
+  if (n > 1) {
+    Eigen::MatrixXd a(r.size(), n);
+    const Eigen::ArrayXd inv_y = y.inverse();
+    for (int k = 0; k < n; ++k) a.col(k) = ((-d[k] * r).exp() * inv_y).matrix();
+    const Eigen::VectorXd c_lin =
+        a.colPivHouseholderQr().solve(Eigen::VectorXd::Ones(r.size()));
+    if (c_lin.allFinite() && (c_lin.array() > 0.0).all())
+      for (int k = 0; k < n; ++k) c[k] = c_lin[k];
+  }
+  for (double& ck : c) ck *= std::exp(z_max);
+  for (double& ck : c)
+    if (!std::isfinite(ck) || ck <= 0.0) ck = std::exp(std::clamp(z_max, -700.0, 700.0));
+  return ToParams(c, d, log_scale);
+}
+
+// The per-channel log-scales held in p (first channel 0).
+std::vector<double> LogScales(const Params& p) {
+  std::vector<double> scale(p.x.size() - 2 * p.n + 1, 0.0);
+  for (size_t s = 1; s < scale.size(); ++s) scale[s] = p.x[2 * p.n + s - 1];
+  return scale;
+}
+
+// Index of a term to remove from converged parameters (merged fall-offs or a negligible share),
+// or -1 when every term earns its place. A merge folds term k + 1 into term k.
+int RedundantTerm(const SolveData& data, const ExpFitOptions& options, Params* p) {
+  if (p->n <= 1) return -1;
+  std::vector<double> c, d;
+  FromParams(*p, &c, &d);
+  // A slowest term that hardly decays over the data is a constant offset (a noise floor, not
+  // scattering): it breaks Rd -> 0 (PAPER.md), so it goes.
+  if (!(d[p->n - 1] * data.r.maxCoeff() >= options.min_decay)) {
+    c.pop_back();
+    d.pop_back();
+    *p = ToParams(c, d, LogScales(*p));
+    return static_cast<int>(c.size());
+  }
+  for (int k = 0; k + 1 < p->n; ++k) {
+    if (d[k] / d[k + 1] < options.min_falloff_ratio) {
+      const double cs = c[k] + c[k + 1];
+      d[k] = (c[k] * d[k] + c[k + 1] * d[k + 1]) / cs;
+      c[k] = cs;
+      c.erase(c.begin() + k + 1);
+      d.erase(d.begin() + k + 1);
+      *p = ToParams(c, d, LogScales(*p));
+      return k + 1;
+    }
+  }
+  // The share of each term in every sample at the solution.
+  Eigen::ArrayXd log_m(data.size());
+  double dd[kMaxTerms], eu[kMaxTerms];
+  Falloffs(p->x.data(), p->n, dd, eu);
+  Eigen::ArrayXXd t(data.size(), p->n);
+  for (int k = 0; k < p->n; ++k) t.col(k) = p->x[k] - dd[k] * data.r;
+  if (data.log_gain.size() > 0) t.colwise() += data.log_gain;
+  const Eigen::ArrayXd t_max = t.rowwise().maxCoeff();
+  log_m = t_max + (t.colwise() - t_max).exp().rowwise().sum().log();
+  int worst = -1;
+  double worst_share = options.min_term_fraction;
+  for (int k = 0; k < p->n; ++k) {
+    const double share = std::exp((t.col(k) - log_m).maxCoeff());
+    if (share < worst_share) {
+      worst_share = share;
+      worst = k;
+    }
+  }
+  if (worst < 0) {
+    // A term that carries a visible share at only a sample or two is fitting those samples (an
+    // outlier next to the spot, where a fast term can bend to any value), not a fall-off.
+    double fewest = options.min_term_samples;
+    for (int k = 0; k < p->n; ++k) {
+      const Eigen::ArrayXd visible = ((t.col(k) - log_m).exp() >= kVisibleShare).cast<double>();
+      const double support = data.sqrt_weight.size() > 0
+                                 ? (visible * data.sqrt_weight.square()).sum()
+                                 : visible.sum();
+      if (support < fewest) {
+        fewest = support;
+        worst = k;
+      }
+    }
+  }
+  if (worst < 0) return -1;
+  c.erase(c.begin() + worst);
+  d.erase(d.begin() + worst);
+  *p = ToParams(c, d, LogScales(*p));
+  return worst;
+}
+
+// Number of distinct distances, counted up to `cap`.
+int DistinctDistances(const Eigen::ArrayXd& r, int cap) {
+  std::vector<double> seen;
+  for (int i = 0; i < r.size() && static_cast<int>(seen.size()) < cap; ++i) {
+    bool found = false;
+    for (double s : seen)
+      if (std::abs(s - r[i]) <= 1e-12 * std::max(1.0, std::abs(s))) {
+        found = true;
+        break;
+      }
+    if (!found) seen.push_back(r[i]);
+  }
+  return static_cast<int>(seen.size());
+}
+
+// Median of a copy of v.
+double Median(std::vector<double> v) {
+  if (v.empty()) return 0.0;
+  auto mid = v.begin() + v.size() / 2;
+  std::nth_element(v.begin(), mid, v.end());
+  return *mid;
+}
+
+// The result of an isotropic fit on SolveData.
+struct CoreFit {
+  Params params;
+  std::vector<double> log_scale;  // per channel, first 0
+  std::vector<int> inliers;       // indices into the SolveData rows that the final solve used
+  FitReport report;
+};
+
+SolveData Subset(const SolveData& data, const std::vector<int>& rows) {
+  SolveData s;
+  s.objective = data.objective;
+  const int m = static_cast<int>(rows.size());
+  s.r.resize(m);
+  s.target.resize(m, data.channels());
+  if (data.log_gain.size()) s.log_gain.resize(m);
+  if (data.log_offset.size()) s.log_offset.resize(m);
+  if (data.sqrt_weight.size()) s.sqrt_weight.resize(m);
+  for (int j = 0; j < m; ++j) {
+    if (data.sqrt_weight.size()) s.sqrt_weight[j] = data.sqrt_weight[rows[j]];
+    s.r[j] = data.r[rows[j]];
+    s.target.row(j) = data.target.row(rows[j]);
+    if (data.log_gain.size()) s.log_gain[j] = data.log_gain[rows[j]];
+    if (data.log_offset.size()) s.log_offset[j] = data.log_offset[rows[j]];
+  }
+  return s;
+}
+
+// Largest n the data can determine: 2 distinct distances and 2 residuals per term.
+int SupportedTerms(const SolveData& data, int max_terms) {
+  const int distinct = DistinctDistances(data.r, 2 * max_terms);
+  const int by_residuals = (data.size() * data.channels() - (data.channels() - 1)) / 2;
+  return std::min({max_terms, distinct / 2, by_residuals});
+}
+
+// Solves with order reduction: from `start` (n terms), remove redundant terms and re-solve;
+// a failed solve restarts from a peeled start with one term fewer.
+SolveOutcome SolveWithReduction(const SolveData& data, const ExpFitOptions& options,
+                                const Eigen::ArrayXd& peel_target,
+                                const std::vector<double>& log_scale, Params* p, int* iterations) {
+  SolveOutcome out;
+  while (true) {
+    out = RunSolver(data, options, p);
+    *iterations += out.iterations;
+    if (!out.converged) {
+      if (p->n <= 1) return out;
+      *p = PeelStart(data.r, peel_target, p->n - 1, log_scale);
+      continue;
+    }
+    if (RedundantTerm(data, options, p) < 0) return out;
+  }
+}
+
+// Log residuals (RMS over channels) per row at parameters p.
+Eigen::ArrayXd RowResiduals(const SolveData& data, const Params& p) {
+  ExpSumCost cost(data, p.n);
+  Eigen::VectorXd res(cost.NumResiduals());
+  cost(p.x.data(), res.data(), nullptr);
+  Eigen::Map<Eigen::ArrayXXd> by_channel(res.data(), data.size(), data.channels());
+  return (by_channel.square().rowwise().sum() / data.channels()).sqrt();
+}
+
+// The combined log target of a shared fit: per row, the mean over channels of target - sigma.
+Eigen::ArrayXd CombinedTarget(const SolveData& data, const std::vector<double>& log_scale) {
+  Eigen::ArrayXd z = data.target.col(0);
+  for (int ch = 1; ch < data.channels(); ++ch) z += data.target.col(ch) - log_scale[ch];
+  return z / data.channels();
+}
+
+// The rows of `data` picked by `rows`, with samples at the same distance merged into one row of
+// weight = count and their mean target: for an isotropic model, whose prediction depends on r
+// alone, sum_i (m(r) - z_i)^2 = w (m(r) - mean z)^2 + sum_i (z_i - mean z)^2, so the fit is
+// unchanged and only the constant, returned in *constant_cost, moves. Pixel grids repeat every
+// distance up to 8 times, so this cuts the rows several-fold.
+SolveData GroupByDistance(const SolveData& data, std::vector<int> rows, double* constant_cost) {
+  std::sort(rows.begin(), rows.end(), [&](int a, int b) { return data.r[a] < data.r[b]; });
+  const int channels = data.channels();
+  std::vector<double> r, w, target;
+  r.reserve(rows.size());
+  *constant_cost = 0.0;
+  for (size_t begin = 0; begin < rows.size();) {
+    size_t end = begin + 1;
+    while (end < rows.size() && data.r[rows[end]] == data.r[rows[begin]]) ++end;
+    const double count = static_cast<double>(end - begin);
+    r.push_back(data.r[rows[begin]]);
+    w.push_back(count);
+    for (int ch = 0; ch < channels; ++ch) {
+      double mean = 0.0;
+      for (size_t j = begin; j < end; ++j) mean += data.target(rows[j], ch);
+      mean /= count;
+      for (size_t j = begin; j < end; ++j) {
+        const double dev = data.target(rows[j], ch) - mean;
+        *constant_cost += 0.5 * dev * dev;
+      }
+      target.push_back(mean);
+    }
+    begin = end;
+  }
+  SolveData grouped;
+  grouped.objective = data.objective;
+  const int m = static_cast<int>(r.size());
+  grouped.r = Eigen::Map<Eigen::ArrayXd>(r.data(), m);
+  grouped.target = Eigen::Map<Eigen::Array<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>>(
+      target.data(), m, channels);
+  grouped.sqrt_weight = Eigen::Map<Eigen::ArrayXd>(w.data(), m).sqrt();
+  return grouped;
+}
+
+// Isotropic fit of all rows of data (any number of channels with shared fall-off).
+CoreFit FitCore(const SolveData& all, const ExpFitOptions& options,
+                const ExpProfile* start = nullptr) {
+  CoreFit fit;
+  fit.report.num_terms_requested = options.max_terms;
+  const int channels = all.channels();
+  const bool log_objective = all.objective == FitObjective::kLog;
+  // Initial per-channel log-scales: mean offset of each channel from the first.
+  fit.log_scale.assign(channels, 0.0);
+  for (int ch = 1; ch < channels; ++ch)
+    fit.log_scale[ch] = (all.target.col(ch) - all.target.col(0)).mean();
+
+  const int n = SupportedTerms(all, options.max_terms);
+  if (n < 1) {
+    fit.report.failure = DistinctDistances(all.r, 2) < 2 && all.size() >= 2
+                             ? FitFailure::kSingleDistance
+                             : FitFailure::kTooFewSamples;
+    return fit;
+  }
+  int iterations = 0;
+  // Solves on a set of rows (grouped by distance), from *p; adds the grouping constant back so
+  // that the reported cost is Eq. 4 over the individual samples.
+  auto solve_rows = [&](const std::vector<int>& rows, Params* p, bool peel,
+                        double window_exponent = 2.0) {
+    double constant_cost = 0.0;
+    const SolveData data = GroupByDistance(all, rows, &constant_cost);
+    const Eigen::ArrayXd peel_target = log_objective
+                                           ? CombinedTarget(data, fit.log_scale)
+                                           : Eigen::ArrayXd(data.target.col(0).max(1e-300).log());
+    if (peel) *p = PeelStart(data.r, peel_target, n, fit.log_scale, window_exponent);
+    SolveOutcome out =
+        SolveWithReduction(data, options, peel_target, fit.log_scale, p, &iterations);
+    out.cost += constant_cost;
+    return out;
+  };
+  std::vector<int> rows(all.size());
+  for (int i = 0; i < all.size(); ++i) rows[i] = i;
+  const bool use_start = start != nullptr && start->num_terms() <= n;
+  if (use_start) fit.params = ToParams(start->c, start->falloff_per_mm, fit.log_scale);
+  SolveOutcome out = solve_rows(rows, &fit.params, !use_start);
+
+  // Outliers (hot pixels, stray reflections): residuals beyond a robust threshold are rejected
+  // and the fit repeated from the current solution. When more than max_outlier_fraction exceed
+  // it (a start dragged off by many outliers), only the worst that many are dropped, and the
+  // concentration steps repeat, as in least trimmed squares.
+  if (out.converged && log_objective && options.outlier_sigmas > 0.0) {
+    const int max_reject = static_cast<int>(options.max_outlier_fraction * all.size());
+    for (int round = 0; round < 4; ++round) {
+      const Eigen::ArrayXd e = RowResiduals(all, fit.params);
+      std::vector<double> kept_e;
+      for (int i : rows) kept_e.push_back(e[i]);
+      const double robust_sigma = 1.4826 * Median(kept_e);
+      const double threshold =
+          std::max(options.outlier_sigmas * robust_sigma, options.min_outlier_log_error);
+      std::vector<int> keep;
+      for (int i = 0; i < all.size(); ++i)
+        if (e[i] <= threshold) keep.push_back(i);
+      if (all.size() - static_cast<int>(keep.size()) > max_reject) {
+        std::vector<int> order(all.size());
+        for (int i = 0; i < all.size(); ++i) order[i] = i;
+        std::nth_element(order.begin(), order.begin() + (all.size() - max_reject), order.end(),
+                         [&](int a, int b) { return e[a] < e[b]; });
+        keep.assign(order.begin(), order.begin() + (all.size() - max_reject));
+        std::sort(keep.begin(), keep.end());
+      }
+      if (keep == rows) break;
+      if (SupportedTerms(Subset(all, keep), fit.params.n) < fit.params.n) break;
+      Params trial = fit.params;
+      const SolveOutcome second = solve_rows(keep, &trial, false);
+      if (!second.converged) break;
+      fit.params = trial;
+      rows = keep;
+      out = second;
+    }
+  }
+  // A solve that ended with fewer terms than the data support may have lost them to a poor
+  // start, or to outliers since rejected: try fresh peeled starts with other windows and keep
+  // the lowest cost (every candidate has passed the same redundancy tests).
+  if (out.converged && fit.params.n < n && !use_start) {
+    const bool rejected = static_cast<int>(rows.size()) < all.size();
+    for (double window_exponent : {rejected ? 2.0 : 1.0, rejected ? 1.0 : 3.0}) {
+      Params alt;
+      const SolveOutcome again = solve_rows(rows, &alt, true, window_exponent);
+      if (again.converged && alt.n > fit.params.n && again.cost < out.cost) {
+        fit.params = alt;
+        out = again;
+      }
+      if (fit.params.n == n) break;
+    }
+  }
+  fit.inliers = rows;
+  fit.report.num_outliers = all.size() - static_cast<int>(rows.size());
+  fit.report.iterations = iterations;
+  fit.report.final_cost = out.cost;
+  fit.report.num_terms = out.converged ? fit.params.n : 0;
+  fit.report.num_samples = static_cast<int>(fit.inliers.size());
+  fit.report.converged = out.converged;
+  fit.report.failure = out.converged ? FitFailure::kNone : out.failure;
+  for (int ch = 1; ch < channels; ++ch) fit.log_scale[ch] = fit.params.x[2 * fit.params.n + ch - 1];
+  return fit;
+}
+
+ExpProfile ToProfile(const Params& p) {
+  ExpProfile profile;
+  FromParams(p, &profile.c, &profile.falloff_per_mm);
+  return profile;
+}
+
+// Builds SolveData from raw samples, dropping invalid rows (counted in *invalid).
+SolveData MakeSolveData(const double* r, const double* value, int n, int stride, int channels,
+                        FitObjective objective, std::vector<int>* kept, int* invalid) {
+  const bool log_objective = objective == FitObjective::kLog;
+  kept->clear();
+  for (int i = 0; i < n; ++i) {
+    bool ok = std::isfinite(r[i]) && r[i] >= 0.0;
+    for (int ch = 0; ch < channels && ok; ++ch) {
+      const double v = value[i * stride + ch];
+      ok = std::isfinite(v) && (!log_objective || v > 0.0);
+    }
+    if (ok) kept->push_back(i);
+  }
+  *invalid = n - static_cast<int>(kept->size());
+  SolveData data;
+  data.objective = objective;
+  const int m = static_cast<int>(kept->size());
+  data.r.resize(m);
+  data.target.resize(m, channels);
+  for (int j = 0; j < m; ++j) {
+    const int i = (*kept)[j];
+    data.r[j] = r[i];
+    for (int ch = 0; ch < channels; ++ch) {
+      const double v = value[i * stride + ch];
+      data.target(j, ch) = log_objective ? std::log(v) : v;
+    }
+  }
+  return data;
+}
+
+FitReport FailedReport(FitFailure failure, const ExpFitOptions& options, int invalid) {
+  FitReport report;
+  report.failure = failure;
+  report.num_terms_requested = options.max_terms;
+  report.num_invalid = invalid;
+  return report;
+}
+
+// log Rd of Eq. 3 (before channel scales) at every row of data.
+Eigen::ArrayXd AnisotropicLogModel(const SolveData& data, const std::vector<double>& theta,
+                                   const std::vector<ExpProfile>& segments) {
+  const int num_segments = static_cast<int>(segments.size());
+  Eigen::ArrayXd log_m(data.size());
+  for (int i = 0; i < data.size(); ++i) {
+    const HatWeights hat = ComputeHatWeights(theta[i], num_segments);
+    double m = 0.0;
+    for (int j = 0; j < 2; ++j)
+      if (hat.weight[j] > 0.0) m += hat.weight[j] * segments[hat.segment[j]].Eval(data.r[i]);
+    log_m[i] = std::log(m);
+  }
+  return log_m;
+}
+
+// Half the sum of squared log residuals of Eq. 3 / Eq. 5 over every channel of data.
+double AnisotropicCost(const SolveData& data, const Eigen::ArrayXd& log_m,
+                       const std::vector<double>& log_scale) {
+  double cost = 0.0;
+  for (int ch = 0; ch < data.channels(); ++ch)
+    cost += 0.5 * (log_m + log_scale[ch] - data.target.col(ch)).square().sum();
+  return cost;
+}
+
+// Eq. 3 by block coordinate descent over the segments, from the given start profiles.
+// data holds one log target column (a channel, or the combined target of Eq. 5).
+std::vector<ExpProfile> FitSegments(const SolveData& data, const std::vector<double>& theta,
+                                    std::vector<ExpProfile> segments, const ExpFitOptions& options,
+                                    std::vector<FitReport>* reports, int* iterations) {
+  const int num_segments = options.num_segments;
+  reports->assign(num_segments, FitReport{});
+  // Rows in each segment's hat support and their weights.
+  std::vector<std::vector<int>> rows(num_segments);
+  std::vector<std::vector<double>> weight(num_segments);
+  std::vector<std::vector<int>> other(num_segments);
+  for (int i = 0; i < data.size(); ++i) {
+    const HatWeights hat = ComputeHatWeights(theta[i], num_segments);
+    for (int j = 0; j < 2; ++j) {
+      if (hat.weight[j] <= 0.0) continue;
+      rows[hat.segment[j]].push_back(i);
+      weight[hat.segment[j]].push_back(hat.weight[j]);
+      other[hat.segment[j]].push_back(hat.segment[1 - j]);
+    }
+  }
+  ExpFitOptions segment_options = options;
+  segment_options.outlier_sigmas = 0.0;  // the isotropic fit has already rejected outliers
+  for (int sweep = 0; sweep < options.segment_sweeps; ++sweep) {
+    for (int l = 0; l < num_segments; ++l) {
+      FitReport& report = (*reports)[l];
+      report.num_terms_requested = options.max_terms;
+      if (rows[l].empty()) {
+        report.converged = false;
+        report.failure = FitFailure::kNoSamplesInDirection;
+        report.num_terms = 0;
+        continue;
+      }
+      SolveData sub = Subset(data, rows[l]);
+      sub.log_gain.resize(sub.size());
+      sub.log_offset.resize(sub.size());
+      for (int j = 0; j < sub.size(); ++j) {
+        const double w = weight[l][j];
+        sub.log_gain[j] = std::log(w);
+        sub.log_offset[j] = w < 1.0 ? std::log1p(-w) + segments[other[l][j]].LogEval(sub.r[j])
+                                    : -kInf;
+      }
+      const int n = std::min(segments[l].num_terms(), SupportedTerms(sub, options.max_terms));
+      if (n < 1) {
+        report.converged = false;
+        report.failure = FitFailure::kTooFewSamples;
+        continue;
+      }
+      Params p;
+      if (n == segments[l].num_terms()) {
+        p = ToParams(segments[l].c, segments[l].falloff_per_mm, {0.0});
+      } else {
+        p = PeelStart(sub.r, sub.target.col(0), n, {0.0});
+      }
+      int its = 0;
+      // The peel target of a segment ignores the neighbour; it is only used after a failure.
+      const SolveOutcome out =
+          SolveWithReduction(sub, segment_options, sub.target.col(0), {0.0}, &p, &its);
+      *iterations += its;
+      report.iterations += its;
+      if (out.converged) {
+        segments[l] = ToProfile(p);
+        report.converged = true;
+        report.failure = FitFailure::kNone;
+        report.num_terms = p.n;
+        report.final_cost = out.cost;
+        report.num_samples = sub.size();
+      } else {
+        report.converged = false;
+        report.failure = out.failure;
+        report.num_terms = segments[l].num_terms();
+      }
+    }
+  }
+  return segments;
+}
+
+}  // namespace
+
+bool ExpFitOptions::Check(std::string* why) const {
+  auto fail = [&](const std::string& message) {
+    if (why) *why = message;
+    return false;
+  };
+  if (max_terms < 1 || max_terms > kMaxTerms) return fail("max_terms must be in 1..4");
+  if (num_segments < 1 || num_segments > 64) return fail("num_segments must be in 1..64");
+  if (max_iterations < 1) return fail("max_iterations must be at least 1");
+  if (!(function_tolerance >= 0.0)) return fail("function_tolerance must be >= 0");
+  if (!(gradient_tolerance >= 0.0)) return fail("gradient_tolerance must be >= 0");
+  if (!(parameter_tolerance >= 0.0)) return fail("parameter_tolerance must be >= 0");
+  if (!(min_falloff_ratio >= 1.0)) return fail("min_falloff_ratio must be >= 1");
+  if (!(min_decay >= 0.0)) return fail("min_decay must be >= 0");
+  if (!(min_term_samples >= 0.0)) return fail("min_term_samples must be >= 0");
+  if (!(min_term_fraction >= 0.0 && min_term_fraction < 1.0))
+    return fail("min_term_fraction must be in [0, 1)");
+  if (!(outlier_sigmas >= 0.0)) return fail("outlier_sigmas must be >= 0");
+  if (!(min_outlier_log_error >= 0.0)) return fail("min_outlier_log_error must be >= 0");
+  if (!(max_outlier_fraction >= 0.0 && max_outlier_fraction < 1.0))
+    return fail("max_outlier_fraction must be in [0, 1)");
+  if (segment_sweeps < 1) return fail("segment_sweeps must be at least 1");
+  if (objective == FitObjective::kAbsolute && num_segments != 1)
+    return fail("the absolute objective supports isotropic fits only");
+  return true;
+}
+
+std::ostream& operator<<(std::ostream& os, const ExpFitOptions& o) {
+  return os << "ExpFitOptions{max_terms=" << o.max_terms << ", num_segments=" << o.num_segments
+            << ", shared_falloff=" << o.shared_falloff
+            << ", objective=" << (o.objective == FitObjective::kLog ? "log" : "absolute")
+            << ", max_iterations=" << o.max_iterations << "}";
+}
+
+ProfileFit FitProfile(const double* r_mm, const double* value, int n, const ExpFitOptions& options,
+                      const ExpProfile* start) {
+  ProfileFit fit;
+  std::string why;
+  if (!options.Check(&why) || n < 0 || (n > 0 && (r_mm == nullptr || value == nullptr))) {
+    fit.report = FailedReport(FitFailure::kInvalidOptions, options, 0);
+    return fit;
+  }
+  std::vector<int> kept;
+  int invalid = 0;
+  const SolveData data = MakeSolveData(r_mm, value, n, 1, 1, options.objective, &kept, &invalid);
+  if (data.size() == 0) {
+    fit.report = FailedReport(n > 0 ? FitFailure::kNoValidSamples : FitFailure::kTooFewSamples,
+                              options, invalid);
+    return fit;
+  }
+  if (start != nullptr && (!start->IsValid() || start->num_terms() > options.max_terms)) {
+    fit.report = FailedReport(FitFailure::kInvalidOptions, options, invalid);
+    return fit;
+  }
+  CoreFit core = FitCore(data, options, start);
+  fit.report = core.report;
+  fit.report.num_invalid = invalid;
+  if (core.report.converged) fit.profile = ToProfile(core.params);
+  return fit;
+}
+
+PointFit FitPointModel(const PointSamples& samples, const ExpFitOptions& options) {
+  PointFit fit;
+  const int channels = samples.num_channels;
+  const int n = samples.size();
+  std::string why;
+  if (!options.Check(&why) ||
+      (options.objective == FitObjective::kAbsolute && options.shared_falloff)) {
+    fit.report = FailedReport(FitFailure::kInvalidOptions, options, 0);
+    return fit;
+  }
+  if (channels < 1 || channels > 3 || samples.value.size() != size_t(n) * channels ||
+      (!samples.theta.empty() && samples.theta.size() != size_t(n)) ||
+      (options.num_segments > 1 && samples.theta.size() != size_t(n))) {
+    fit.report = FailedReport(FitFailure::kMalformedSamples, options, 0);
+    return fit;
+  }
+  fit.model.num_segments = options.num_segments;
+  fit.model.num_channels = channels;
+  fit.model.shared_falloff = options.shared_falloff;
+  fit.model.channel_scale.assign(channels, 1.0);
+
+  // A sample counts only if it is valid in every channel, so all variants see the same samples.
+  std::vector<int> kept;
+  int invalid = 0;
+  const SolveData all = MakeSolveData(samples.r_mm.data(), samples.value.data(), n, channels,
+                                      channels, options.objective, &kept, &invalid);
+  if (all.size() == 0) {
+    fit.report = FailedReport(n > 0 ? FitFailure::kNoValidSamples : FitFailure::kTooFewSamples,
+                              options, invalid);
+    return fit;
+  }
+  std::vector<double> theta(all.size(), 0.0);
+  if (!samples.theta.empty())
+    for (int j = 0; j < all.size(); ++j) theta[j] = samples.theta[kept[j]];
+
+  // Profile sets: one (shared fall-off, all channels) or one per channel.
+  const int sets = options.shared_falloff ? 1 : channels;
+  fit.report.converged = true;
+  fit.report.num_terms_requested = options.max_terms;
+  fit.report.num_invalid = invalid;
+  fit.model.profiles.resize(static_cast<size_t>(sets) * options.num_segments);
+  fit.segment_reports.resize(fit.model.profiles.size());
+  for (int set = 0; set < sets; ++set) {
+    SolveData data;
+    data.objective = all.objective;
+    data.r = all.r;
+    data.target = options.shared_falloff ? all.target : Eigen::ArrayXXd(all.target.col(set));
+    CoreFit core = FitCore(data, options);
+    fit.report.iterations += core.report.iterations;
+    fit.report.num_outliers += core.report.num_outliers;
+    fit.report.num_samples = core.report.num_samples;
+    if (!core.report.converged) {
+      fit.report.converged = false;
+      fit.report.failure = core.report.failure;
+      fit.report.num_terms = 0;
+      fit.model.profiles.clear();
+      fit.segment_reports.assign(sets * options.num_segments, core.report);
+      return fit;
+    }
+    if (options.shared_falloff)
+      for (int ch = 0; ch < channels; ++ch) fit.model.channel_scale[ch] = std::exp(core.log_scale[ch]);
+    const ExpProfile iso = ToProfile(core.params);
+    fit.report.num_terms = std::max(fit.report.num_terms, iso.num_terms());
+    if (options.num_segments == 1) {
+      fit.model.profiles[set] = iso;
+      fit.segment_reports[set] = core.report;
+      fit.report.final_cost += core.report.final_cost;
+      continue;
+    }
+    // Anisotropic: the inliers of the isotropic fit, one log target column.
+    SolveData inliers = Subset(data, core.inliers);
+    std::vector<double> inlier_theta(core.inliers.size());
+    for (size_t j = 0; j < core.inliers.size(); ++j) inlier_theta[j] = theta[core.inliers[j]];
+    std::vector<double> log_scale = core.log_scale;
+    SolveData column;
+    column.objective = inliers.objective;
+    column.r = inliers.r;
+    column.target = CombinedTarget(inliers, log_scale);
+    std::vector<FitReport> reports;
+    int iterations = 0;
+    std::vector<ExpProfile> segments =
+        FitSegments(column, inlier_theta, std::vector<ExpProfile>(options.num_segments, iso),
+                    options, &reports, &iterations);
+    if (options.shared_falloff && channels > 1) {
+      // Alternate the exact minimiser of the scales given the shapes (Eq. 5 is additive in the
+      // log-scales) with a sweep of the shapes on the updated combined target.
+      ExpFitOptions one_sweep = options;
+      one_sweep.segment_sweeps = 1;
+      for (int pass = 0; pass < 2; ++pass) {
+        const Eigen::ArrayXd log_m = AnisotropicLogModel(inliers, inlier_theta, segments);
+        for (int ch = 1; ch < channels; ++ch)
+          log_scale[ch] = (inliers.target.col(ch) - log_m).mean();
+        column.target = CombinedTarget(inliers, log_scale);
+        segments = FitSegments(column, inlier_theta, segments, one_sweep, &reports, &iterations);
+      }
+      for (int ch = 0; ch < channels; ++ch) fit.model.channel_scale[ch] = std::exp(log_scale[ch]);
+    }
+    fit.report.iterations += iterations;
+    fit.report.final_cost +=
+        AnisotropicCost(inliers, AnisotropicLogModel(inliers, inlier_theta, segments), log_scale);
+    for (int l = 0; l < options.num_segments; ++l) {
+      fit.model.profiles[set * options.num_segments + l] = segments[l];
+      fit.segment_reports[set * options.num_segments + l] = reports[l];
+    }
+  }
+  return fit;
+}
+
+}  // namespace lucent

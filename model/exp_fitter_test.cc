@@ -1,0 +1,378 @@
+// Recovery tests: profiles synthesised from known parameters on a camera-like pixel grid, with
+// and without multiplicative noise, fitted and compared with named tolerances; and the bad input
+// every fitter must survive.
+
+#include "model/exp_fitter.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <limits>
+#include <random>
+
+namespace lucent {
+namespace {
+
+// Samples of a lit point at the origin: every pixel centre of a grid with the given pitch within
+// radius_mm, excluding the lit pixel itself.
+PointSamples GridSamples(double pitch_mm, double radius_mm, int channels) {
+  PointSamples s;
+  s.num_channels = channels;
+  const int half = static_cast<int>(radius_mm / pitch_mm);
+  for (int y = -half; y <= half; ++y)
+    for (int x = -half; x <= half; ++x) {
+      const double dx = x * pitch_mm, dy = y * pitch_mm;
+      const double r = std::hypot(dx, dy);
+      if ((x == 0 && y == 0) || r > radius_mm) continue;
+      s.r_mm.push_back(r);
+      s.theta.push_back(DirectionAngle(dx, dy));
+    }
+  s.value.assign(s.r_mm.size() * channels, 0.0);
+  return s;
+}
+
+// Fills the values of s from a model, with lognormal multiplicative noise of std `noise`.
+void Synthesize(const PointModel& truth, double noise, uint32_t seed, PointSamples* s) {
+  std::mt19937 rng(seed);
+  std::normal_distribution<double> gauss(0.0, 1.0);
+  for (int i = 0; i < s->size(); ++i)
+    for (int ch = 0; ch < s->num_channels; ++ch)
+      s->value[i * s->num_channels + ch] =
+          truth.Eval(ch, s->r_mm[i], s->theta[i]) * std::exp(noise * gauss(rng));
+}
+
+// RMS of ln(fit / truth) over the sample positions and channels: logE against the truth.
+double LogErrorAgainstTruth(const PointModel& fit, const PointModel& truth, const PointSamples& s) {
+  double sum = 0.0;
+  int count = 0;
+  for (int i = 0; i < s.size(); ++i)
+    for (int ch = 0; ch < s.num_channels; ++ch) {
+      const double e = std::log(fit.Eval(ch, s.r_mm[i], s.theta[i]) /
+                                truth.Eval(ch, s.r_mm[i], s.theta[i]));
+      sum += e * e;
+      ++count;
+    }
+  return std::sqrt(sum / count);
+}
+
+void ExpectProfileNear(const ExpProfile& fit, const ExpProfile& truth, double max_rel_error) {
+  ASSERT_EQ(fit.num_terms(), truth.num_terms()) << "fit " << fit << " truth " << truth;
+  for (int k = 0; k < truth.num_terms(); ++k) {
+    EXPECT_NEAR(fit.c[k], truth.c[k], max_rel_error * truth.c[k]) << fit << " vs " << truth;
+    EXPECT_NEAR(fit.falloff_per_mm[k], truth.falloff_per_mm[k],
+                max_rel_error * truth.falloff_per_mm[k])
+        << fit << " vs " << truth;
+  }
+}
+
+const ExpProfile kOneTerm{{1.0}, {2.0}};
+const ExpProfile kTwoTerms{{3.0, 0.5}, {8.0, 1.5}};
+const ExpProfile kThreeTerms{{10.0, 2.0, 0.3}, {12.0, 3.0, 0.8}};
+
+struct RecoveryCase {
+  const ExpProfile* truth;
+  double noise;
+  // Tolerance on every c_k and d_k.
+  double max_rel_error;
+  // Bound on logE of the fitted model against the generating one.
+  double max_log_error;
+};
+
+class IsotropicRecovery : public ::testing::TestWithParam<RecoveryCase> {};
+
+TEST_P(IsotropicRecovery, RecoversParameters) {
+  const RecoveryCase& c = GetParam();
+  for (uint32_t seed = 1; seed <= 5; ++seed) {
+    PointSamples s = GridSamples(/*pitch_mm=*/0.15, /*radius_mm=*/3.0, /*channels=*/1);
+    const PointModel truth = MakeIsotropicModel({*c.truth});
+    Synthesize(truth, c.noise, seed, &s);
+    ExpFitOptions options;
+    options.max_terms = c.truth->num_terms();
+    const PointFit fit = FitPointModel(s, options);
+    ASSERT_TRUE(fit.report.converged) << fit.report;
+    ASSERT_EQ(fit.model.profiles.size(), 1u);
+    EXPECT_EQ(fit.report.num_terms, c.truth->num_terms()) << fit.report;
+    ExpectProfileNear(fit.model.profiles[0], *c.truth, c.max_rel_error);
+    EXPECT_LT(LogErrorAgainstTruth(fit.model, truth, s), c.max_log_error) << "seed " << seed;
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(
+    Profiles, IsotropicRecovery,
+    ::testing::Values(
+        RecoveryCase{&kOneTerm, 0.0, /*max_rel_error=*/1e-8, /*max_log_error=*/1e-9},
+        RecoveryCase{&kTwoTerms, 0.0, /*max_rel_error=*/1e-6, /*max_log_error=*/1e-8},
+        RecoveryCase{&kThreeTerms, 0.0, /*max_rel_error=*/1e-5, /*max_log_error=*/1e-7},
+        RecoveryCase{&kOneTerm, 0.02, /*max_rel_error=*/0.01, /*max_log_error=*/0.004},
+        RecoveryCase{&kTwoTerms, 0.02, /*max_rel_error=*/0.05, /*max_log_error=*/0.004},
+        RecoveryCase{&kThreeTerms, 0.02, /*max_rel_error=*/0.25, /*max_log_error=*/0.005}));
+
+TEST(ExpFitter, SharedFalloffRecoversScalesAndShape) {
+  for (double noise : {0.0, 0.02}) {
+    PointSamples s = GridSamples(0.15, 3.0, 3);
+    PointModel truth;
+    truth.num_channels = 3;
+    truth.shared_falloff = true;
+    truth.channel_scale = {1.0, 0.7, 0.4};
+    truth.profiles = {kTwoTerms};
+    Synthesize(truth, noise, 7, &s);
+    ExpFitOptions options;
+    options.max_terms = 2;
+    options.shared_falloff = true;
+    const PointFit fit = FitPointModel(s, options);
+    ASSERT_TRUE(fit.report.converged) << fit.report;
+    ASSERT_EQ(fit.model.profiles.size(), 1u);
+    const double tol = noise == 0.0 ? 1e-6 : 0.03;
+    ExpectProfileNear(fit.model.profiles[0], kTwoTerms, tol);
+    for (int ch = 0; ch < 3; ++ch)
+      EXPECT_NEAR(fit.model.channel_scale[ch], truth.channel_scale[ch],
+                  (noise == 0.0 ? 1e-8 : 0.005) * truth.channel_scale[ch]);
+    EXPECT_LT(LogErrorAgainstTruth(fit.model, truth, s), noise == 0.0 ? 1e-7 : 0.004);
+  }
+}
+
+TEST(ExpFitter, PerChannelFitsEachChannel) {
+  PointSamples s = GridSamples(0.15, 3.0, 3);
+  const PointModel truth = MakeIsotropicModel({kOneTerm, kTwoTerms, ExpProfile{{2.0}, {0.7}}});
+  Synthesize(truth, 0.0, 3, &s);
+  ExpFitOptions options;
+  options.max_terms = 3;
+  const PointFit fit = FitPointModel(s, options);
+  ASSERT_TRUE(fit.report.converged) << fit.report;
+  ASSERT_EQ(fit.model.profiles.size(), 3u);
+  // max_terms = 3 on one- and two-term data: the redundant terms are removed.
+  ExpectProfileNear(fit.model.profiles[0], kOneTerm, 1e-6);
+  ExpectProfileNear(fit.model.profiles[1], kTwoTerms, 1e-5);
+  ExpectProfileNear(fit.model.profiles[2], ExpProfile{{2.0}, {0.7}}, 1e-6);
+}
+
+// An anisotropic truth: segment l has the two-term profile with direction-dependent scales and
+// fall-offs (a preferred direction, as in veined marble).
+PointModel AnisotropicTruth(int num_segments, int channels, bool shared) {
+  PointModel m;
+  m.num_segments = num_segments;
+  m.num_channels = channels;
+  m.shared_falloff = shared;
+  m.channel_scale = shared ? std::vector<double>{1.0, 0.6, 0.3} : std::vector<double>{1.0};
+  m.channel_scale.resize(channels);
+  const int sets = shared ? 1 : channels;
+  for (int set = 0; set < sets; ++set)
+    for (int l = 0; l < num_segments; ++l) {
+      const double theta = kTwoPi * l / num_segments;
+      const double stretch = 1.0 + 0.4 * std::cos(theta - 0.5) + 0.1 * set;
+      m.profiles.push_back(ExpProfile{{3.0 * (1.0 + 0.3 * std::sin(theta)), 0.5 * stretch},
+                                      {8.0 / stretch, 1.5 / stretch}});
+    }
+  return m;
+}
+
+class AnisotropicRecovery : public ::testing::TestWithParam<std::tuple<bool, double>> {};
+
+TEST_P(AnisotropicRecovery, RecoversEverySegment) {
+  const auto [shared, noise] = GetParam();
+  const int channels = 3;
+  PointSamples s = GridSamples(0.1, 3.0, channels);
+  const PointModel truth = AnisotropicTruth(8, channels, shared);
+  Synthesize(truth, noise, 11, &s);
+  ExpFitOptions options;
+  options.max_terms = 2;
+  options.num_segments = 8;
+  options.shared_falloff = shared;
+  options.segment_sweeps = 8;
+  const PointFit fit = FitPointModel(s, options);
+  ASSERT_TRUE(fit.report.converged) << fit.report;
+  ASSERT_EQ(fit.model.profiles.size(), truth.profiles.size());
+  for (const FitReport& r : fit.segment_reports) EXPECT_TRUE(r.converged) << r;
+  const double max_rel_error = noise == 0.0 ? 2e-3 : 0.15;
+  for (size_t p = 0; p < truth.profiles.size(); ++p)
+    ExpectProfileNear(fit.model.profiles[p], truth.profiles[p], max_rel_error);
+  EXPECT_LT(LogErrorAgainstTruth(fit.model, truth, s), noise == 0.0 ? 1e-4 : 0.006);
+  // The anisotropic model must explain the data better than the isotropic one.
+  ExpFitOptions iso = options;
+  iso.num_segments = 1;
+  const PointFit iso_fit = FitPointModel(s, iso);
+  ASSERT_TRUE(iso_fit.report.converged);
+  EXPECT_LT(fit.report.final_cost, 0.5 * iso_fit.report.final_cost);
+}
+
+INSTANTIATE_TEST_SUITE_P(Variants, AnisotropicRecovery,
+                         ::testing::Combine(::testing::Bool(), ::testing::Values(0.0, 0.02)));
+
+TEST(ExpFitter, ReducesOrderForNearlyEqualFalloffs) {
+  PointSamples s = GridSamples(0.15, 3.0, 1);
+  const ExpProfile truth{{1.0, 1.0}, {2.02, 2.0}};
+  Synthesize(MakeIsotropicModel({truth}), 0.01, 5, &s);
+  ExpFitOptions options;
+  options.max_terms = 3;
+  const PointFit fit = FitPointModel(s, options);
+  ASSERT_TRUE(fit.report.converged) << fit.report;
+  EXPECT_EQ(fit.report.num_terms, 1) << fit.model;
+  EXPECT_TRUE(fit.model.profiles[0].IsValid());
+  EXPECT_LT(LogErrorAgainstTruth(fit.model, MakeIsotropicModel({truth}), s), 0.003);
+}
+
+TEST(ExpFitter, RejectsOutliers) {
+  PointSamples s = GridSamples(0.15, 3.0, 1);
+  Synthesize(MakeIsotropicModel({kTwoTerms}), 0.02, 9, &s);
+  std::mt19937 rng(4);
+  int planted = 0;
+  for (int i = 0; i < s.size(); i += 20) {  // 5 % hot pixels
+    s.value[i] *= 10.0;
+    ++planted;
+  }
+  ExpFitOptions options;
+  options.max_terms = 2;
+  const PointFit fit = FitPointModel(s, options);
+  ASSERT_TRUE(fit.report.converged) << fit.report;
+  EXPECT_EQ(fit.report.num_outliers, planted);
+  ExpectProfileNear(fit.model.profiles[0], kTwoTerms, 0.05);
+  options.outlier_sigmas = 0.0;
+  const PointFit naive = FitPointModel(s, options);
+  ASSERT_TRUE(naive.report.converged);
+  EXPECT_EQ(naive.report.num_outliers, 0);
+  EXPECT_GT(std::abs(naive.model.profiles[0].c[1] / kTwoTerms.c[1] - 1.0), 0.05)
+      << "outliers should bias the fit without rejection: " << naive.model;
+}
+
+TEST(ExpFitter, IsDeterministic) {
+  PointSamples s = GridSamples(0.15, 3.0, 3);
+  Synthesize(AnisotropicTruth(4, 3, false), 0.05, 21, &s);
+  ExpFitOptions options;
+  options.num_segments = 4;
+  const PointFit a = FitPointModel(s, options);
+  const PointFit b = FitPointModel(s, options);
+  ASSERT_EQ(a.model.profiles.size(), b.model.profiles.size());
+  for (size_t p = 0; p < a.model.profiles.size(); ++p) {
+    EXPECT_EQ(a.model.profiles[p].c, b.model.profiles[p].c);
+    EXPECT_EQ(a.model.profiles[p].falloff_per_mm, b.model.profiles[p].falloff_per_mm);
+  }
+}
+
+// --- Bad input: a reported failure, never NaN parameters, never an exception. ---
+
+void ExpectCleanFailure(const PointFit& fit, FitFailure expected) {
+  EXPECT_FALSE(fit.report.converged);
+  EXPECT_EQ(fit.report.failure, expected) << fit.report;
+  for (const ExpProfile& p : fit.model.profiles)
+    for (size_t k = 0; k < p.c.size(); ++k) {
+      EXPECT_TRUE(std::isfinite(p.c[k]));
+      EXPECT_TRUE(std::isfinite(p.falloff_per_mm[k]));
+    }
+}
+
+TEST(ExpFitterBadInput, NoSamples) {
+  PointSamples s;
+  ExpectCleanFailure(FitPointModel(s, ExpFitOptions{}), FitFailure::kTooFewSamples);
+}
+
+TEST(ExpFitterBadInput, FewerSamplesThanParameters) {
+  PointSamples s;
+  s.r_mm = {0.5};
+  s.theta = {0.0};
+  s.value = {1.0};
+  ExpectCleanFailure(FitPointModel(s, ExpFitOptions{}), FitFailure::kTooFewSamples);
+  // Three samples cannot carry three terms: the order drops to what they determine.
+  s.r_mm = {0.5, 1.0, 1.5};
+  s.theta = {0.0, 0.0, 0.0};
+  s.value = {std::exp(-1.0), std::exp(-2.0), std::exp(-3.0)};
+  const PointFit fit = FitPointModel(s, ExpFitOptions{});
+  ASSERT_TRUE(fit.report.converged) << fit.report;
+  EXPECT_EQ(fit.report.num_terms, 1);
+  EXPECT_NEAR(fit.model.profiles[0].falloff_per_mm[0], 2.0, 1e-6);
+}
+
+TEST(ExpFitterBadInput, NonPositiveAndNonFiniteValues) {
+  PointSamples s = GridSamples(0.15, 3.0, 1);
+  Synthesize(MakeIsotropicModel({kOneTerm}), 0.0, 1, &s);
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  const double inf = std::numeric_limits<double>::infinity();
+  s.value[0] = 0.0;
+  s.value[1] = -1.0;
+  s.value[2] = nan;
+  s.value[3] = inf;
+  s.r_mm[4] = nan;
+  s.r_mm[5] = -inf;
+  const PointFit fit = FitPointModel(s, ExpFitOptions{});
+  ASSERT_TRUE(fit.report.converged) << fit.report;
+  EXPECT_EQ(fit.report.num_invalid, 6);
+  ExpectProfileNear(fit.model.profiles[0], kOneTerm, 1e-6);
+
+  for (double bad : {0.0, -2.0, nan, inf}) {
+    for (double& v : s.value) v = bad;
+    ExpectCleanFailure(FitPointModel(s, ExpFitOptions{}), FitFailure::kNoValidSamples);
+  }
+}
+
+TEST(ExpFitterBadInput, AllSamplesAtOneDistance) {
+  PointSamples s;
+  for (int i = 0; i < 50; ++i) {
+    s.r_mm.push_back(1.25);
+    s.theta.push_back(kTwoPi * i / 50);
+    s.value.push_back(0.3 + 0.01 * i);
+  }
+  ExpectCleanFailure(FitPointModel(s, ExpFitOptions{}), FitFailure::kSingleDistance);
+}
+
+TEST(ExpFitterBadInput, DirectionWithNoSamples) {
+  PointSamples all = GridSamples(0.15, 3.0, 1);
+  Synthesize(AnisotropicTruth(8, 1, false), 0.0, 2, &all);
+  // Keep only directions within 80 degrees of theta = 0: the hat supports of segments 3, 4 and 5
+  // (90..270 degrees) see nothing.
+  PointSamples s;
+  for (int i = 0; i < all.size(); ++i) {
+    const double t = all.theta[i];
+    if (t < 1.4 || t > kTwoPi - 1.4) {
+      s.r_mm.push_back(all.r_mm[i]);
+      s.theta.push_back(t);
+      s.value.push_back(all.value[i]);
+    }
+  }
+  ExpFitOptions options;
+  options.num_segments = 8;
+  const PointFit fit = FitPointModel(s, options);
+  ASSERT_TRUE(fit.report.converged) << fit.report;
+  ASSERT_EQ(fit.segment_reports.size(), 8u);
+  for (int l : {3, 4, 5}) {
+    EXPECT_FALSE(fit.segment_reports[l].converged);
+    EXPECT_EQ(fit.segment_reports[l].failure, FitFailure::kNoSamplesInDirection);
+  }
+  for (int l : {0, 1, 7}) EXPECT_TRUE(fit.segment_reports[l].converged) << fit.segment_reports[l];
+  // Empty segments fall back to the isotropic profile: the model stays valid everywhere.
+  for (const ExpProfile& p : fit.model.profiles) EXPECT_TRUE(p.IsValid()) << p;
+}
+
+TEST(ExpFitterBadInput, MalformedSamplesAndOptions) {
+  PointSamples s = GridSamples(0.15, 3.0, 1);
+  Synthesize(MakeIsotropicModel({kOneTerm}), 0.0, 1, &s);
+  PointSamples short_values = s;
+  short_values.value.pop_back();
+  ExpectCleanFailure(FitPointModel(short_values, ExpFitOptions{}), FitFailure::kMalformedSamples);
+  PointSamples no_theta = s;
+  no_theta.theta.clear();
+  ExpFitOptions aniso;
+  aniso.num_segments = 4;
+  ExpectCleanFailure(FitPointModel(no_theta, aniso), FitFailure::kMalformedSamples);
+  ExpFitOptions bad;
+  bad.max_terms = 7;
+  std::string why;
+  EXPECT_FALSE(bad.Check(&why));
+  EXPECT_NE(why.find("max_terms"), std::string::npos);
+  ExpectCleanFailure(FitPointModel(s, bad), FitFailure::kInvalidOptions);
+}
+
+TEST(ExpFitterBadInput, ExtremeScalesStayFinite) {
+  for (double scale : {1e-30, 1e-8, 1e8, 1e30}) {
+    PointSamples s = GridSamples(0.15, 3.0, 1);
+    Synthesize(MakeIsotropicModel({ExpProfile{{3.0 * scale, 0.5 * scale}, {8.0, 1.5}}}), 0.01,
+               3, &s);
+    ExpFitOptions options;
+    options.max_terms = 2;
+    const PointFit fit = FitPointModel(s, options);
+    ASSERT_TRUE(fit.report.converged) << "scale " << scale << " " << fit.report;
+    EXPECT_TRUE(fit.model.profiles[0].IsValid());
+    EXPECT_NEAR(fit.model.profiles[0].c[0] / scale, 3.0, 0.15) << fit.model;
+  }
+}
+
+}  // namespace
+}  // namespace lucent

@@ -1,0 +1,192 @@
+#pragma once
+
+// The solver core of the exponential fitters (model/exp_fitter.cc): the data of one solve, the
+// residuals and analytic Jacobian of Eq. 4 in the ordered parametrisation, and the solver
+// back-ends that minimise them. Internal to model/; callers use model/exp_fitter.h.
+
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "model/exp_fitter.h"
+
+namespace lucent::internal {
+
+// The data of one solve. Targets are log values (log objective) or values (absolute); the
+// model of sample i is exp(log_gain_i) * Rd(r_i) + exp(log_offset_i), where gain and offset carry
+// the hat weight and the fixed neighbour segment of an anisotropic fit (absent: 1 and 0).
+struct SolveData {
+  Eigen::ArrayXd r;
+  Eigen::ArrayXXd target;  // N x C
+  Eigen::ArrayXd log_gain;
+  Eigen::ArrayXd log_offset;
+  // Square roots of the row weights (empty: all 1); a row of merged samples weighs their count.
+  Eigen::ArrayXd sqrt_weight;
+  FitObjective objective = FitObjective::kLog;
+
+  int size() const { return static_cast<int>(r.size()); }
+  int channels() const { return static_cast<int>(target.cols()); }
+};
+
+// Unpacks the fall-offs d_k from x = (a, u): d_n = e^{u_n}, d_k = d_{k+1} + e^{u_k}.
+inline void Falloffs(const double* x, int n, double* d, double* eu) {
+  double acc = 0.0;
+  for (int k = n - 1; k >= 0; --k) {
+    eu[k] = std::exp(x[n + k]);
+    acc += eu[k];
+    d[k] = acc;
+  }
+}
+
+// The residuals and analytic Jacobian of Eq. 4 (or of plain least squares) for ceres::TinySolver.
+class ExpSumCost {
+ public:
+  using Scalar = double;
+  enum { NUM_RESIDUALS = Eigen::Dynamic, NUM_PARAMETERS = Eigen::Dynamic };
+
+  ExpSumCost(const SolveData& data, int num_terms)
+      : data_(data),
+        n_(num_terms),
+        rows_(data.size()),
+        channels_(data.channels()),
+        t_(rows_, num_terms),
+        e_(rows_, num_terms),
+        q_(rows_, num_terms),
+        log_m_(rows_),
+        tmp_(rows_),
+        sum_(rows_) {}
+
+  int NumResiduals() const { return rows_ * channels_; }
+  int NumParameters() const { return 2 * n_ + channels_ - 1; }
+
+  // log Rd (with gain and offset) at every sample for parameters x; fills t_, e_ and log_m_.
+  void EvalLogModel(const double* x) const {
+    double d[kMaxTerms], eu[kMaxTerms];
+    Falloffs(x, n_, d, eu);
+    for (int k = 0; k < n_; ++k) t_.col(k) = x[k] - d[k] * data_.r;
+    if (data_.log_gain.size() > 0) t_.colwise() += data_.log_gain;
+    // Column-wise so that Eigen's vectorised exp and log do the work (a row-wise reduction of
+    // exp() falls back to scalar libm calls, 10x slower). e_ keeps exp(t - max) for the
+    // Jacobian.
+    if (n_ == 1) {
+      log_m_ = t_.col(0);
+    } else {
+      tmp_ = t_.col(0);
+      for (int k = 1; k < n_; ++k) tmp_ = tmp_.max(t_.col(k));
+      for (int k = 0; k < n_; ++k) e_.col(k) = (t_.col(k) - tmp_).exp();
+      sum_ = e_.col(0);
+      for (int k = 1; k < n_; ++k) sum_ += e_.col(k);
+      log_m_ = tmp_ + sum_.log();
+    }
+    if (data_.log_offset.size() > 0) {
+      tmp_ = log_m_.max(data_.log_offset);
+      log_m_ = tmp_ + ((log_m_ - tmp_).exp() + (data_.log_offset - tmp_).exp()).log();
+    }
+    last_x_ = Eigen::Map<const Eigen::VectorXd>(x, NumParameters());
+    evaluated_ = true;
+  }
+
+  bool operator()(const double* x, double* residuals, double* jacobian) const {
+    // TinySolver evaluates an accepted trial point a second time for its Jacobian: reuse it.
+    if (!evaluated_ || Eigen::Map<const Eigen::VectorXd>(x, NumParameters()) != last_x_)
+      EvalLogModel(x);
+    const bool log_objective = data_.objective == FitObjective::kLog;
+    for (int ch = 0; ch < channels_; ++ch) {
+      Eigen::Map<Eigen::ArrayXd> res(residuals + ch * rows_, rows_);
+      const double sigma = ch == 0 ? 0.0 : x[2 * n_ + ch - 1];
+      if (log_objective)
+        res = log_m_ + sigma - data_.target.col(ch);
+      else
+        res = (log_m_ + sigma).exp() - data_.target.col(ch);
+      if (data_.sqrt_weight.size() > 0) res *= data_.sqrt_weight;
+    }
+    if (jacobian == nullptr) return true;
+
+    double d[kMaxTerms], eu[kMaxTerms];
+    Falloffs(x, n_, d, eu);
+    // q_ik = (gain * c_k e^{-d_k r_i}) / model_i, the share of term k in sample i: d log model /
+    // d a_k. Without an offset it is e_ik / sum_i, no further exp needed.
+    if (n_ == 1 && data_.log_offset.size() == 0) {
+      q_.col(0).setOnes();
+    } else if (data_.log_offset.size() == 0) {
+      tmp_ = sum_.inverse();
+      for (int k = 0; k < n_; ++k) q_.col(k) = e_.col(k) * tmp_;
+    } else {
+      for (int k = 0; k < n_; ++k) q_.col(k) = (t_.col(k) - log_m_).exp();
+    }
+    if (!log_objective) {  // d model / d a_k = model * q_ik
+      tmp_ = log_m_.exp();
+      for (int k = 0; k < n_; ++k) q_.col(k) *= tmp_;
+    }
+    if (data_.sqrt_weight.size() > 0)
+      for (int k = 0; k < n_; ++k) q_.col(k) *= data_.sqrt_weight;
+    const int num_rows = NumResiduals();
+    Eigen::Map<Eigen::MatrixXd> jac(jacobian, num_rows, NumParameters());
+    for (int ch = 0; ch < channels_; ++ch) {
+      const int row0 = ch * rows_;
+      tmp_.setZero();
+      for (int k = 0; k < n_; ++k) {
+        jac.col(k).segment(row0, rows_) = q_.col(k).matrix();
+        tmp_ += q_.col(k);  // running sum over k <= j
+        jac.col(n_ + k).segment(row0, rows_) = (-eu[k] * data_.r * tmp_).matrix();
+      }
+      for (int s = 1; s < channels_; ++s) {
+        if (s != ch)
+          jac.col(2 * n_ + s - 1).segment(row0, rows_).setZero();
+        else if (data_.sqrt_weight.size() > 0)
+          jac.col(2 * n_ + s - 1).segment(row0, rows_) = data_.sqrt_weight.matrix();
+        else
+          jac.col(2 * n_ + s - 1).segment(row0, rows_).setOnes();
+      }
+    }
+    return true;
+  }
+
+ private:
+  const SolveData& data_;
+  const int n_;
+  const int rows_;
+  const int channels_;
+  mutable Eigen::ArrayXXd t_;
+  mutable Eigen::ArrayXXd e_;
+  mutable Eigen::ArrayXXd q_;
+  mutable Eigen::ArrayXd log_m_;
+  mutable Eigen::ArrayXd tmp_;
+  mutable Eigen::ArrayXd sum_;
+  mutable Eigen::VectorXd last_x_;
+  mutable bool evaluated_ = false;
+};
+
+// Parameters of a solve: x = (a_1..a_n, u_1..u_n, sigma_2..sigma_C).
+struct Params {
+  int n = 0;
+  Eigen::VectorXd x;
+};
+
+// Converts terms (c_k, d_k), d decreasing, and per-channel log-scales to solver parameters.
+Params ToParams(const std::vector<double>& c, const std::vector<double>& d,
+                const std::vector<double>& log_scale);
+
+// The terms (c_k, d_k) of solver parameters.
+void FromParams(const Params& p, std::vector<double>* c, std::vector<double>* d);
+
+// The outcome of one solver run.
+struct SolveOutcome {
+  bool converged = false;
+  FitFailure failure = FitFailure::kNone;
+  int iterations = 0;
+  double cost = 0.0;
+};
+
+// Gauss-Newton steps x -= J^+ f with a column-pivoted QR of J, kept while the cost falls.
+// Returns the final cost.
+// The back-ends; each minimises the objective of `data` from *p.
+SolveOutcome RunTinySolver(const SolveData& data, const ExpFitOptions& options, Params* p);
+SolveOutcome RunCeresProblem(const SolveData& data, const ExpFitOptions& options, Params* p);
+SolveOutcome RunVariableProjection(const SolveData& data, const ExpFitOptions& options,
+                                   Params* p);
+
+// Minimises the objective of `data` from *p with the back-end options.solver names.
+SolveOutcome RunSolver(const SolveData& data, const ExpFitOptions& options, Params* p);
+
+}  // namespace lucent::internal

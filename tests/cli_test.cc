@@ -1,0 +1,327 @@
+// The command-line contract of SPEC.md §3, checked on the built binary: the help lists every
+// sub-command, usage errors give exit status 2 and one `lucent: error:` line, and the commands
+// that are not built yet say so with the number of the issue that builds them.
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include <cerrno>
+#include <cstdlib>
+#include <fcntl.h>
+#include <ostream>
+#include <poll.h>
+#include <string>
+#include <sys/wait.h>
+#include <unistd.h>
+#include <vector>
+
+namespace lucent {
+namespace {
+
+using ::testing::HasSubstr;
+using ::testing::StartsWith;
+
+// What one run of the binary gave.
+struct RunResult {
+  // Exit status; 128 + N when signal N killed it, -1 when it could not be run.
+  int exit_code = -1;
+  std::string out;
+  std::string err;
+};
+
+std::ostream& operator<<(std::ostream& os, const RunResult& r) {
+  return os << "exit " << r.exit_code << "\n--- stdout ---\n"
+            << r.out << "--- stderr ---\n"
+            << r.err;
+}
+
+// The lines of `text`, without their line breaks.
+std::vector<std::string> Lines(const std::string& text) {
+  std::vector<std::string> lines;
+  std::string::size_type begin = 0;
+  while (begin < text.size()) {
+    std::string::size_type end = text.find('\n', begin);
+    if (end == std::string::npos) end = text.size();
+    lines.push_back(text.substr(begin, end - begin));
+    begin = end + 1;
+  }
+  return lines;
+}
+
+// The lines of `text` that are messages of SPEC.md §3.
+std::vector<std::string> ErrorLines(const std::string& text) {
+  std::vector<std::string> found;
+  for (const std::string& line : Lines(text)) {
+    if (line.rfind("lucent: error: ", 0) == 0) found.push_back(line);
+  }
+  return found;
+}
+
+// Path of the binary under test, from the environment that lucent_add_test sets.
+std::string Binary() {
+  const char* path = std::getenv("LUCENT_BINARY");
+  return path == nullptr ? std::string() : std::string(path);
+}
+
+// Runs the binary with `args`, stdin from /dev/null, and captures stdout, stderr and the status.
+RunResult RunLucent(const std::vector<std::string>& args) {
+  RunResult result;
+  const std::string binary = Binary();
+  int out_pipe[2];
+  int err_pipe[2];
+  if (binary.empty() || pipe(out_pipe) != 0) return result;
+  if (pipe(err_pipe) != 0) {
+    close(out_pipe[0]);
+    close(out_pipe[1]);
+    return result;
+  }
+  std::vector<char*> argv;
+  argv.push_back(const_cast<char*>(binary.c_str()));
+  for (const std::string& arg : args) argv.push_back(const_cast<char*>(arg.c_str()));
+  argv.push_back(nullptr);
+
+  const pid_t pid = fork();
+  if (pid == 0) {
+    const int null_fd = open("/dev/null", O_RDONLY);
+    if (null_fd >= 0) dup2(null_fd, STDIN_FILENO);
+    dup2(out_pipe[1], STDOUT_FILENO);
+    dup2(err_pipe[1], STDERR_FILENO);
+    close(out_pipe[0]);
+    close(out_pipe[1]);
+    close(err_pipe[0]);
+    close(err_pipe[1]);
+    execv(binary.c_str(), argv.data());
+    _exit(127);
+  }
+  close(out_pipe[1]);
+  close(err_pipe[1]);
+  if (pid < 0) {
+    close(out_pipe[0]);
+    close(err_pipe[0]);
+    return result;
+  }
+
+  // Read both pipes until both close, so that neither can fill up and block the child.
+  pollfd fds[2] = {{out_pipe[0], POLLIN, 0}, {err_pipe[0], POLLIN, 0}};
+  std::string* sinks[2] = {&result.out, &result.err};
+  int open_pipes = 2;
+  while (open_pipes > 0) {
+    if (poll(fds, 2, -1) < 0) {
+      if (errno == EINTR) continue;
+      break;
+    }
+    for (int i = 0; i < 2; ++i) {
+      if (fds[i].fd < 0 || fds[i].revents == 0) continue;
+      char buffer[4096];
+      const ssize_t n = read(fds[i].fd, buffer, sizeof(buffer));
+      if (n > 0) {
+        sinks[i]->append(buffer, static_cast<size_t>(n));
+      } else if (n == 0 || errno != EINTR) {
+        close(fds[i].fd);
+        fds[i].fd = -1;
+        --open_pipes;
+      }
+    }
+  }
+  for (pollfd& fd : fds) {
+    if (fd.fd >= 0) close(fd.fd);
+  }
+
+  int status = 0;
+  while (waitpid(pid, &status, 0) < 0) {
+    if (errno != EINTR) return result;
+  }
+  if (WIFEXITED(status)) result.exit_code = WEXITSTATUS(status);
+  if (WIFSIGNALED(status)) result.exit_code = 128 + WTERMSIG(status);
+  return result;
+}
+
+// Checks that `r` is a usage error: status 2, nothing on stdout, exactly one message line that
+// starts with `prefix`, and at most a hint line besides.
+void ExpectUsageError(const RunResult& r, const std::string& prefix) {
+  EXPECT_EQ(r.exit_code, 2) << r;
+  EXPECT_EQ(r.out, "") << r;
+  const std::vector<std::string> errors = ErrorLines(r.err);
+  ASSERT_EQ(errors.size(), 1u) << r;
+  EXPECT_THAT(Lines(r.err).front(), StartsWith(prefix)) << r;
+  EXPECT_LE(Lines(r.err).size(), 2u) << r;
+}
+
+const std::vector<std::string> kCommands = {
+    "synth", "fit", "render", "report", "export", "bench", "demo"};
+
+TEST(CliTest, BinaryIsThere) {
+  ASSERT_FALSE(Binary().empty()) << "LUCENT_BINARY is not set; run the test through ctest";
+  EXPECT_EQ(access(Binary().c_str(), X_OK), 0) << Binary();
+}
+
+TEST(CliTest, HelpListsEverySubCommandWithADescription) {
+  const RunResult r = RunLucent({"--help"});
+  ASSERT_EQ(r.exit_code, 0) << r;
+  EXPECT_EQ(r.err, "") << r;
+  for (const std::string& command : kCommands) {
+    bool listed = false;
+    for (const std::string& line : Lines(r.out)) {
+      // A line of the sub-command list: indented name, then its description.
+      if (line.rfind("  " + command + " ", 0) == 0 &&
+          line.find_first_not_of(' ', command.size() + 2) != std::string::npos) {
+        listed = true;
+      }
+    }
+    EXPECT_TRUE(listed) << "sub-command " << command << " is not listed\n" << r;
+    EXPECT_THAT(r.out, HasSubstr("lucent " + command + " ")) << "no synopsis for " << command;
+  }
+}
+
+TEST(CliTest, VersionPrintsTheProjectVersion) {
+  const RunResult r = RunLucent({"--version"});
+  EXPECT_EQ(r.exit_code, 0) << r;
+  EXPECT_EQ(r.out, "lucent " LUCENT_EXPECTED_VERSION "\n") << r;
+}
+
+// A sub-command's --help and the options it must document.
+struct HelpCase {
+  std::string command;
+  std::vector<std::string> options;
+};
+
+std::ostream& operator<<(std::ostream& os, const HelpCase& c) { return os << c.command; }
+
+class SubCommandHelpTest : public ::testing::TestWithParam<HelpCase> {};
+
+TEST_P(SubCommandHelpTest, DocumentsEveryOption) {
+  const RunResult r = RunLucent({GetParam().command, "--help"});
+  ASSERT_EQ(r.exit_code, 0) << r;
+  EXPECT_THAT(r.out, HasSubstr("Usage: lucent " + GetParam().command)) << r;
+  for (const std::string& option : GetParam().options) {
+    EXPECT_THAT(r.out, HasSubstr(option)) << r;
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(
+    AllCommands,
+    SubCommandHelpTest,
+    ::testing::Values(
+        HelpCase{"synth", {"SCENE.yaml", "--out", "--seed"}},
+        HelpCase{"fit", {"SWEEP", "--out", "--config", "--resume"}},
+        HelpCase{"render",
+                 {"RUN.h5", "--spot", "--spots", "--diffuse", "--pattern", "--out", "--variant"}},
+        HelpCase{"report", {"RUN.h5", "--out"}},
+        HelpCase{"export", {"RUN.h5", "WHAT", "spots", "params", "texture", "--out"}},
+        HelpCase{"bench", {"--out", "--threads"}},
+        HelpCase{"demo", {"--out", "--seed", "--threads"}}),
+    [](const ::testing::TestParamInfo<HelpCase>& info) { return info.param.command; });
+
+// A sub-command that is not built yet, with valid arguments, and the issue that builds it.
+struct UnbuiltCase {
+  std::vector<std::string> args;
+  int issue = 0;
+};
+
+std::ostream& operator<<(std::ostream& os, const UnbuiltCase& c) {
+  for (const std::string& arg : c.args) os << arg << ' ';
+  return os << "(issue " << c.issue << ")";
+}
+
+class UnbuiltCommandTest : public ::testing::TestWithParam<UnbuiltCase> {};
+
+TEST_P(UnbuiltCommandTest, SaysNotBuiltYetAndExits2) {
+  const RunResult r = RunLucent(GetParam().args);
+  const std::string& command = GetParam().args.front();
+  EXPECT_EQ(r.exit_code, 2) << r;
+  EXPECT_EQ(r.out, "") << r;
+  EXPECT_EQ(r.err,
+            "lucent: error: " + command + ": not built yet (issue " +
+                std::to_string(GetParam().issue) + ")\n")
+      << r;
+}
+
+INSTANTIATE_TEST_SUITE_P(
+    ValidArguments,
+    UnbuiltCommandTest,
+    ::testing::Values(
+        UnbuiltCase{{"synth", "--out", "sweep"}, 3},
+        UnbuiltCase{{"synth", "scene.yaml", "--out", "sweep", "--seed", "7"}, 3},
+        UnbuiltCase{{"fit", "sweep", "--out", "run.h5"}, 4},
+        UnbuiltCase{{"fit", "sweep", "--out", "run.h5", "--config", "fit.yaml", "--resume"}, 4},
+        UnbuiltCase{{"render", "run.h5", "--spot", "12.5,40", "--out", "img.exr"}, 5},
+        UnbuiltCase{{"render", "run.h5", "--spots", "list.csv", "--out", "dir", "--variant", "L4"},
+                    5},
+        UnbuiltCase{{"render", "run.h5", "--diffuse", "--out", "img.exr"}, 5},
+        UnbuiltCase{{"render", "run.h5", "--pattern", "irr.exr", "--out", "img.exr"}, 5},
+        UnbuiltCase{{"report", "run.h5", "--out", "report"}, 5},
+        UnbuiltCase{{"export", "run.h5", "spots", "--out", "spots.csv"}, 4},
+        UnbuiltCase{{"export", "run.h5", "texture", "--out", "texture.exr"}, 4},
+        UnbuiltCase{{"bench"}, 6},
+        UnbuiltCase{{"bench", "--threads", "2", "--out", "bench"}, 6}));
+
+TEST(CliTest, NoSubCommandIsAUsageError) { ExpectUsageError(RunLucent({}), "lucent: error: "); }
+
+TEST(CliTest, UnknownSubCommandIsAUsageErrorThatNamesIt) {
+  const RunResult r = RunLucent({"frobnicate"});
+  ExpectUsageError(r, "lucent: error: ");
+  EXPECT_THAT(r.err, HasSubstr("frobnicate")) << r;
+}
+
+TEST(CliTest, UnknownTopLevelOptionIsAUsageError) {
+  const RunResult r = RunLucent({"--bogus"});
+  ExpectUsageError(r, "lucent: error: ");
+  EXPECT_THAT(r.err, HasSubstr("--bogus")) << r;
+}
+
+TEST(CliTest, UnknownSubCommandOptionNamesTheSubCommand) {
+  const RunResult r = RunLucent({"fit", "sweep", "--out", "run.h5", "--bogus"});
+  ExpectUsageError(r, "lucent: error: fit: ");
+  EXPECT_THAT(r.err, HasSubstr("--bogus")) << r;
+}
+
+TEST(CliTest, MissingRequiredOptionNamesIt) {
+  const RunResult r = RunLucent({"fit", "sweep"});
+  ExpectUsageError(r, "lucent: error: fit: ");
+  EXPECT_THAT(r.err, HasSubstr("--out")) << r;
+}
+
+TEST(CliTest, MissingRequiredPositionalIsAUsageError) {
+  ExpectUsageError(RunLucent({"report", "--out", "report"}), "lucent: error: report: ");
+}
+
+TEST(CliTest, ExtraPositionalIsAUsageError) {
+  ExpectUsageError(RunLucent({"report", "run.h5", "more.h5", "--out", "report"}),
+                   "lucent: error: report: ");
+}
+
+TEST(CliTest, NonNumericSeedIsAUsageError) {
+  ExpectUsageError(RunLucent({"synth", "--out", "sweep", "--seed", "many"}),
+                   "lucent: error: synth: ");
+}
+
+TEST(CliTest, ExportOfAnUnknownKindIsAUsageError) {
+  ExpectUsageError(RunLucent({"export", "run.h5", "volume", "--out", "x"}),
+                   "lucent: error: export: ");
+}
+
+TEST(CliTest, RenderNeedsExactlyOneLight) {
+  ExpectUsageError(RunLucent({"render", "run.h5", "--out", "img.exr"}), "lucent: error: render: ");
+  ExpectUsageError(
+      RunLucent({"render", "run.h5", "--spot", "1,2", "--diffuse", "--out", "img.exr"}),
+      "lucent: error: render: ");
+}
+
+TEST(CliTest, RenderRejectsAMalformedSpot) {
+  for (const std::string spot : {"12", "12,", "a,b", "1,2,3", "nan,4", ",4"}) {
+    const RunResult r = RunLucent({"render", "run.h5", "--spot", spot, "--out", "img.exr"});
+    ExpectUsageError(r, "lucent: error: render: ");
+    EXPECT_THAT(r.err, HasSubstr("--spot")) << spot << "\n" << r;
+  }
+}
+
+TEST(CliTest, DemoRejectsNegativeThreads) {
+  ExpectUsageError(RunLucent({"demo", "--threads", "-1"}), "lucent: error: demo: --threads");
+}
+
+TEST(CliTest, EmptyOutputPathIsAUsageError) {
+  ExpectUsageError(RunLucent({"fit", "sweep", "--out", ""}), "lucent: error: fit: --out");
+  ExpectUsageError(RunLucent({"demo", "--out", ""}), "lucent: error: demo: --out");
+}
+
+}  // namespace
+}  // namespace lucent
