@@ -7,4 +7,5 @@ add_executable(lucent
   unbuilt_commands.cc)
 target_include_directories(lucent PRIVATE ${PROJECT_SOURCE_DIR})
 target_compile_definitions(lucent PRIVATE LUCENT_VERSION="${PROJECT_VERSION}")
-target_link_libraries(lucent PRIVATE lucent_graph lucent_synth lucent_model CLI11::CLI11)
+target_link_libraries(lucent PRIVATE lucent_graph lucent_synth lucent_model CLI11::CLI11 TBB::tbb
+  nlohmann_json::nlohmann_json)

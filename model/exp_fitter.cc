@@ -248,7 +248,15 @@ SolveOutcome SolveWithReduction(const SolveData& data, const ExpFitOptions& opti
       *p = PeelStart(data.r, peel_target, p->n - 1, log_scale);
       continue;
     }
-    if (RedundantTerm(data, options, p) < 0) return out;
+    if (RedundantTerm(data, options, p) >= 0) continue;
+    // One term left that hardly decays: there is no fall-off in these samples to fit.
+    double d[kMaxTerms], eu[kMaxTerms];
+    Falloffs(p->x.data(), p->n, d, eu);
+    if (p->n == 1 && !(d[0] * data.r.maxCoeff() >= options.min_decay)) {
+      out.converged = false;
+      out.failure = FitFailure::kNoDecay;
+    }
+    return out;
   }
 }
 
@@ -563,6 +571,8 @@ bool ExpFitOptions::Check(std::string* why) const {
   if (max_terms < 1 || max_terms > kMaxTerms) return fail("max_terms must be in 1..4");
   if (num_segments < 1 || num_segments > 64) return fail("num_segments must be in 1..64");
   if (max_iterations < 1) return fail("max_iterations must be at least 1");
+  if (stall_iterations < 1) return fail("stall_iterations must be at least 1");
+  if (!(stall_tolerance >= 0.0)) return fail("stall_tolerance must be >= 0");
   if (!(function_tolerance >= 0.0)) return fail("function_tolerance must be >= 0");
   if (!(gradient_tolerance >= 0.0)) return fail("gradient_tolerance must be >= 0");
   if (!(parameter_tolerance >= 0.0)) return fail("parameter_tolerance must be >= 0");

@@ -69,6 +69,10 @@ struct ExpFitOptions {
   double gradient_tolerance = 1e-12;
   // Stop when a step is shorter than this fraction of |x|.
   double parameter_tolerance = 1e-10;
+  // The solver runs in chunks of this many iterations; a chunk that lowers the cost by less
+  // than stall_tolerance (relative) ends the solve as converged (a flat valley, not a failure).
+  int stall_iterations = 10;
+  double stall_tolerance = 1e-3;
   // Gauss-Newton steps solved by QR after the solver stops: TinySolver's normal equations limit
   // the last digits of ill-conditioned problems (the NIST Lanczos data); 0 skips them.
   int polish_iterations = 0;

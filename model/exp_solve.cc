@@ -73,20 +73,37 @@ SolveOutcome RunTinySolver(const SolveData& data, const ExpFitOptions& options, 
     return out;
   }
   ceres::TinySolver<ExpSumCost> solver;
-  solver.options.max_num_iterations = options.max_iterations;
   solver.options.gradient_tolerance = options.gradient_tolerance;
   solver.options.parameter_tolerance = options.parameter_tolerance;
   solver.options.function_tolerance = options.function_tolerance * cost0;
   solver.options.cost_threshold = 0.0;
-  const auto& summary = solver.Solve(cost, &p->x);
-  out.iterations = summary.iterations;
-  out.cost = summary.final_cost;
+  // In chunks of iterations: a sum of exponentials fitted to a profile that is not one (a
+  // dipole, a real material) has long flat valleys where LM creeps on for hundreds of steps
+  // while the cost no longer moves. A chunk that lowers the cost by less than stall_tolerance
+  // (relative) ends the solve as converged: the curve is found even if the parameters could
+  // still drift along the valley.
+  bool converged = false;
+  double previous = cost0;
+  while (out.iterations < options.max_iterations) {
+    solver.options.max_num_iterations =
+        std::min(options.stall_iterations, options.max_iterations - out.iterations) + 1;
+    const auto& summary = solver.Solve(cost, &p->x);
+    out.iterations += std::max(summary.iterations, 1);
+    out.cost = summary.final_cost;
+    if (!p->x.allFinite() || !std::isfinite(out.cost)) break;
+    if (summary.status != ceres::TinySolver<ExpSumCost>::HIT_MAX_ITERATIONS ||
+        previous - out.cost <= options.stall_tolerance * out.cost) {
+      converged = true;
+      break;
+    }
+    previous = out.cost;
+  }
   if (!p->x.allFinite() || !std::isfinite(out.cost)) {
     out.failure = FitFailure::kNumerical;
     return out;
   }
   if (options.polish_iterations > 0) out.cost = Polish(cost, options.polish_iterations, &p->x);
-  out.converged = summary.status != ceres::TinySolver<ExpSumCost>::HIT_MAX_ITERATIONS;
+  out.converged = converged;
   if (!p->x.allFinite() || !std::isfinite(out.cost)) out.failure = FitFailure::kNumerical;
   if (!out.converged) out.failure = FitFailure::kNotConverged;
   return out;

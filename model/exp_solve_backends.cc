@@ -1,23 +1,29 @@
-// The alternative solver back-ends of model/exp_solve.h (docs/fitters.md compares them):
+// The alternative solver back-ends of model/exp_solve.h (fit_benchmark measures them against
+// RunTinySolver):
 //
 // RunCeresProblem: the objective of RunTinySolver through ceres::Problem + ceres::Solve, one
 // cost function of dynamic residual count wrapping ExpSumCost, LM steps solved by dense QR.
 //
 // RunVariableProjection (Golub and Pereyra 1973). Given the fall-offs d, the model is linear in
 // the scales c, so c can be projected out: with the N x n matrix A_ik = rho_i e^{-d_k r_i} and
-// the right-hand side b_i of the row scaling rho_i below, c(d) = A^+ b and the residual
-// f(d) = A c(d) - b = -P_perp b is a function of the n fall-offs alone. For the absolute
-// objective rho_i = sqrt(w_i) and this is exact variable projection; for the log objective the
-// c_k are not linear, so stage 1 minimises the relative error
-//   sum_i w_i ((Rd(r_i) - s_i) / s_i)^2,   rho_i = sqrt(w_i) / s_i,
-// whose optimum is close to that of Eq. 4 for small noise, and stage 2 finishes the true
-// objective with RunTinySolver from there. The gains g_i and offsets o_i of an anisotropic
-// segment keep the model g_i Rd(r_i) + o_i linear in c: rho_i gains the factor g_i and
-// b_i = sqrt(w_i) (s_i - o_i) / s_i (absolute: sqrt(w_i) (s_i - o_i)). Several channels of
-// Eq. 5 are combined into one target for stage 1. The Jacobian is Kaufman's approximation
+// a right-hand side b, c(d) = A^+ b (thin QR) and the residual f(d) = A c(d) - b = -P_perp b
+// depend on the n fall-offs alone.
+//   absolute objective: rho_i = sqrt(w_i),        b_i = sqrt(w_i) s_i        (exact VarPro);
+//   log objective:      rho_i = sqrt(w_i) / s_i,  b_i = sqrt(w_i)
+// i.e. for Eq. 4, whose c_k are not linear, stage 1 minimises the relative error
+// sum_i w_i ((Rd(r_i) - s_i) / s_i)^2, whose optimum is close to Eq. 4's for small noise, and
+// stage 2 finishes the true objective with RunTinySolver from there. The gain g_i and offset
+// o_i of an anisotropic segment keep the model g_i Rd(r_i) + o_i linear in c: rho_i gains the
+// factor g_i and s_i becomes s_i - o_i in b. The channels of Eq. 5 are combined into one log
+// target for stage 1 (their log-scales are refitted in stage 2).
+//
+// The Jacobian is Kaufman's approximation
 //   J_j = P_perp (dA/dd_j) c,   (dA/dd_j)_ik = -r_i A_ij [k == j],
-// taken to u by d_k = sum_{m >= k} e^{u_m}; it drops a term orthogonal to the residual, so
-// J^T f is still the exact gradient.
+// which drops a term orthogonal to f, so J^T f is still the exact gradient. Stage 1 works in
+// v_k = log d_k, not in the ordered gaps u of Params: a collapsing gap is a plateau in u (the
+// gradient carries e^{u}), where the projection stalled on NIST Lanczos3 from its second start
+// (cost 2.1e-6 against the certified 8.06e-9), while in v two fall-offs simply pass each other
+// and the terms are sorted at the end.
 //
 // Worked example: one term, s_i = 2 e^{-r_i}, absolute objective, start d = 1: A_i1 = e^{-r_i},
 // c = 2, f = 0, and stage 2 stops at once at c = 2, d = 1.
@@ -32,17 +38,20 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <numeric>
+#include <vector>
 
 namespace lucent::internal {
 namespace {
 
-// Stage 1 stops once a step gains less than this fraction of its starting cost: its optimum is
-// not Eq. 4's (they differ at second order in the noise), so stage 2 does the last digits.
-constexpr double kProjectedFunctionTolerance = 1e-3;
-// Stage 1's initial LM trust region (TinySolver's default is 1e4, nearly undamped
-// Gauss-Newton): from the peeled start the first undamped step of a 3-term fit overshot one
-// fall-off gap from 5.7 to 246 /mm and the solve took 16 steps; 1e2 cut the mean iterations of
-// fit_benchmark's n = 3 cases by about a quarter.
+// Stage 1 of a log-objective fit stops once a step gains less than this fraction of its
+// starting cost: the surrogate's optimum is not Eq. 4's (they differ at second order in the
+// noise), so converging it further only adds steps that stage 2 undoes.
+constexpr double kSurrogateFunctionTolerance = 1e-3;
+// Stage 1's initial LM trust region. TinySolver's default, 1e4, is nearly undamped
+// Gauss-Newton, and from the peeled start its first step of a 3-term fit threw one fall-off
+// gap from 5.7 to 246 /mm; with 1e2 fit_benchmark's isotropic n = 3 grid fits took 13.3
+// iterations on average instead of 18.2, and NIST Lanczos1-3 still converge from both starts.
 constexpr double kProjectedTrustRegionRadius = 1e2;
 
 // ExpSumCost as one ceres::CostFunction; Ceres wants the Jacobian row-major, ExpSumCost writes
@@ -71,8 +80,32 @@ class ExpSumCostFunction : public ceres::CostFunction {
   mutable Eigen::MatrixXd jacobian_;
 };
 
-// The projected residual f(u) = A(u) c(u) - b of variable projection and its Kaufman Jacobian,
-// for ceres::TinySolver over the n fall-off parameters u.
+// Ends a Ceres solve as converged when stall_iterations iterations lowered the cost by less
+// than stall_tolerance (relative), the rule RunTinySolver applies to its chunks of iterations.
+class StallCallback : public ceres::IterationCallback {
+ public:
+  StallCallback(int stall_iterations, double stall_tolerance)
+      : stall_iterations_(stall_iterations), stall_tolerance_(stall_tolerance) {}
+
+  ceres::CallbackReturnType operator()(const ceres::IterationSummary& summary) override {
+    if (summary.iteration == 0) {
+      previous_ = summary.cost;
+    } else if (summary.iteration % stall_iterations_ == 0) {
+      if (previous_ - summary.cost <= stall_tolerance_ * summary.cost)
+        return ceres::SOLVER_TERMINATE_SUCCESSFULLY;
+      previous_ = summary.cost;
+    }
+    return ceres::SOLVER_CONTINUE;
+  }
+
+ private:
+  const int stall_iterations_;
+  const double stall_tolerance_;
+  double previous_ = 0.0;
+};
+
+// The projected residual f(v) = A(v) c(v) - b of variable projection and its Kaufman Jacobian,
+// for ceres::TinySolver over v_k = log d_k.
 class ProjectedCost {
  public:
   using Scalar = double;
@@ -92,24 +125,23 @@ class ProjectedCost {
   int NumResiduals() const { return static_cast<int>(r_.size()); }
   int NumParameters() const { return n_; }
 
-  // Solves for c at fall-off parameters u; false when the projection is not usable there.
-  bool Project(const double* u) const {
-    double acc = 0.0;
-    for (int k = n_ - 1; k >= 0; --k) {
-      eu_[k] = std::exp(u[k]);
-      acc += eu_[k];
+  // Solves for c at log fall-offs v; false when the projection is not usable there.
+  bool Project(const double* v) const {
+    for (int k = 0; k < n_; ++k) {
+      d_[k] = std::exp(v[k]);
       // In the log domain so that e^{-d r} / s neither underflows nor overflows on its own.
-      a_.col(k) = (log_rho_ - acc * r_).exp().matrix();
+      a_.col(k) = (log_rho_ - d_[k] * r_).exp().matrix();
     }
-    last_u_ = Eigen::Map<const Eigen::VectorXd>(u, n_);
+    last_v_ = Eigen::Map<const Eigen::VectorXd>(v, n_);
     qr_.compute(a_);
     c_ = qr_.solve(b_);
     valid_ = a_.allFinite() && c_.allFinite();
     return valid_;
   }
 
-  bool operator()(const double* u, double* residuals, double* jacobian) const {
-    if (last_u_.size() != n_ || Eigen::Map<const Eigen::VectorXd>(u, n_) != last_u_) Project(u);
+  bool operator()(const double* v, double* residuals, double* jacobian) const {
+    // TinySolver evaluates an accepted trial point a second time for its Jacobian: reuse it.
+    if (last_v_.size() != n_ || Eigen::Map<const Eigen::VectorXd>(v, n_) != last_v_) Project(v);
     Eigen::Map<Eigen::VectorXd> res(residuals, NumResiduals());
     if (!valid_) {
       // TinySolver ignores the return value; a non-finite residual makes it reject the step.
@@ -118,12 +150,9 @@ class ProjectedCost {
     }
     res.noalias() = a_ * c_ - b_;
     if (jacobian == nullptr) return true;
-    // (dA/dd_k) c = -r A_:k c_k; d_k depends on u_m for m >= k, so column m sums k <= m.
-    Eigen::ArrayXd running = Eigen::ArrayXd::Zero(r_.size());
-    for (int m = 0; m < n_; ++m) {
-      running -= r_ * a_.col(m).array() * c_[m];
-      v_.col(m) = (eu_[m] * running).matrix();
-    }
+    // (dA/dv_k) c = d_k (dA/dd_k) c = -d_k c_k r A_:k.
+    for (int k = 0; k < n_; ++k)
+      v_.col(k) = (-d_[k] * c_[k] * r_ * a_.col(k).array()).matrix();
     // P_perp V = Q [0; (Q^T V)_{rank..}]: two Householder applications, no explicit Q.
     v_.applyOnTheLeft(qr_.householderQ().adjoint());
     v_.topRows(qr_.rank()).setZero();
@@ -144,8 +173,8 @@ class ProjectedCost {
   mutable Eigen::MatrixXd v_;
   mutable Eigen::ColPivHouseholderQR<Eigen::MatrixXd> qr_;
   mutable Eigen::VectorXd c_;
-  mutable Eigen::VectorXd last_u_;
-  mutable double eu_[kMaxTerms];
+  mutable Eigen::VectorXd last_v_;
+  mutable double d_[kMaxTerms];
   mutable bool valid_ = false;
 };
 
@@ -158,10 +187,9 @@ double TrueCost(const SolveData& data, int num_terms, const Eigen::VectorXd& x) 
   return std::isfinite(value) ? value : std::numeric_limits<double>::infinity();
 }
 
-// The row scaling log rho_i and right-hand side b_i of the projection for data at parameters x
-// (module comment). Several channels of Eq. 5 are combined into one log target with the
-// log-scales of x: stage 1 only finds the shape, stage 2 refits the scales on every channel.
-// False when the projection does not apply (the absolute objective with several channels).
+// The row scaling log rho_i and right-hand side b_i of the projection (module comment) for data,
+// with the channel log-scales of x; false where it does not apply (the absolute objective has
+// no channel scales to combine several channels with).
 bool ProjectionRows(const SolveData& data, const Eigen::VectorXd& x, int n,
                     Eigen::ArrayXd* log_rho, Eigen::VectorXd* b) {
   const int rows = data.size();
@@ -180,14 +208,15 @@ bool ProjectionRows(const SolveData& data, const Eigen::VectorXd& x, int n,
   for (int ch = 1; ch < data.channels(); ++ch) z += data.target.col(ch) - x[2 * n + ch - 1];
   z /= data.channels();
   *log_rho -= z;
+  // (s - o) / s = 1 - e^{log o - z}.
   *b = (sqrt_w * (has_offset ? Eigen::ArrayXd(1.0 - (data.log_offset - z).exp())
                              : Eigen::ArrayXd::Ones(rows)))
            .matrix();
   return true;
 }
 
-// Stage 1: minimises the projected objective over u from *p; on success *p holds the projected
-// c_k (all positive) and the fall-offs, and *iterations the solver's iterations.
+// Stage 1: minimises the projected objective over the fall-offs from those of *p; on success
+// *p holds the projected c_k (all positive), the fall-offs and p's channel log-scales.
 bool SolveProjected(const SolveData& data, const ExpFitOptions& options, Params* p,
                     int* iterations) {
   const int n = p->n;
@@ -195,28 +224,45 @@ bool SolveProjected(const SolveData& data, const ExpFitOptions& options, Params*
   Eigen::VectorXd b;
   if (!ProjectionRows(data, p->x, n, &log_rho, &b)) return false;
   ProjectedCost cost(data.r, log_rho, b, n);
-  Eigen::VectorXd u = p->x.segment(n, n);
-  if (!cost.Project(u.data()) || cost.rank() < n) return false;
+  double d[kMaxTerms], eu[kMaxTerms];
+  Falloffs(p->x.data(), n, d, eu);
+  Eigen::VectorXd v(n);
+  for (int k = 0; k < n; ++k) v[k] = std::log(d[k]);
   Eigen::VectorXd residuals(cost.NumResiduals());
-  cost(u.data(), residuals.data(), nullptr);
+  cost(v.data(), residuals.data(), nullptr);
   const double start_cost = 0.5 * residuals.squaredNorm();
-  if (!std::isfinite(start_cost)) return false;
+  if (!std::isfinite(start_cost) || cost.rank() < n) return false;
+
   ceres::TinySolver<ProjectedCost> solver;
   solver.options.max_num_iterations = options.max_iterations;
   solver.options.gradient_tolerance = options.gradient_tolerance;
   solver.options.parameter_tolerance = options.parameter_tolerance;
   solver.options.function_tolerance =
-      std::max(options.function_tolerance, kProjectedFunctionTolerance) * start_cost;
+      (data.objective == FitObjective::kLog
+           ? std::max(options.function_tolerance, kSurrogateFunctionTolerance)
+           : options.function_tolerance) *
+      start_cost;
   solver.options.initial_trust_region_radius = kProjectedTrustRegionRadius;
   solver.options.cost_threshold = 0.0;
-  const auto& summary = solver.Solve(cost, &u);
-  *iterations = summary.iterations;
-  // The solver's last evaluation may have been a rejected trial point: project at u again.
-  if (!u.allFinite() || !cost.Project(u.data()) || cost.rank() < n) return false;
+  *iterations = solver.Solve(cost, &v).iterations;
+
+  // The solver's last evaluation may have been a rejected trial point: project at v again.
+  if (!v.allFinite() || !cost.Project(v.data()) || cost.rank() < n) return false;
   const Eigen::VectorXd& c = cost.c();
   if (!(c.array() > 0.0).all()) return false;
-  for (int k = 0; k < n; ++k) p->x[k] = std::log(c[k]);
-  p->x.segment(n, n) = u;
+  std::vector<int> order(n);
+  std::iota(order.begin(), order.end(), 0);
+  std::sort(order.begin(), order.end(), [&](int i, int j) { return v[i] > v[j]; });
+  std::vector<double> c_sorted(n), d_sorted(n);
+  for (int k = 0; k < n; ++k) {
+    c_sorted[k] = c[order[k]];
+    d_sorted[k] = std::exp(v[order[k]]);
+  }
+  for (int k = 0; k + 1 < n; ++k)
+    if (!(d_sorted[k] > d_sorted[k + 1])) return false;
+  std::vector<double> log_scale(p->x.size() - 2 * n + 1, 0.0);
+  for (size_t s = 1; s < log_scale.size(); ++s) log_scale[s] = p->x[2 * n + s - 1];
+  *p = ToParams(c_sorted, d_sorted, log_scale);
   return p->x.allFinite();
 }
 
@@ -227,8 +273,8 @@ SolveOutcome RunCeresProblem(const SolveData& data, const ExpFitOptions& options
   ExpSumCostFunction cost_function(data, p->n);
   Eigen::VectorXd residuals(cost_function.num_residuals());
   const double* start = p->x.data();
-  cost_function.Evaluate(&start, residuals.data(), nullptr);
-  if (!std::isfinite(residuals.squaredNorm())) {
+  if (!cost_function.Evaluate(&start, residuals.data(), nullptr) ||
+      !std::isfinite(residuals.squaredNorm())) {
     out.failure = FitFailure::kNumerical;
     return out;
   }
@@ -250,6 +296,8 @@ SolveOutcome RunCeresProblem(const SolveData& data, const ExpFitOptions& options
   solver_options.function_tolerance = options.function_tolerance;
   solver_options.gradient_tolerance = options.gradient_tolerance;
   solver_options.parameter_tolerance = options.parameter_tolerance;
+  StallCallback stall(options.stall_iterations, options.stall_tolerance);
+  solver_options.callbacks.push_back(&stall);
   ceres::Solver::Summary summary;
   ceres::Solve(solver_options, &problem, &summary);
 
@@ -260,6 +308,8 @@ SolveOutcome RunCeresProblem(const SolveData& data, const ExpFitOptions& options
     out.failure = FitFailure::kNumerical;
     return out;
   }
+  // No Gauss-Newton polish (ExpFitOptions::polish_iterations): it makes up for TinySolver's
+  // normal equations, and these LM steps are solved by QR already.
   out.converged = summary.termination_type != ceres::NO_CONVERGENCE;
   if (!out.converged) out.failure = FitFailure::kNotConverged;
   return out;
@@ -271,7 +321,7 @@ SolveOutcome RunVariableProjection(const SolveData& data, const ExpFitOptions& o
   int projected_iterations = 0;
   if (SolveProjected(data, options, &projected, &projected_iterations)) {
     // Stage 2 starts from the better of the projected point and the given one on the true
-    // objective, so a start that is already converged (a refit) is not made worse.
+    // objective, so that a start that is already converged (a refit) is not made worse.
     if (!(TrueCost(data, p->n, projected.x) <= TrueCost(data, p->n, p->x))) projected = *p;
     SolveOutcome out = RunTinySolver(data, options, &projected);
     out.iterations += projected_iterations;
@@ -280,8 +330,8 @@ SolveOutcome RunVariableProjection(const SolveData& data, const ExpFitOptions& o
       return out;
     }
   }
-  // The projection failed (rank, a c_k <= 0) or stage 2 did not converge: TinySolver from the
-  // given start.
+  // The projection failed (rank, a c_k <= 0, fall-offs that coincide) or stage 2 did not
+  // converge: TinySolver from the given start.
   SolveOutcome out = RunTinySolver(data, options, p);
   out.iterations += projected_iterations;
   return out;

@@ -265,9 +265,14 @@ TEST(BackEnds, NistLanczos3AbsoluteObjective) {
   options.function_tolerance = 0.0;
   options.gradient_tolerance = 0.0;
   options.parameter_tolerance = 1e-15;
+  options.stall_tolerance = 0.0;
+  options.stall_iterations = options.max_iterations;  // one plain LM run, no chunks
   options.min_term_fraction = 0.0;
   options.min_falloff_ratio = 1.0;
   options.polish_iterations = 10;
+  // The certified optimum lies at the end of a flat valley that the stall rule would cut short
+  // (TinySolver stopped 1% off in b1 with the default).
+  options.stall_tolerance = 0.0;
   const ExpProfile certified = LanczosProfile(kCertified3);
   for (const auto* start_values : {&kStart1, &kStart2}) {
     const ExpProfile start = LanczosProfile(*start_values);

@@ -13,6 +13,7 @@ std::string_view ToString(FitFailure failure) {
     case FitFailure::kNumerical: return "numerical failure";
     case FitFailure::kInvalidOptions: return "invalid options";
     case FitFailure::kMalformedSamples: return "malformed samples";
+    case FitFailure::kNoDecay: return "profile does not decay";
   }
   return "unknown";
 }

@@ -20,6 +20,7 @@ enum class FitFailure {
   kNumerical,            // The solver produced non-finite values.
   kInvalidOptions,       // The options failed Check().
   kMalformedSamples,     // The sample arrays disagree in size.
+  kNoDecay,              // The best single term does not decay over the samples (Rd -> 0 fails).
 };
 
 std::string_view ToString(FitFailure failure);

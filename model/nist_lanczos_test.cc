@@ -78,6 +78,8 @@ TEST_P(NistLanczos, ReachesCertifiedValues) {
   options.function_tolerance = 0.0;
   options.gradient_tolerance = 0.0;
   options.parameter_tolerance = 1e-15;
+  options.stall_tolerance = 0.0;
+  options.stall_iterations = options.max_iterations;  // one plain LM run, no chunks
   options.min_term_fraction = 0.0;
   options.min_falloff_ratio = 1.0;
   options.polish_iterations = 10;

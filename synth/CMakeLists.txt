@@ -1,4 +1,7 @@
-# synth/: filled by later issues (see docs/architecture.md). An INTERFACE library for now so that the
-# layer arrows of STYLE.md already hold in the link graph.
-add_library(lucent_synth INTERFACE)
-target_link_libraries(lucent_synth INTERFACE lucent_model lucent_storage)
+# synth/: the synthetic-data generators. For now the model-based profile set; the OpenVDB volumes
+# and the Monte Carlo sweep simulation join it with `lucent synth`.
+lucent_add_library(lucent_synth
+  SRCS profile_set.cc
+  DEPS lucent_model lucent_storage)
+
+lucent_add_test(profile_set SRCS profile_set_test.cc DEPS lucent_synth)
