@@ -364,6 +364,8 @@ CoreFit FitCore(const SolveData& all, const ExpFitOptions& options,
     const int max_reject = static_cast<int>(options.max_outlier_fraction * all.size());
     for (int round = 0; round < 4; ++round) {
       const Eigen::ArrayXd e = RowResiduals(all, fit.params);
+      // No residual beyond the smallest possible threshold: nothing to reject, no median needed.
+      if (round == 0 && e.maxCoeff() <= options.min_outlier_log_error) break;
       std::vector<double> kept_e;
       for (int i : rows) kept_e.push_back(e[i]);
       const double robust_sigma = 1.4826 * Median(kept_e);
@@ -445,11 +447,9 @@ SolveData MakeSolveData(const double* r, const double* value, int n, int stride,
   for (int j = 0; j < m; ++j) {
     const int i = (*kept)[j];
     data.r[j] = r[i];
-    for (int ch = 0; ch < channels; ++ch) {
-      const double v = value[i * stride + ch];
-      data.target(j, ch) = log_objective ? std::log(v) : v;
-    }
+    for (int ch = 0; ch < channels; ++ch) data.target(j, ch) = value[i * stride + ch];
   }
+  if (log_objective) data.target = data.target.log();  // vectorised
   return data;
 }
 
@@ -563,6 +563,17 @@ std::vector<ExpProfile> FitSegments(const SolveData& data, const std::vector<dou
 
 }  // namespace
 
+std::string_view ToString(FitSolver solver) {
+  switch (solver) {
+    case FitSolver::kTinySolver: return "TinySolver";
+    case FitSolver::kCeresProblem: return "CeresProblem";
+    case FitSolver::kVariableProjection: return "VariableProjection";
+  }
+  return "unknown";
+}
+
+std::ostream& operator<<(std::ostream& os, FitSolver solver) { return os << ToString(solver); }
+
 bool ExpFitOptions::Check(std::string* why) const {
   auto fail = [&](const std::string& message) {
     if (why) *why = message;
@@ -595,6 +606,7 @@ std::ostream& operator<<(std::ostream& os, const ExpFitOptions& o) {
   return os << "ExpFitOptions{max_terms=" << o.max_terms << ", num_segments=" << o.num_segments
             << ", shared_falloff=" << o.shared_falloff
             << ", objective=" << (o.objective == FitObjective::kLog ? "log" : "absolute")
+            << ", solver=" << o.solver
             << ", max_iterations=" << o.max_iterations << "}";
 }
 

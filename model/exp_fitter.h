@@ -28,6 +28,7 @@
 
 #include <ostream>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "model/exp_profile.h"
@@ -48,6 +49,9 @@ enum class FitSolver {
   kVariableProjection,  // c_k projected out (linear given d), LM on the fall-offs, then a
                         // TinySolver polish on the full objective.
 };
+
+std::string_view ToString(FitSolver solver);
+std::ostream& operator<<(std::ostream& os, FitSolver solver);
 
 // Options of every exponential fit; the keys of configs/fit/*.yaml mirror these fields.
 struct ExpFitOptions {

@@ -10,36 +10,13 @@
 #include <limits>
 #include <random>
 
+#include "model/fit_fixtures.h"
+
 namespace lucent {
 namespace {
 
-// Samples of a lit point at the origin: every pixel centre of a grid with the given pitch within
-// radius_mm, excluding the lit pixel itself.
-PointSamples GridSamples(double pitch_mm, double radius_mm, int channels) {
-  PointSamples s;
-  s.num_channels = channels;
-  const int half = static_cast<int>(radius_mm / pitch_mm);
-  for (int y = -half; y <= half; ++y)
-    for (int x = -half; x <= half; ++x) {
-      const double dx = x * pitch_mm, dy = y * pitch_mm;
-      const double r = std::hypot(dx, dy);
-      if ((x == 0 && y == 0) || r > radius_mm) continue;
-      s.r_mm.push_back(r);
-      s.theta.push_back(DirectionAngle(dx, dy));
-    }
-  s.value.assign(s.r_mm.size() * channels, 0.0);
-  return s;
-}
-
-// Fills the values of s from a model, with lognormal multiplicative noise of std `noise`.
-void Synthesize(const PointModel& truth, double noise, uint32_t seed, PointSamples* s) {
-  std::mt19937 rng(seed);
-  std::normal_distribution<double> gauss(0.0, 1.0);
-  for (int i = 0; i < s->size(); ++i)
-    for (int ch = 0; ch < s->num_channels; ++ch)
-      s->value[i * s->num_channels + ch] =
-          truth.Eval(ch, s->r_mm[i], s->theta[i]) * std::exp(noise * gauss(rng));
-}
+using fixtures::GridSamples;
+using fixtures::Synthesize;
 
 // RMS of ln(fit / truth) over the sample positions and channels: logE against the truth.
 double LogErrorAgainstTruth(const PointModel& fit, const PointModel& truth, const PointSamples& s) {

@@ -178,8 +178,6 @@ struct SolveOutcome {
   double cost = 0.0;
 };
 
-// Gauss-Newton steps x -= J^+ f with a column-pivoted QR of J, kept while the cost falls.
-// Returns the final cost.
 // The back-ends; each minimises the objective of `data` from *p.
 SolveOutcome RunTinySolver(const SolveData& data, const ExpFitOptions& options, Params* p);
 SolveOutcome RunCeresProblem(const SolveData& data, const ExpFitOptions& options, Params* p);

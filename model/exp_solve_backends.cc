@@ -50,8 +50,8 @@ namespace {
 constexpr double kSurrogateFunctionTolerance = 1e-3;
 // Stage 1's initial LM trust region. TinySolver's default, 1e4, is nearly undamped
 // Gauss-Newton, and from the peeled start its first step of a 3-term fit threw one fall-off
-// gap from 5.7 to 246 /mm; with 1e2 fit_benchmark's isotropic n = 3 grid fits took 13.3
-// iterations on average instead of 18.2, and NIST Lanczos1-3 still converge from both starts.
+// gap from 5.7 to 246 /mm; with 1e2 fit_benchmark's isotropic n = 3 grid fits took 12.4
+// iterations on average instead of 17.9, and NIST Lanczos1-3 still converge from both starts.
 constexpr double kProjectedTrustRegionRadius = 1e2;
 
 // ExpSumCost as one ceres::CostFunction; Ceres wants the Jacobian row-major, ExpSumCost writes
@@ -64,11 +64,11 @@ class ExpSumCostFunction : public ceres::CostFunction {
     mutable_parameter_block_sizes()->push_back(cost_.NumParameters());
   }
 
-  bool Evaluate(double const* const* parameters, double* residuals,
+  bool Evaluate(double const* const* parameters,
+                double* residuals,
                 double** jacobians) const override {
     const bool want_jacobian = jacobians != nullptr && jacobians[0] != nullptr;
-    if (!cost_(parameters[0], residuals, want_jacobian ? jacobian_.data() : nullptr))
-      return false;
+    if (!cost_(parameters[0], residuals, want_jacobian ? jacobian_.data() : nullptr)) return false;
     if (want_jacobian)
       Eigen::Map<Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>>(
           jacobians[0], jacobian_.rows(), jacobian_.cols()) = jacobian_;
@@ -112,7 +112,9 @@ class ProjectedCost {
   enum { NUM_RESIDUALS = Eigen::Dynamic, NUM_PARAMETERS = Eigen::Dynamic };
 
   // log_rho: log of the row scaling rho_i; b: the scaled right-hand side.
-  ProjectedCost(const Eigen::ArrayXd& r, const Eigen::ArrayXd& log_rho, const Eigen::VectorXd& b,
+  ProjectedCost(const Eigen::ArrayXd& r,
+                const Eigen::ArrayXd& log_rho,
+                const Eigen::VectorXd& b,
                 int num_terms)
       : r_(r),
         log_rho_(log_rho),
@@ -151,8 +153,7 @@ class ProjectedCost {
     res.noalias() = a_ * c_ - b_;
     if (jacobian == nullptr) return true;
     // (dA/dv_k) c = d_k (dA/dd_k) c = -d_k c_k r A_:k.
-    for (int k = 0; k < n_; ++k)
-      v_.col(k) = (-d_[k] * c_[k] * r_ * a_.col(k).array()).matrix();
+    for (int k = 0; k < n_; ++k) v_.col(k) = (-d_[k] * c_[k] * r_ * a_.col(k).array()).matrix();
     // P_perp V = Q [0; (Q^T V)_{rank..}]: two Householder applications, no explicit Q.
     v_.applyOnTheLeft(qr_.householderQ().adjoint());
     v_.topRows(qr_.rank()).setZero();
@@ -190,8 +191,11 @@ double TrueCost(const SolveData& data, int num_terms, const Eigen::VectorXd& x) 
 // The row scaling log rho_i and right-hand side b_i of the projection (module comment) for data,
 // with the channel log-scales of x; false where it does not apply (the absolute objective has
 // no channel scales to combine several channels with).
-bool ProjectionRows(const SolveData& data, const Eigen::VectorXd& x, int n,
-                    Eigen::ArrayXd* log_rho, Eigen::VectorXd* b) {
+bool ProjectionRows(const SolveData& data,
+                    const Eigen::VectorXd& x,
+                    int n,
+                    Eigen::ArrayXd* log_rho,
+                    Eigen::VectorXd* b) {
   const int rows = data.size();
   const bool has_weight = data.sqrt_weight.size() > 0;
   const bool has_offset = data.log_offset.size() > 0;
@@ -217,7 +221,9 @@ bool ProjectionRows(const SolveData& data, const Eigen::VectorXd& x, int n,
 
 // Stage 1: minimises the projected objective over the fall-offs from those of *p; on success
 // *p holds the projected c_k (all positive), the fall-offs and p's channel log-scales.
-bool SolveProjected(const SolveData& data, const ExpFitOptions& options, Params* p,
+bool SolveProjected(const SolveData& data,
+                    const ExpFitOptions& options,
+                    Params* p,
                     int* iterations) {
   const int n = p->n;
   Eigen::ArrayXd log_rho;
@@ -260,6 +266,10 @@ bool SolveProjected(const SolveData& data, const ExpFitOptions& options, Params*
   }
   for (int k = 0; k + 1 < n; ++k)
     if (!(d_sorted[k] > d_sorted[k + 1])) return false;
+  // The surrogate can drift to d_n -> 0, a constant floor under the far samples; stage 2 then
+  // converges there (a worse optimum: 0.0495 against 0.0087 in one 3-term fit) and the fitter
+  // drops the term anyway (ExpFitOptions::min_decay). TinySolver from the given start instead.
+  if (!(d_sorted[n - 1] * data.r.maxCoeff() >= options.min_decay)) return false;
   std::vector<double> log_scale(p->x.size() - 2 * n + 1, 0.0);
   for (size_t s = 1; s < log_scale.size(); ++s) log_scale[s] = p->x[2 * n + s - 1];
   *p = ToParams(c_sorted, d_sorted, log_scale);
@@ -315,8 +325,7 @@ SolveOutcome RunCeresProblem(const SolveData& data, const ExpFitOptions& options
   return out;
 }
 
-SolveOutcome RunVariableProjection(const SolveData& data, const ExpFitOptions& options,
-                                   Params* p) {
+SolveOutcome RunVariableProjection(const SolveData& data, const ExpFitOptions& options, Params* p) {
   Params projected = *p;
   int projected_iterations = 0;
   if (SolveProjected(data, options, &projected, &projected_iterations)) {

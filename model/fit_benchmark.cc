@@ -1,19 +1,21 @@
 // Fits per second of the exponential fitter (model/exp_fitter.h) on 500-sample profiles with 2%
 // lognormal noise: isotropic n = 1, 2, 3 and anisotropic L = 8 (n = 3), one and two threads, on
 // two layouts of the distances:
-//   grid:   pixel centres (pitch 0.12 mm) within 1.5 mm of the lit pixel; every distance occurs
-//           up to 8 times, which the fitter merges into one weighted row;
+//   grid:   the 488 pixel centres (pitch 0.12 mm) within 1.5 mm of the lit pixel; every
+//           distance occurs up to 8 times, which the fitter merges into one weighted row (66);
 //   random: 500 distinct distances, uniform over the disc of radius 1.5 mm.
 // And isotropic n = 3 (and L = 8) on one thread with each solver back-end, so that the default
 // back-end is chosen by measurement. Every case fits a pool of pre-generated profiles (true
 // parameters jittered per profile) once per benchmark iteration; threads split the pool.
 //
-//   build-bench/model/fit_benchmark                       # the whole table, about a minute
-//   build-bench/model/fit_benchmark --benchmark_filter=solver/
+//   <build>/model/fit_benchmark                        # the whole table, ~25 s on 2 cores
+//   <build>/model/fit_benchmark --benchmark_filter=solver/
 //
-// Counters: fits_per_s, s_per_fit, mean solver iterations per fit and the fraction converged.
+// Counters: fits_per_s (= items_per_second), s_per_fit, and per fit the mean solver iterations
+// (summed over every solve of the fit), the fraction converged and the mean final cost.
 
 #include "model/exp_fitter.h"
+#include "model/fit_fixtures.h"
 
 #include <benchmark/benchmark.h>
 
@@ -29,9 +31,12 @@
 namespace lucent {
 namespace {
 
+// Camera pixel pitch on the sample, and the radius of the samples around the lit point.
 constexpr double kPitchMm = 0.12;
 constexpr double kRadiusMm = 1.5;
+// Samples of the random layout (the grid has 488).
 constexpr int kRandomSamples = 500;
+// Standard deviation of the lognormal noise.
 constexpr double kNoise = 0.02;
 
 // How the sample distances are laid out around the lit point.
@@ -48,28 +53,11 @@ struct Case {
   int pool_size = 256;
 };
 
-const char* SolverName(FitSolver solver) {
-  switch (solver) {
-    case FitSolver::kTinySolver: return "TinySolver";
-    case FitSolver::kCeresProblem: return "CeresProblem";
-    case FitSolver::kVariableProjection: return "VariableProjection";
-  }
-  return "?";
-}
-
 // Positions of the samples (values left zero).
 PointSamples Positions(Layout layout, std::mt19937* rng) {
   PointSamples s;
   if (layout == Layout::kGrid) {
-    const int half = static_cast<int>(kRadiusMm / kPitchMm);
-    for (int y = -half; y <= half; ++y)
-      for (int x = -half; x <= half; ++x) {
-        const double dx = x * kPitchMm, dy = y * kPitchMm;
-        const double r = std::hypot(dx, dy);
-        if ((x == 0 && y == 0) || r > kRadiusMm) continue;
-        s.r_mm.push_back(r);
-        s.theta.push_back(DirectionAngle(dx, dy));
-      }
+    s = fixtures::GridSamples(kPitchMm, kRadiusMm, /*channels=*/1);
   } else {
     std::uniform_real_distribution<double> unit(0.0, 1.0);
     // Uniform over the disc outside the lit pixel, as a camera's samples are.
@@ -114,9 +102,7 @@ PointSamples MakeProfile(const Case& c, std::mt19937* rng) {
     for (double& d : segment.falloff_per_mm) d /= stretch;
     truth.profiles.push_back(segment);
   }
-  std::normal_distribution<double> gauss(0.0, 1.0);
-  for (int i = 0; i < s.size(); ++i)
-    s.value[i] = truth.Eval(0, s.r_mm[i], s.theta[i]) * std::exp(kNoise * gauss(*rng));
+  fixtures::Synthesize(truth, kNoise, rng, &s);
   return s;
 }
 
@@ -136,19 +122,25 @@ const std::vector<PointSamples>& Pool(const Case& c) {
 struct Tally {
   long iterations = 0;
   long converged = 0;
+  double final_cost = 0.0;
 };
 
 // Fits every `stride`-th profile of the pool from `first` on.
-void FitShare(const std::vector<PointSamples>& pool, const ExpFitOptions& options, int first,
-              int stride, Tally* tally) {
+void FitShare(const std::vector<PointSamples>& pool,
+              const ExpFitOptions& options,
+              int first,
+              int stride,
+              Tally* tally) {
   for (size_t j = first; j < pool.size(); j += stride) {
     const PointFit fit = FitPointModel(pool[j], options);
     tally->iterations += fit.report.iterations;
     tally->converged += fit.report.converged ? 1 : 0;
+    tally->final_cost += fit.report.final_cost;
     benchmark::DoNotOptimize(fit.model.profiles.data());
   }
 }
 
+// Fits the whole pool of a case once per iteration, on c.threads threads.
 void BM_Fit(benchmark::State& state, Case c) {
   const std::vector<PointSamples>& pool = Pool(c);
   ExpFitOptions options;
@@ -164,8 +156,8 @@ void BM_Fit(benchmark::State& state, Case c) {
       // Threads are started per iteration: ~50 us against an iteration of tens of ms.
       std::vector<std::thread> workers;
       for (int t = 0; t < c.threads; ++t)
-        workers.emplace_back(FitShare, std::cref(pool), std::cref(options), t, c.threads,
-                             &tallies[t]);
+        workers.emplace_back(
+            FitShare, std::cref(pool), std::cref(options), t, c.threads, &tallies[t]);
       for (std::thread& w : workers) w.join();
     }
     fits += static_cast<long>(pool.size());
@@ -174,6 +166,7 @@ void BM_Fit(benchmark::State& state, Case c) {
   for (const Tally& t : tallies) {
     total.iterations += t.iterations;
     total.converged += t.converged;
+    total.final_cost += t.final_cost;
   }
   state.SetItemsProcessed(fits);
   state.counters["fits_per_s"] = benchmark::Counter(fits, benchmark::Counter::kIsRate);
@@ -181,20 +174,25 @@ void BM_Fit(benchmark::State& state, Case c) {
       benchmark::Counter(fits, benchmark::Counter::kIsRate | benchmark::Counter::kInvert);
   state.counters["iterations"] = fits > 0 ? double(total.iterations) / fits : 0.0;
   state.counters["converged"] = fits > 0 ? double(total.converged) / fits : 0.0;
+  // The back-ends must agree on it: a faster back-end that stops at a worse optimum is no gain.
+  state.counters["final_cost"] = fits > 0 ? total.final_cost / fits : 0.0;
   state.counters["samples"] = pool.empty() ? 0.0 : pool[0].size();
 }
 
+// Registers one case as group/model/layout/solver/threads:T.
 void Register(const std::string& group, const Case& c) {
-  std::string name = group + "/" + (c.segments == 1 ? "iso" : "aniso_L" + std::to_string(c.segments)) +
-                     "_n" + std::to_string(c.terms) + "/" +
-                     (c.layout == Layout::kGrid ? "grid" : "random") + "/" + SolverName(c.solver) +
-                     "/threads:" + std::to_string(c.threads);
+  std::string name =
+      group + "/" + (c.segments == 1 ? "iso" : "aniso_L" + std::to_string(c.segments)) + "_n" +
+      std::to_string(c.terms) + "/" + (c.layout == Layout::kGrid ? "grid" : "random") + "/" +
+      std::string(ToString(c.solver)) + "/threads:" + std::to_string(c.threads);
   benchmark::RegisterBenchmark(name.c_str(), BM_Fit, c)
       ->UseRealTime()  // the workers' CPU time is not the main thread's
       ->Unit(benchmark::kMillisecond)
       ->MinTime(0.5);
 }
 
+// The table of the module comment: every model, layout and thread count with TinySolver, then
+// the back-ends against each other.
 void RegisterAll() {
   for (Layout layout : {Layout::kGrid, Layout::kRandom}) {
     for (int threads : {1, 2}) {
