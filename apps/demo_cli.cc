@@ -19,11 +19,14 @@ Command RegisterDemo(CLI::App* app) {
   sub->add_option("--seed", args->seed, "Seed of the synthetic data (same seed, same result)")
       ->type_name("N")
       ->capture_default_str();
+  sub->add_option("--points", args->points, "Lit points along each side of the built-in patch")
+      ->type_name("N")
+      ->capture_default_str();
   sub->add_option("--threads", args->threads, "Worker threads; 0 uses every core")
       ->type_name("N")
       ->capture_default_str();
   return {sub,
-          "lucent demo [--out DIR] [--seed N] [--threads N]",
+          "lucent demo [--out DIR] [--seed N] [--points N] [--threads N]",
           CheckThenRun<DemoArgs>("demo", args, RunDemo)};
 }
 

@@ -100,6 +100,7 @@ int RunDemo(const DemoArgs& args) {
                                                     args.threads);
   ProfileSetOptions set_options;
   set_options.seed = static_cast<uint64_t>(args.seed);
+  set_options.points_x = set_options.points_y = args.points;
   std::string why;
   if (!set_options.Check(&why)) {
     std::fprintf(stderr, "lucent: error: demo: %s\n", why.c_str());

@@ -15,11 +15,17 @@ struct DemoArgs {
   int seed = 1;
   // Worker threads; 0 lets the library pick (every core).
   int threads = 0;
+  // Lit points along each side of the built-in patch (the default patch is 12 x 12).
+  int points = 12;
 
   // Explains in `why` and returns false when an option cannot work.
   bool Check(std::string* why) const {
     if (out_dir.empty()) {
       *why = "--out: must not be empty";
+      return false;
+    }
+    if (points < 1 || points > 64) {
+      *why = "--points: must be in 1..64, got " + std::to_string(points);
       return false;
     }
     if (threads < 0) {

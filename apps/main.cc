@@ -4,6 +4,7 @@
 #include "apps/commands.h"
 
 #include <CLI/CLI.hpp>
+#include <malloc.h>
 
 #include <exception>
 #include <iostream>
@@ -109,6 +110,12 @@ int Main(int argc, char** argv) {
 }  // namespace lucent
 
 int main(int argc, char** argv) {
+  // The fitters allocate solver buffers of a few hundred KiB per lit point. With glibc's
+  // defaults such blocks are mmap'd and unmapped every time, and the page faults took 60 % of
+  // the demo's time (20.6 s -> 8.0 s wall with these settings, docs/performance.md). Keeping
+  // them in the heap costs no more than the largest working set, which stays bounded.
+  mallopt(M_MMAP_THRESHOLD, 64 << 20);
+  mallopt(M_TRIM_THRESHOLD, 256 << 20);
   // Nothing may escape: bad data that was not caught closer to its source still gets the
   // one-line message and exit status 1.
   try {
