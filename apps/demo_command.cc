@@ -5,21 +5,21 @@
 
 #include "apps/demo_command.h"
 
+#include "model/dipole_fitter.h"
+#include "model/error_metric.h"
+#include "model/exp_fitter.h"
+#include "synth/profile_set.h"
+
+#include <nlohmann/json.hpp>
+#include <tbb/global_control.h>
+#include <tbb/parallel_for.h>
+
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <string>
 #include <vector>
-
-#include <nlohmann/json.hpp>
-#include <tbb/global_control.h>
-#include <tbb/parallel_for.h>
-
-#include "model/dipole_fitter.h"
-#include "model/error_metric.h"
-#include "model/exp_fitter.h"
-#include "synth/profile_set.h"
 
 namespace lucent {
 namespace {
@@ -109,8 +109,10 @@ int RunDemo(const DemoArgs& args) {
   std::error_code ec;
   std::filesystem::create_directories(args.out_dir, ec);
   if (ec) {
-    std::fprintf(stderr, "lucent: error: demo: %s: cannot create directory: %s\n",
-                 args.out_dir.c_str(), ec.message().c_str());
+    std::fprintf(stderr,
+                 "lucent: error: demo: %s: cannot create directory: %s\n",
+                 args.out_dir.c_str(),
+                 ec.message().c_str());
     return 1;
   }
 
@@ -121,7 +123,10 @@ int RunDemo(const DemoArgs& args) {
   std::fprintf(stderr,
                "demo: built-in profile set: %zu lit points of %s with veins and anisotropy, "
                "%zu samples, %.0f %% noise\n",
-               points.size(), set_options.medium.c_str(), samples, 100 * set_options.noise);
+               points.size(),
+               set_options.medium.c_str(),
+               samples,
+               100 * set_options.noise);
 
   const std::vector<Variant> variants = Variants();
   std::vector<VariantResult> results(variants.size());
@@ -140,34 +145,49 @@ int RunDemo(const DemoArgs& args) {
       results[v].mean_terms += terms[i];
     }
     results[v].mean_terms /= points.size();
-    std::fprintf(stderr, "demo: fitted %-46s %6.2f s\n", variants[v].name.c_str(),
-                 results[v].seconds);
+    std::fprintf(
+        stderr, "demo: fitted %-46s %6.2f s\n", variants[v].name.c_str(), results[v].seconds);
   }
 
   // The table in the form of the paper's Table 1: mean logE over lit points (0.04 ~ 4 %).
-  std::printf("\nMean reconstruction error logE (SPEC.md section 4; the paper's Table 1 reads "
-              "so), %zu lit points\n\n",
-              points.size());
-  std::printf("| %-46s | %8s | %8s | %8s | %5s | %6s | %8s |\n", "model variant", "R", "G", "B",
-              "n", "failed", "ms/point");
-  std::printf("|%s|%s|%s|%s|%s|%s|%s|\n", std::string(48, '-').c_str(),
-              std::string(10, '-').c_str(), std::string(10, '-').c_str(),
-              std::string(10, '-').c_str(), std::string(7, '-').c_str(),
-              std::string(8, '-').c_str(), std::string(10, '-').c_str());
+  std::printf(
+      "\nMean reconstruction error logE (SPEC.md section 4; the paper's Table 1 reads "
+      "so), %zu lit points\n\n",
+      points.size());
+  std::printf("| %-46s | %8s | %8s | %8s | %5s | %6s | %8s |\n",
+              "model variant",
+              "R",
+              "G",
+              "B",
+              "n",
+              "failed",
+              "ms/point");
+  std::printf("|%s|%s|%s|%s|%s|%s|%s|\n",
+              std::string(48, '-').c_str(),
+              std::string(10, '-').c_str(),
+              std::string(10, '-').c_str(),
+              std::string(10, '-').c_str(),
+              std::string(7, '-').c_str(),
+              std::string(8, '-').c_str(),
+              std::string(10, '-').c_str());
   nlohmann::json table = nlohmann::json::array();
   for (size_t v = 0; v < variants.size(); ++v) {
     const VariantResult& r = results[v];
     std::printf("| %-46s | %8.4f | %8.4f | %8.4f | %5.2f | %6d | %8.2f |\n",
-                variants[v].name.c_str(), r.log_error[0].mean(), r.log_error[1].mean(),
-                r.log_error[2].mean(), r.mean_terms, r.failed,
+                variants[v].name.c_str(),
+                r.log_error[0].mean(),
+                r.log_error[1].mean(),
+                r.log_error[2].mean(),
+                r.mean_terms,
+                r.failed,
                 1e3 * r.seconds / points.size());
-    table.push_back({{"variant", variants[v].name},
-                     {"mean_log_error", {r.log_error[0].mean(), r.log_error[1].mean(),
-                                         r.log_error[2].mean()}},
-                     {"channels", {"R", "G", "B"}},
-                     {"mean_terms", r.mean_terms},
-                     {"failed_points", r.failed},
-                     {"seconds", r.seconds}});
+    table.push_back(
+        {{"variant", variants[v].name},
+         {"mean_log_error", {r.log_error[0].mean(), r.log_error[1].mean(), r.log_error[2].mean()}},
+         {"channels", {"R", "G", "B"}},
+         {"mean_terms", r.mean_terms},
+         {"failed_points", r.failed},
+         {"seconds", r.seconds}});
   }
   const double total =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
@@ -193,8 +213,11 @@ int RunDemo(const DemoArgs& args) {
     std::fprintf(stderr, "lucent: error: demo: %s: %s\n", json_path.c_str(), ec.message().c_str());
     return 1;
   }
-  std::printf("\ndemo: %zu lit points x %zu variants in %.1f s; table in %s\n", points.size(),
-              variants.size(), total, json_path.c_str());
+  std::printf("\ndemo: %zu lit points x %zu variants in %.1f s; table in %s\n",
+              points.size(),
+              variants.size(),
+              total,
+              json_path.c_str());
   return 0;
 }
 

@@ -4,10 +4,10 @@
 #include "apps/commands.h"
 
 #include <CLI/CLI.hpp>
-#include <malloc.h>
 
 #include <exception>
 #include <iostream>
+#include <malloc.h>
 #include <string>
 #include <vector>
 

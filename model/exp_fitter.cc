@@ -2,25 +2,25 @@
 
 #include "model/exp_solve.h"
 
+#include <Eigen/Core>
+#include <Eigen/QR>
+
 #include <algorithm>
 #include <cmath>
 #include <limits>
 #include <sstream>
 
-#include <Eigen/Core>
-#include <Eigen/QR>
-
 namespace lucent {
 namespace {
 
 using internal::ExpSumCost;
+using internal::Falloffs;
 using internal::FromParams;
 using internal::Params;
 using internal::RunSolver;
 using internal::SolveData;
 using internal::SolveOutcome;
 using internal::ToParams;
-using internal::Falloffs;
 
 constexpr double kInf = std::numeric_limits<double>::infinity();
 // The share of Rd above which a term counts as visible in a sample.
@@ -42,8 +42,11 @@ bool FitLine(const Eigen::ArrayXd& r, const Eigen::ArrayXd& z, double* alpha, do
 // term is a line through the far samples; it is subtracted, and the next term is a line through
 // the residual of the next window towards the spot. Windows are quadratically spaced in r since
 // faster terms live close to the spot.
-Params PeelStart(const Eigen::ArrayXd& r, const Eigen::ArrayXd& log_target, int n,
-                 const std::vector<double>& log_scale, double window_exponent = 2.0) {
+Params PeelStart(const Eigen::ArrayXd& r,
+                 const Eigen::ArrayXd& log_target,
+                 int n,
+                 const std::vector<double>& log_scale,
+                 double window_exponent = 2.0) {
   const double r_min = r.minCoeff(), r_max = r.maxCoeff();
   const double span = std::max(r_max - r_min, 1e-12);
   const double z_max = log_target.maxCoeff();
@@ -70,7 +73,9 @@ Params PeelStart(const Eigen::ArrayXd& r, const Eigen::ArrayXd& log_target, int 
     const double slower = k + 1 < n ? d[k + 1] : 0.0;
     double alpha = 0.0, beta = 0.0;
     const bool line = FitLine(Eigen::Map<Eigen::ArrayXd>(rs.data(), rs.size()),
-                              Eigen::Map<Eigen::ArrayXd>(zs.data(), zs.size()), &alpha, &beta);
+                              Eigen::Map<Eigen::ArrayXd>(zs.data(), zs.size()),
+                              &alpha,
+                              &beta);
     if (line && -beta > 1.5 * slower && -beta > 1e-3 / span) {
       d[k] = -beta;
       c[k] = std::exp(alpha);
@@ -94,8 +99,7 @@ Params PeelStart(const Eigen::ArrayXd& r, const Eigen::ArrayXd& log_target, int 
     Eigen::MatrixXd a(r.size(), n);
     const Eigen::ArrayXd inv_y = y.inverse();
     for (int k = 0; k < n; ++k) a.col(k) = ((-d[k] * r).exp() * inv_y).matrix();
-    const Eigen::VectorXd c_lin =
-        a.colPivHouseholderQr().solve(Eigen::VectorXd::Ones(r.size()));
+    const Eigen::VectorXd c_lin = a.colPivHouseholderQr().solve(Eigen::VectorXd::Ones(r.size()));
     if (c_lin.allFinite() && (c_lin.array() > 0.0).all())
       for (int k = 0; k < n; ++k) c[k] = c_lin[k];
   }
@@ -161,9 +165,8 @@ int RedundantTerm(const SolveData& data, const ExpFitOptions& options, Params* p
     double fewest = options.min_term_samples;
     for (int k = 0; k < p->n; ++k) {
       const Eigen::ArrayXd visible = ((t.col(k) - log_m).exp() >= kVisibleShare).cast<double>();
-      const double support = data.sqrt_weight.size() > 0
-                                 ? (visible * data.sqrt_weight.square()).sum()
-                                 : visible.sum();
+      const double support =
+          data.sqrt_weight.size() > 0 ? (visible * data.sqrt_weight.square()).sum() : visible.sum();
       if (support < fewest) {
         fewest = support;
         worst = k;
@@ -236,9 +239,12 @@ int SupportedTerms(const SolveData& data, int max_terms) {
 
 // Solves with order reduction: from `start` (n terms), remove redundant terms and re-solve;
 // a failed solve restarts from a peeled start with one term fewer.
-SolveOutcome SolveWithReduction(const SolveData& data, const ExpFitOptions& options,
+SolveOutcome SolveWithReduction(const SolveData& data,
+                                const ExpFitOptions& options,
                                 const Eigen::ArrayXd& peel_target,
-                                const std::vector<double>& log_scale, Params* p, int* iterations) {
+                                const std::vector<double>& log_scale,
+                                Params* p,
+                                int* iterations) {
   SolveOutcome out;
   while (true) {
     out = RunSolver(data, options, p);
@@ -309,14 +315,16 @@ SolveData GroupByDistance(const SolveData& data, std::vector<int> rows, double* 
   grouped.objective = data.objective;
   const int m = static_cast<int>(r.size());
   grouped.r = Eigen::Map<Eigen::ArrayXd>(r.data(), m);
-  grouped.target = Eigen::Map<Eigen::Array<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>>(
-      target.data(), m, channels);
+  grouped.target =
+      Eigen::Map<Eigen::Array<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>>(
+          target.data(), m, channels);
   grouped.sqrt_weight = Eigen::Map<Eigen::ArrayXd>(w.data(), m).sqrt();
   return grouped;
 }
 
 // Isotropic fit of all rows of data (any number of channels with shared fall-off).
-CoreFit FitCore(const SolveData& all, const ExpFitOptions& options,
+CoreFit FitCore(const SolveData& all,
+                const ExpFitOptions& options,
                 const ExpProfile* start = nullptr) {
   CoreFit fit;
   fit.report.num_terms_requested = options.max_terms;
@@ -337,19 +345,19 @@ CoreFit FitCore(const SolveData& all, const ExpFitOptions& options,
   int iterations = 0;
   // Solves on a set of rows (grouped by distance), from *p; adds the grouping constant back so
   // that the reported cost is Eq. 4 over the individual samples.
-  auto solve_rows = [&](const std::vector<int>& rows, Params* p, bool peel,
-                        double window_exponent = 2.0) {
-    double constant_cost = 0.0;
-    const SolveData data = GroupByDistance(all, rows, &constant_cost);
-    const Eigen::ArrayXd peel_target = log_objective
-                                           ? CombinedTarget(data, fit.log_scale)
-                                           : Eigen::ArrayXd(data.target.col(0).max(1e-300).log());
-    if (peel) *p = PeelStart(data.r, peel_target, n, fit.log_scale, window_exponent);
-    SolveOutcome out =
-        SolveWithReduction(data, options, peel_target, fit.log_scale, p, &iterations);
-    out.cost += constant_cost;
-    return out;
-  };
+  auto solve_rows =
+      [&](const std::vector<int>& rows, Params* p, bool peel, double window_exponent = 2.0) {
+        double constant_cost = 0.0;
+        const SolveData data = GroupByDistance(all, rows, &constant_cost);
+        const Eigen::ArrayXd peel_target =
+            log_objective ? CombinedTarget(data, fit.log_scale)
+                          : Eigen::ArrayXd(data.target.col(0).max(1e-300).log());
+        if (peel) *p = PeelStart(data.r, peel_target, n, fit.log_scale, window_exponent);
+        SolveOutcome out =
+            SolveWithReduction(data, options, peel_target, fit.log_scale, p, &iterations);
+        out.cost += constant_cost;
+        return out;
+      };
   std::vector<int> rows(all.size());
   for (int i = 0; i < all.size(); ++i) rows[i] = i;
   const bool use_start = start != nullptr && start->num_terms() <= n;
@@ -377,7 +385,9 @@ CoreFit FitCore(const SolveData& all, const ExpFitOptions& options,
       if (all.size() - static_cast<int>(keep.size()) > max_reject) {
         std::vector<int> order(all.size());
         for (int i = 0; i < all.size(); ++i) order[i] = i;
-        std::nth_element(order.begin(), order.begin() + (all.size() - max_reject), order.end(),
+        std::nth_element(order.begin(),
+                         order.begin() + (all.size() - max_reject),
+                         order.end(),
                          [&](int a, int b) { return e[a] < e[b]; });
         keep.assign(order.begin(), order.begin() + (all.size() - max_reject));
         std::sort(keep.begin(), keep.end());
@@ -426,8 +436,14 @@ ExpProfile ToProfile(const Params& p) {
 }
 
 // Builds SolveData from raw samples, dropping invalid rows (counted in *invalid).
-SolveData MakeSolveData(const double* r, const double* value, int n, int stride, int channels,
-                        FitObjective objective, std::vector<int>* kept, int* invalid) {
+SolveData MakeSolveData(const double* r,
+                        const double* value,
+                        int n,
+                        int stride,
+                        int channels,
+                        FitObjective objective,
+                        std::vector<int>* kept,
+                        int* invalid) {
   const bool log_objective = objective == FitObjective::kLog;
   kept->clear();
   for (int i = 0; i < n; ++i) {
@@ -462,7 +478,8 @@ FitReport FailedReport(FitFailure failure, const ExpFitOptions& options, int inv
 }
 
 // log Rd of Eq. 3 (before channel scales) at every row of data.
-Eigen::ArrayXd AnisotropicLogModel(const SolveData& data, const std::vector<double>& theta,
+Eigen::ArrayXd AnisotropicLogModel(const SolveData& data,
+                                   const std::vector<double>& theta,
                                    const std::vector<ExpProfile>& segments) {
   const int num_segments = static_cast<int>(segments.size());
   Eigen::ArrayXd log_m(data.size());
@@ -477,7 +494,8 @@ Eigen::ArrayXd AnisotropicLogModel(const SolveData& data, const std::vector<doub
 }
 
 // Half the sum of squared log residuals of Eq. 3 / Eq. 5 over every channel of data.
-double AnisotropicCost(const SolveData& data, const Eigen::ArrayXd& log_m,
+double AnisotropicCost(const SolveData& data,
+                       const Eigen::ArrayXd& log_m,
                        const std::vector<double>& log_scale) {
   double cost = 0.0;
   for (int ch = 0; ch < data.channels(); ++ch)
@@ -487,9 +505,12 @@ double AnisotropicCost(const SolveData& data, const Eigen::ArrayXd& log_m,
 
 // Eq. 3 by block coordinate descent over the segments, from the given start profiles.
 // data holds one log target column (a channel, or the combined target of Eq. 5).
-std::vector<ExpProfile> FitSegments(const SolveData& data, const std::vector<double>& theta,
-                                    std::vector<ExpProfile> segments, const ExpFitOptions& options,
-                                    std::vector<FitReport>* reports, int* iterations) {
+std::vector<ExpProfile> FitSegments(const SolveData& data,
+                                    const std::vector<double>& theta,
+                                    std::vector<ExpProfile> segments,
+                                    const ExpFitOptions& options,
+                                    std::vector<FitReport>* reports,
+                                    int* iterations) {
   const int num_segments = options.num_segments;
   reports->assign(num_segments, FitReport{});
   // Rows in each segment's hat support and their weights.
@@ -523,8 +544,8 @@ std::vector<ExpProfile> FitSegments(const SolveData& data, const std::vector<dou
       for (int j = 0; j < sub.size(); ++j) {
         const double w = weight[l][j];
         sub.log_gain[j] = std::log(w);
-        sub.log_offset[j] = w < 1.0 ? std::log1p(-w) + segments[other[l][j]].LogEval(sub.r[j])
-                                    : -kInf;
+        sub.log_offset[j] =
+            w < 1.0 ? std::log1p(-w) + segments[other[l][j]].LogEval(sub.r[j]) : -kInf;
       }
       const int n = std::min(segments[l].num_terms(), SupportedTerms(sub, options.max_terms));
       if (n < 1) {
@@ -565,9 +586,12 @@ std::vector<ExpProfile> FitSegments(const SolveData& data, const std::vector<dou
 
 std::string_view ToString(FitSolver solver) {
   switch (solver) {
-    case FitSolver::kTinySolver: return "TinySolver";
-    case FitSolver::kCeresProblem: return "CeresProblem";
-    case FitSolver::kVariableProjection: return "VariableProjection";
+    case FitSolver::kTinySolver:
+      return "TinySolver";
+    case FitSolver::kCeresProblem:
+      return "CeresProblem";
+    case FitSolver::kVariableProjection:
+      return "VariableProjection";
   }
   return "unknown";
 }
@@ -606,11 +630,13 @@ std::ostream& operator<<(std::ostream& os, const ExpFitOptions& o) {
   return os << "ExpFitOptions{max_terms=" << o.max_terms << ", num_segments=" << o.num_segments
             << ", shared_falloff=" << o.shared_falloff
             << ", objective=" << (o.objective == FitObjective::kLog ? "log" : "absolute")
-            << ", solver=" << o.solver
-            << ", max_iterations=" << o.max_iterations << "}";
+            << ", solver=" << o.solver << ", max_iterations=" << o.max_iterations << "}";
 }
 
-ProfileFit FitProfile(const double* r_mm, const double* value, int n, const ExpFitOptions& options,
+ProfileFit FitProfile(const double* r_mm,
+                      const double* value,
+                      int n,
+                      const ExpFitOptions& options,
                       const ExpProfile* start) {
   ProfileFit fit;
   std::string why;
@@ -622,8 +648,8 @@ ProfileFit FitProfile(const double* r_mm, const double* value, int n, const ExpF
   int invalid = 0;
   const SolveData data = MakeSolveData(r_mm, value, n, 1, 1, options.objective, &kept, &invalid);
   if (data.size() == 0) {
-    fit.report = FailedReport(n > 0 ? FitFailure::kNoValidSamples : FitFailure::kTooFewSamples,
-                              options, invalid);
+    fit.report = FailedReport(
+        n > 0 ? FitFailure::kNoValidSamples : FitFailure::kTooFewSamples, options, invalid);
     return fit;
   }
   if (start != nullptr && (!start->IsValid() || start->num_terms() > options.max_terms)) {
@@ -661,11 +687,17 @@ PointFit FitPointModel(const PointSamples& samples, const ExpFitOptions& options
   // A sample counts only if it is valid in every channel, so all variants see the same samples.
   std::vector<int> kept;
   int invalid = 0;
-  const SolveData all = MakeSolveData(samples.r_mm.data(), samples.value.data(), n, channels,
-                                      channels, options.objective, &kept, &invalid);
+  const SolveData all = MakeSolveData(samples.r_mm.data(),
+                                      samples.value.data(),
+                                      n,
+                                      channels,
+                                      channels,
+                                      options.objective,
+                                      &kept,
+                                      &invalid);
   if (all.size() == 0) {
-    fit.report = FailedReport(n > 0 ? FitFailure::kNoValidSamples : FitFailure::kTooFewSamples,
-                              options, invalid);
+    fit.report = FailedReport(
+        n > 0 ? FitFailure::kNoValidSamples : FitFailure::kTooFewSamples, options, invalid);
     return fit;
   }
   std::vector<double> theta(all.size(), 0.0);
@@ -697,7 +729,8 @@ PointFit FitPointModel(const PointSamples& samples, const ExpFitOptions& options
       return fit;
     }
     if (options.shared_falloff)
-      for (int ch = 0; ch < channels; ++ch) fit.model.channel_scale[ch] = std::exp(core.log_scale[ch]);
+      for (int ch = 0; ch < channels; ++ch)
+        fit.model.channel_scale[ch] = std::exp(core.log_scale[ch]);
     const ExpProfile iso = ToProfile(core.params);
     fit.report.num_terms = std::max(fit.report.num_terms, iso.num_terms());
     if (options.num_segments == 1) {
@@ -718,8 +751,12 @@ PointFit FitPointModel(const PointSamples& samples, const ExpFitOptions& options
     std::vector<FitReport> reports;
     int iterations = 0;
     std::vector<ExpProfile> segments =
-        FitSegments(column, inlier_theta, std::vector<ExpProfile>(options.num_segments, iso),
-                    options, &reports, &iterations);
+        FitSegments(column,
+                    inlier_theta,
+                    std::vector<ExpProfile>(options.num_segments, iso),
+                    options,
+                    &reports,
+                    &iterations);
     if (options.shared_falloff && channels > 1) {
       // Alternate the exact minimiser of the scales given the shapes (Eq. 5 is additive in the
       // log-scales) with a sweep of the shapes on the updated combined target.

@@ -26,13 +26,13 @@
 // support with the neighbouring segment's contribution held fixed, so each sweep lowers the
 // exact Eq. 3 objective.
 
+#include "model/exp_profile.h"
+#include "model/fit_report.h"
+
 #include <ostream>
 #include <string>
 #include <string_view>
 #include <vector>
-
-#include "model/exp_profile.h"
-#include "model/fit_report.h"
 
 namespace lucent {
 
@@ -129,7 +129,10 @@ struct ProfileFit {
 
 // Fits Eq. 1 to one channel of samples: r_mm[i], value[i], i < n. With `start` the solver
 // begins there instead of at the peeled start (the NIST problems prescribe their starts).
-ProfileFit FitProfile(const double* r_mm, const double* value, int n, const ExpFitOptions& options,
+ProfileFit FitProfile(const double* r_mm,
+                      const double* value,
+                      int n,
+                      const ExpFitOptions& options,
                       const ExpProfile* start = nullptr);
 
 // The fit of a whole lit point: every channel and direction segment.

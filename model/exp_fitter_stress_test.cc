@@ -8,14 +8,14 @@
 // kMinVisibleSamples of them or more (a term seen at one or two samples is not determined by
 // any method; the generator's camera-like layout, denser far from the spot, makes many such).
 
+#include "model/exp_fitter.h"
+#include "model/stress_profiles.h"
+
 #include <gtest/gtest.h>
 
 #include <cmath>
 #include <iostream>
 #include <map>
-
-#include "model/exp_fitter.h"
-#include "model/stress_profiles.h"
 
 namespace lucent {
 namespace {
@@ -33,7 +33,8 @@ bool IsWellPosed(const StressProfile& p) {
   for (int k = 0; k < p.truth.num_terms(); ++k) {
     int visible = 0;
     for (double r : p.r_mm)
-      if (p.truth.c[k] * std::exp(-p.truth.falloff_per_mm[k] * r) >= kVisibleShare * p.truth.Eval(r))
+      if (p.truth.c[k] * std::exp(-p.truth.falloff_per_mm[k] * r) >=
+          kVisibleShare * p.truth.Eval(r))
         ++visible;
     if (visible < kMinVisibleSamples) return false;
   }
@@ -71,8 +72,8 @@ TEST(ExpFitterStress, TenThousandRandomProfiles) {
     if (error - bound > worst_error) {
       worst_error = error - bound;
       std::ostringstream os;
-      os << "#" << i << " " << p << " -> " << fit.profile << " " << fit.report
-         << " logE=" << error << " bound=" << bound;
+      os << "#" << i << " " << p << " -> " << fit.profile << " " << fit.report << " logE=" << error
+         << " bound=" << bound;
       worst = os.str();
     }
   }

@@ -4,13 +4,13 @@
 
 #include "model/exp_fitter.h"
 
+#include "model/fit_fixtures.h"
+
 #include <gtest/gtest.h>
 
 #include <cmath>
 #include <limits>
 #include <random>
-
-#include "model/fit_fixtures.h"
 
 namespace lucent {
 namespace {
@@ -24,8 +24,8 @@ double LogErrorAgainstTruth(const PointModel& fit, const PointModel& truth, cons
   int count = 0;
   for (int i = 0; i < s.size(); ++i)
     for (int ch = 0; ch < s.num_channels; ++ch) {
-      const double e = std::log(fit.Eval(ch, s.r_mm[i], s.theta[i]) /
-                                truth.Eval(ch, s.r_mm[i], s.theta[i]));
+      const double e =
+          std::log(fit.Eval(ch, s.r_mm[i], s.theta[i]) / truth.Eval(ch, s.r_mm[i], s.theta[i]));
       sum += e * e;
       ++count;
     }
@@ -36,8 +36,8 @@ void ExpectProfileNear(const ExpProfile& fit, const ExpProfile& truth, double ma
   ASSERT_EQ(fit.num_terms(), truth.num_terms()) << "fit " << fit << " truth " << truth;
   for (int k = 0; k < truth.num_terms(); ++k) {
     EXPECT_NEAR(fit.c[k], truth.c[k], max_rel_error * truth.c[k]) << fit << " vs " << truth;
-    EXPECT_NEAR(fit.falloff_per_mm[k], truth.falloff_per_mm[k],
-                max_rel_error * truth.falloff_per_mm[k])
+    EXPECT_NEAR(
+        fit.falloff_per_mm[k], truth.falloff_per_mm[k], max_rel_error * truth.falloff_per_mm[k])
         << fit << " vs " << truth;
   }
 }
@@ -75,7 +75,8 @@ TEST_P(IsotropicRecovery, RecoversParameters) {
 }
 
 INSTANTIATE_TEST_SUITE_P(
-    Profiles, IsotropicRecovery,
+    Profiles,
+    IsotropicRecovery,
     ::testing::Values(
         RecoveryCase{&kOneTerm, 0.0, /*max_rel_error=*/1e-8, /*max_log_error=*/1e-9},
         RecoveryCase{&kTwoTerms, 0.0, /*max_rel_error=*/1e-6, /*max_log_error=*/1e-8},
@@ -102,7 +103,8 @@ TEST(ExpFitter, SharedFalloffRecoversScalesAndShape) {
     const double tol = noise == 0.0 ? 1e-6 : 0.03;
     ExpectProfileNear(fit.model.profiles[0], kTwoTerms, tol);
     for (int ch = 0; ch < 3; ++ch)
-      EXPECT_NEAR(fit.model.channel_scale[ch], truth.channel_scale[ch],
+      EXPECT_NEAR(fit.model.channel_scale[ch],
+                  truth.channel_scale[ch],
                   (noise == 0.0 ? 1e-8 : 0.005) * truth.channel_scale[ch]);
     EXPECT_LT(LogErrorAgainstTruth(fit.model, truth, s), noise == 0.0 ? 1e-7 : 0.004);
   }
@@ -172,7 +174,8 @@ TEST_P(AnisotropicRecovery, RecoversEverySegment) {
   EXPECT_LT(fit.report.final_cost, 0.5 * iso_fit.report.final_cost);
 }
 
-INSTANTIATE_TEST_SUITE_P(Variants, AnisotropicRecovery,
+INSTANTIATE_TEST_SUITE_P(Variants,
+                         AnisotropicRecovery,
                          ::testing::Combine(::testing::Bool(), ::testing::Values(0.0, 0.02)));
 
 TEST(ExpFitter, ReducesOrderForNearlyEqualFalloffs) {
@@ -340,8 +343,8 @@ TEST(ExpFitterBadInput, MalformedSamplesAndOptions) {
 TEST(ExpFitterBadInput, ExtremeScalesStayFinite) {
   for (double scale : {1e-30, 1e-8, 1e8, 1e30}) {
     PointSamples s = GridSamples(0.15, 3.0, 1);
-    Synthesize(MakeIsotropicModel({ExpProfile{{3.0 * scale, 0.5 * scale}, {8.0, 1.5}}}), 0.01,
-               3, &s);
+    Synthesize(
+        MakeIsotropicModel({ExpProfile{{3.0 * scale, 0.5 * scale}, {8.0, 1.5}}}), 0.01, 3, &s);
     ExpFitOptions options;
     options.max_terms = 2;
     const PointFit fit = FitPointModel(s, options);

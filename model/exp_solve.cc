@@ -1,15 +1,16 @@
 #include "model/exp_solve.h"
 
-#include <algorithm>
-#include <cmath>
-
 #include <Eigen/QR>
 #include <ceres/tiny_solver.h>
+
+#include <algorithm>
+#include <cmath>
 
 namespace lucent::internal {
 
 // Converts terms (c_k, d_k), d decreasing, to the solver's parameters.
-Params ToParams(const std::vector<double>& c, const std::vector<double>& d,
+Params ToParams(const std::vector<double>& c,
+                const std::vector<double>& d,
                 const std::vector<double>& log_scale) {
   Params p;
   p.n = static_cast<int>(c.size());
@@ -109,12 +110,14 @@ SolveOutcome RunTinySolver(const SolveData& data, const ExpFitOptions& options, 
   return out;
 }
 
-
 SolveOutcome RunSolver(const SolveData& data, const ExpFitOptions& options, Params* p) {
   switch (options.solver) {
-    case FitSolver::kCeresProblem: return RunCeresProblem(data, options, p);
-    case FitSolver::kVariableProjection: return RunVariableProjection(data, options, p);
-    case FitSolver::kTinySolver: break;
+    case FitSolver::kCeresProblem:
+      return RunCeresProblem(data, options, p);
+    case FitSolver::kVariableProjection:
+      return RunVariableProjection(data, options, p);
+    case FitSolver::kTinySolver:
+      break;
   }
   return RunTinySolver(data, options, p);
 }

@@ -4,11 +4,11 @@
 // residuals and analytic Jacobian of Eq. 4 in the ordered parametrisation, and the solver
 // back-ends that minimise them. Internal to model/; callers use model/exp_fitter.h.
 
-#include <vector>
+#include "model/exp_fitter.h"
 
 #include <Eigen/Core>
 
-#include "model/exp_fitter.h"
+#include <vector>
 
 namespace lucent::internal {
 
@@ -164,7 +164,8 @@ struct Params {
 };
 
 // Converts terms (c_k, d_k), d decreasing, and per-channel log-scales to solver parameters.
-Params ToParams(const std::vector<double>& c, const std::vector<double>& d,
+Params ToParams(const std::vector<double>& c,
+                const std::vector<double>& d,
                 const std::vector<double>& log_scale);
 
 // The terms (c_k, d_k) of solver parameters.
@@ -181,8 +182,7 @@ struct SolveOutcome {
 // The back-ends; each minimises the objective of `data` from *p.
 SolveOutcome RunTinySolver(const SolveData& data, const ExpFitOptions& options, Params* p);
 SolveOutcome RunCeresProblem(const SolveData& data, const ExpFitOptions& options, Params* p);
-SolveOutcome RunVariableProjection(const SolveData& data, const ExpFitOptions& options,
-                                   Params* p);
+SolveOutcome RunVariableProjection(const SolveData& data, const ExpFitOptions& options, Params* p);
 
 // Minimises the objective of `data` from *p with the back-end options.solver names.
 SolveOutcome RunSolver(const SolveData& data, const ExpFitOptions& options, Params* p);

@@ -4,12 +4,12 @@
 // linked into the product): camera-like sample layouts, synthetic values from a known model,
 // and the NIST StRD Lanczos problems.
 
+#include "model/exp_fitter.h"
+#include "model/exp_profile.h"
+
 #include <array>
 #include <cstdint>
 #include <random>
-
-#include "model/exp_fitter.h"
-#include "model/exp_profile.h"
 
 namespace lucent::fixtures {
 
@@ -43,15 +43,24 @@ inline constexpr LanczosValues kLanczos3 = {
     2.5134, 2.0443, 1.6684, 1.3664, 1.1232, 0.9269, 0.7679, 0.6389, 0.5338, 0.4479, 0.3776, 0.3197,
     0.2720, 0.2325, 0.1997, 0.1723, 0.1493, 0.1301, 0.1138, 0.1000, 0.0883, 0.0783, 0.0698, 0.0624};
 
-inline constexpr LanczosParameters kLanczosCertified1 = {
-    9.5100000027E-02, 1.0000000001E+00, 8.6070000013E-01,
-    3.0000000002E+00, 1.5575999998E+00, 5.0000000001E+00};
-inline constexpr LanczosParameters kLanczosCertified2 = {
-    9.6251029939E-02, 1.0057332849E+00, 8.6424689056E-01,
-    3.0078283915E+00, 1.5529016879E+00, 5.0028798100E+00};
-inline constexpr LanczosParameters kLanczosCertified3 = {
-    8.6816414977E-02, 9.5498101505E-01, 8.4400777463E-01,
-    2.9515951832E+00, 1.5825685901E+00, 4.9863565084E+00};
+inline constexpr LanczosParameters kLanczosCertified1 = {9.5100000027E-02,
+                                                         1.0000000001E+00,
+                                                         8.6070000013E-01,
+                                                         3.0000000002E+00,
+                                                         1.5575999998E+00,
+                                                         5.0000000001E+00};
+inline constexpr LanczosParameters kLanczosCertified2 = {9.6251029939E-02,
+                                                         1.0057332849E+00,
+                                                         8.6424689056E-01,
+                                                         3.0078283915E+00,
+                                                         1.5529016879E+00,
+                                                         5.0028798100E+00};
+inline constexpr LanczosParameters kLanczosCertified3 = {8.6816414977E-02,
+                                                         9.5498101505E-01,
+                                                         8.4400777463E-01,
+                                                         2.9515951832E+00,
+                                                         1.5825685901E+00,
+                                                         4.9863565084E+00};
 // Certified residual sum of squares of Lanczos3 (final_cost is half of it).
 inline constexpr double kLanczosCertifiedRss3 = 1.6117193594E-08;
 

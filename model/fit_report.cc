@@ -4,16 +4,26 @@ namespace lucent {
 
 std::string_view ToString(FitFailure failure) {
   switch (failure) {
-    case FitFailure::kNone: return "none";
-    case FitFailure::kTooFewSamples: return "too few samples";
-    case FitFailure::kNoValidSamples: return "no valid samples";
-    case FitFailure::kSingleDistance: return "all samples at one distance";
-    case FitFailure::kNoSamplesInDirection: return "no samples in direction segment";
-    case FitFailure::kNotConverged: return "not converged";
-    case FitFailure::kNumerical: return "numerical failure";
-    case FitFailure::kInvalidOptions: return "invalid options";
-    case FitFailure::kMalformedSamples: return "malformed samples";
-    case FitFailure::kNoDecay: return "profile does not decay";
+    case FitFailure::kNone:
+      return "none";
+    case FitFailure::kTooFewSamples:
+      return "too few samples";
+    case FitFailure::kNoValidSamples:
+      return "no valid samples";
+    case FitFailure::kSingleDistance:
+      return "all samples at one distance";
+    case FitFailure::kNoSamplesInDirection:
+      return "no samples in direction segment";
+    case FitFailure::kNotConverged:
+      return "not converged";
+    case FitFailure::kNumerical:
+      return "numerical failure";
+    case FitFailure::kInvalidOptions:
+      return "invalid options";
+    case FitFailure::kMalformedSamples:
+      return "malformed samples";
+    case FitFailure::kNoDecay:
+      return "profile does not decay";
   }
   return "unknown";
 }

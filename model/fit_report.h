@@ -11,16 +11,16 @@ namespace lucent {
 
 // Why a fit did not produce a usable model.
 enum class FitFailure {
-  kNone = 0,             // The fit converged.
-  kTooFewSamples,        // Fewer valid samples than the smallest model has parameters.
-  kNoValidSamples,       // Every sample was non-positive or non-finite.
-  kSingleDistance,       // All samples lie at one distance: a fall-off is not identifiable.
-  kNoSamplesInDirection, // A direction segment holds no samples.
-  kNotConverged,         // The solver hit its iteration limit.
-  kNumerical,            // The solver produced non-finite values.
-  kInvalidOptions,       // The options failed Check().
-  kMalformedSamples,     // The sample arrays disagree in size.
-  kNoDecay,              // The best single term does not decay over the samples (Rd -> 0 fails).
+  kNone = 0,              // The fit converged.
+  kTooFewSamples,         // Fewer valid samples than the smallest model has parameters.
+  kNoValidSamples,        // Every sample was non-positive or non-finite.
+  kSingleDistance,        // All samples lie at one distance: a fall-off is not identifiable.
+  kNoSamplesInDirection,  // A direction segment holds no samples.
+  kNotConverged,          // The solver hit its iteration limit.
+  kNumerical,             // The solver produced non-finite values.
+  kInvalidOptions,        // The options failed Check().
+  kMalformedSamples,      // The sample arrays disagree in size.
+  kNoDecay,               // The best single term does not decay over the samples (Rd -> 0 fails).
 };
 
 std::string_view ToString(FitFailure failure);

@@ -3,13 +3,13 @@
 // digits. Certified values are for plain least squares, so these fits use the absolute
 // objective, from both NIST starting points.
 
+#include "model/exp_fitter.h"
+#include "model/fit_fixtures.h"
+
 #include <gtest/gtest.h>
 
 #include <array>
 #include <cmath>
-
-#include "model/exp_fitter.h"
-#include "model/fit_fixtures.h"
 
 namespace lucent {
 namespace {
@@ -50,7 +50,8 @@ TEST_P(NistLanczos, ReachesCertifiedValues) {
   const ExpProfile want = LanczosProfile(*c.certified);
   double worst = 16.0;
   for (int k = 0; k < 3; ++k)
-    worst = std::min({worst, Lre(fit.profile.c[k], want.c[k]),
+    worst = std::min({worst,
+                      Lre(fit.profile.c[k], want.c[k]),
                       Lre(fit.profile.falloff_per_mm[k], want.falloff_per_mm[k])});
   RecordProperty("min_lre", std::to_string(worst));
   for (int k = 0; k < 3; ++k) {
@@ -62,14 +63,14 @@ TEST_P(NistLanczos, ReachesCertifiedValues) {
 }
 
 INSTANTIATE_TEST_SUITE_P(
-    Lanczos, NistLanczos,
-    ::testing::Combine(::testing::Values(LanczosCase{"Lanczos1", &fixtures::kLanczos1,
-                                                     &fixtures::kLanczosCertified1, 7.0},
-                                         LanczosCase{"Lanczos2", &fixtures::kLanczos2,
-                                                     &fixtures::kLanczosCertified2, 7.0},
-                                         LanczosCase{"Lanczos3", &fixtures::kLanczos3,
-                                                     &fixtures::kLanczosCertified3, 7.0}),
-                       ::testing::Values(1, 2)),
+    Lanczos,
+    NistLanczos,
+    ::testing::Combine(
+        ::testing::Values(
+            LanczosCase{"Lanczos1", &fixtures::kLanczos1, &fixtures::kLanczosCertified1, 7.0},
+            LanczosCase{"Lanczos2", &fixtures::kLanczos2, &fixtures::kLanczosCertified2, 7.0},
+            LanczosCase{"Lanczos3", &fixtures::kLanczos3, &fixtures::kLanczosCertified3, 7.0}),
+        ::testing::Values(1, 2)),
     [](const auto& info) {
       return std::string(std::get<0>(info.param).name) + "_start" +
              std::to_string(std::get<1>(info.param));

@@ -26,9 +26,9 @@ double Gaussian(std::mt19937_64& rng) {
 }  // namespace
 
 std::ostream& operator<<(std::ostream& os, const StressProfile& p) {
-  return os << "StressProfile{" << p.truth << ", samples=" << p.r_mm.size()
-            << ", noise=" << p.noise << ", outliers=" << p.num_outliers
-            << ", nearly_equal=" << p.nearly_equal_falloffs << "}";
+  return os << "StressProfile{" << p.truth << ", samples=" << p.r_mm.size() << ", noise=" << p.noise
+            << ", outliers=" << p.num_outliers << ", nearly_equal=" << p.nearly_equal_falloffs
+            << "}";
 }
 
 StressProfile MakeStressProfile(uint64_t seed, uint64_t index) {
@@ -38,8 +38,7 @@ StressProfile MakeStressProfile(uint64_t seed, uint64_t index) {
   // Fall-offs from the slowest up, ratios 1.5..10, all inside 0.05..50 per mm.
   std::vector<double> d(n);
   d[n - 1] = LogUniform(rng, 0.05, 50.0 / std::pow(1.5, n - 1));
-  for (int k = n - 2; k >= 0; --k)
-    d[k] = std::min(50.0, d[k + 1] * LogUniform(rng, 1.5, 10.0));
+  for (int k = n - 2; k >= 0; --k) d[k] = std::min(50.0, d[k + 1] * LogUniform(rng, 1.5, 10.0));
   if (n >= 2 && Uniform(rng, 0.0, 1.0) < 0.1) {
     const int k = static_cast<int>(rng() % (n - 1));
     d[k] = d[k + 1] * Uniform(rng, 1.001, 1.05);

@@ -6,11 +6,11 @@
 // of the profiles and nearly equal fall-offs on a tenth of them. A profile is a pure function of
 // (seed, index), so any one of millions can be regenerated alone.
 
+#include "model/exp_profile.h"
+
 #include <cstdint>
 #include <ostream>
 #include <vector>
-
-#include "model/exp_profile.h"
 
 namespace lucent {
 

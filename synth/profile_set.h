@@ -15,14 +15,14 @@
 // lit pixel, without the lit pixel itself, above the noise floor of the dynamic range, with
 // lognormal noise.
 
+#include "model/dipole.h"
+#include "model/exp_fitter.h"
+
 #include <array>
 #include <cstdint>
 #include <ostream>
 #include <string>
 #include <vector>
-
-#include "model/dipole.h"
-#include "model/exp_fitter.h"
 
 namespace lucent {
 

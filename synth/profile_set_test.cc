@@ -42,7 +42,8 @@ TEST(ProfileSet, NoiseFreeSamplesAreTheTruthAboveTheFloor) {
 
 TEST(ProfileSet, StretchMakesTheProfileAnisotropicAndKeepsEnergy) {
   ProfileSetPoint p;
-  p.medium = {FindMeasuredMedium("marble")->Channel(0), FindMeasuredMedium("marble")->Channel(1),
+  p.medium = {FindMeasuredMedium("marble")->Channel(0),
+              FindMeasuredMedium("marble")->Channel(1),
               FindMeasuredMedium("marble")->Channel(2)};
   p.stretch = 1.5;
   p.stretch_angle = 0.3;

@@ -1,15 +1,14 @@
 // The command-line contract of SPEC.md §3, checked on the built binary: the help lists every
 // sub-command, usage errors give exit status 2 and one `lucent: error:` line, and the commands
 // that are not built yet say so with the number of the issue that builds them.
+#include "tests/run_lucent.h"
+
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
 #include <string>
-#include <vector>
-
 #include <unistd.h>
-
-#include "tests/run_lucent.h"
+#include <vector>
 
 namespace lucent {
 namespace {

@@ -3,17 +3,16 @@
 // ones on an anisotropic material; the exponential model beats the Jensen dipole). And it fails
 // cleanly where it cannot write.
 
+#include "tests/run_lucent.h"
+
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
 
 #include <filesystem>
 #include <fstream>
 #include <map>
 #include <string>
-
-#include <nlohmann/json.hpp>
-
-#include "tests/run_lucent.h"
 
 namespace lucent {
 namespace {
