@@ -203,6 +203,39 @@ double Median(std::vector<double> v) {
   return *mid;
 }
 
+// The rows whose residual e_i lies within the robust outlier threshold, max(outlier_sigmas *
+// 1.4826 * median |e| over the `basis` rows (all rows when empty), min_outlier_log_error); when
+// more than max_outlier_fraction exceed it, only that many of the worst go.
+std::vector<int> KeptRows(const Eigen::ArrayXd& e,
+                          const std::vector<int>& basis,
+                          const ExpFitOptions& options) {
+  const int size = static_cast<int>(e.size());
+  std::vector<double> basis_e;
+  if (basis.empty()) {
+    basis_e.assign(e.data(), e.data() + size);
+  } else {
+    for (int i : basis) basis_e.push_back(e[i]);
+  }
+  const double robust_sigma = 1.4826 * Median(basis_e);
+  const double threshold =
+      std::max(options.outlier_sigmas * robust_sigma, options.min_outlier_log_error);
+  std::vector<int> keep;
+  for (int i = 0; i < size; ++i)
+    if (e[i] <= threshold) keep.push_back(i);
+  const int max_reject = static_cast<int>(options.max_outlier_fraction * size);
+  if (size - static_cast<int>(keep.size()) > max_reject) {
+    std::vector<int> order(size);
+    for (int i = 0; i < size; ++i) order[i] = i;
+    std::nth_element(
+        order.begin(), order.begin() + (size - max_reject), order.end(), [&](int a, int b) {
+          return e[a] < e[b];
+        });
+    keep.assign(order.begin(), order.begin() + (size - max_reject));
+    std::sort(keep.begin(), keep.end());
+  }
+  return keep;
+}
+
 // The result of an isotropic fit on SolveData.
 struct CoreFit {
   Params params;
@@ -369,29 +402,11 @@ CoreFit FitCore(const SolveData& all,
   // it (a start dragged off by many outliers), only the worst that many are dropped, and the
   // concentration steps repeat, as in least trimmed squares.
   if (out.converged && log_objective && options.outlier_sigmas > 0.0) {
-    const int max_reject = static_cast<int>(options.max_outlier_fraction * all.size());
     for (int round = 0; round < 4; ++round) {
       const Eigen::ArrayXd e = RowResiduals(all, fit.params);
       // No residual beyond the smallest possible threshold: nothing to reject, no median needed.
       if (round == 0 && e.maxCoeff() <= options.min_outlier_log_error) break;
-      std::vector<double> kept_e;
-      for (int i : rows) kept_e.push_back(e[i]);
-      const double robust_sigma = 1.4826 * Median(kept_e);
-      const double threshold =
-          std::max(options.outlier_sigmas * robust_sigma, options.min_outlier_log_error);
-      std::vector<int> keep;
-      for (int i = 0; i < all.size(); ++i)
-        if (e[i] <= threshold) keep.push_back(i);
-      if (all.size() - static_cast<int>(keep.size()) > max_reject) {
-        std::vector<int> order(all.size());
-        for (int i = 0; i < all.size(); ++i) order[i] = i;
-        std::nth_element(order.begin(),
-                         order.begin() + (all.size() - max_reject),
-                         order.end(),
-                         [&](int a, int b) { return e[a] < e[b]; });
-        keep.assign(order.begin(), order.begin() + (all.size() - max_reject));
-        std::sort(keep.begin(), keep.end());
-      }
+      const std::vector<int> keep = KeptRows(e, rows, options);
       if (keep == rows) break;
       if (SupportedTerms(Subset(all, keep), fit.params.n) < fit.params.n) break;
       Params trial = fit.params;
@@ -561,8 +576,21 @@ std::vector<ExpProfile> FitSegments(const SolveData& data,
       }
       int its = 0;
       // The peel target of a segment ignores the neighbour; it is only used after a failure.
-      const SolveOutcome out =
+      SolveOutcome out =
           SolveWithReduction(sub, segment_options, sub.target.col(0), {0.0}, &p, &its);
+      // The isotropic start may carry fewer terms than a direction needs (a fast term that the
+      // blend of all directions hid): in the first sweep, a segment also tries a peeled start at
+      // the full order the options and its samples allow, and keeps the lower cost.
+      const int full = SupportedTerms(sub, options.max_terms);
+      if (sweep == 0 && (!out.converged || p.n < full)) {
+        Params alt = PeelStart(sub.r, sub.target.col(0), full, {0.0});
+        const SolveOutcome again =
+            SolveWithReduction(sub, segment_options, sub.target.col(0), {0.0}, &alt, &its);
+        if (again.converged && (!out.converged || again.cost < out.cost)) {
+          p = alt;
+          out = again;
+        }
+      }
       *iterations += its;
       report.iterations += its;
       if (out.converged) {
@@ -580,6 +608,134 @@ std::vector<ExpProfile> FitSegments(const SolveData& data,
     }
   }
   return segments;
+}
+
+// One anisotropic fit of a profile set (a channel, or all channels with a shared fall-off).
+struct AnisotropicSet {
+  std::vector<ExpProfile> segments;
+  std::vector<double> log_scale;
+  std::vector<FitReport> reports;
+  int iterations = 0;
+  // Samples rejected as outliers, samples used, and the Eq. 3 / Eq. 5 cost over those.
+  int num_rejected = 0;
+  int num_samples = 0;
+  double cost = 0.0;
+  // The outlier threshold (log error) of the last rejection.
+  double threshold = 0.0;
+};
+
+// Per-sample log residual (RMS over channels) of an anisotropic set on all rows of data.
+Eigen::ArrayXd AnisotropicResiduals(const SolveData& data,
+                                    const std::vector<double>& theta,
+                                    const AnisotropicSet& set) {
+  const Eigen::ArrayXd log_m = AnisotropicLogModel(data, theta, set.segments);
+  Eigen::ArrayXd e = Eigen::ArrayXd::Zero(data.size());
+  for (int ch = 0; ch < data.channels(); ++ch)
+    e += (log_m + set.log_scale[ch] - data.target.col(ch)).square();
+  return (e / data.channels()).sqrt();
+}
+
+// Half the sum over all samples of min(e^2, tau^2): a cost that outliers cannot dominate, so two
+// fits that rejected different samples compare.
+double TrimmedCost(const SolveData& data,
+                   const std::vector<double>& theta,
+                   const AnisotropicSet& set,
+                   double tau) {
+  return 0.5 * AnisotropicResiduals(data, theta, set).square().min(tau * tau).sum();
+}
+
+// Start profiles from an isotropic fit of each segment's wedge, with the wedges' outliers
+// rejected; *rows receives the samples no wedge rejected. Wedges too small to fit keep `iso`.
+std::vector<ExpProfile> WedgeStarts(const SolveData& data,
+                                    const std::vector<double>& theta,
+                                    const ExpProfile& iso,
+                                    const ExpFitOptions& options,
+                                    std::vector<int>* rows,
+                                    int* iterations) {
+  std::vector<ExpProfile> starts(options.num_segments, iso);
+  std::vector<std::vector<int>> wedge(options.num_segments);
+  for (int i = 0; i < data.size(); ++i) {
+    const HatWeights hat = ComputeHatWeights(theta[i], options.num_segments);
+    wedge[hat.weight[0] >= hat.weight[1] ? hat.segment[0] : hat.segment[1]].push_back(i);
+  }
+  std::vector<char> rejected(data.size(), 0);
+  for (int l = 0; l < options.num_segments; ++l) {
+    if (wedge[l].empty()) continue;
+    const SolveData wedge_data = Subset(data, wedge[l]);
+    if (SupportedTerms(wedge_data, 1) < 1) continue;
+    const CoreFit wedge_fit = FitCore(wedge_data, options);
+    *iterations += wedge_fit.report.iterations;
+    if (!wedge_fit.report.converged) continue;
+    starts[l] = ToProfile(wedge_fit.params);
+    std::vector<char> kept(wedge[l].size(), 0);
+    for (int j : wedge_fit.inliers) kept[j] = 1;
+    for (size_t j = 0; j < wedge[l].size(); ++j)
+      if (!kept[j]) rejected[wedge[l][j]] = 1;
+  }
+  rows->clear();
+  for (int i = 0; i < data.size(); ++i)
+    if (!rejected[i]) rows->push_back(i);
+  return starts;
+}
+
+// Eq. 3 (or Eq. 5 with several channels) by block coordinate descent from `starts` on the
+// samples `rows`; then outliers against the anisotropic model are rejected from all samples and
+// the segments swept again, until the rejection no longer changes (at most three rounds).
+AnisotropicSet FitAnisotropicSet(const SolveData& data,
+                                 const std::vector<double>& theta,
+                                 std::vector<ExpProfile> starts,
+                                 const std::vector<int>& rows,
+                                 std::vector<double> log_scale,
+                                 const ExpFitOptions& options) {
+  AnisotropicSet set;
+  const int channels = data.channels();
+  std::vector<int> kept = rows;
+  SolveData inliers = Subset(data, kept);
+  std::vector<double> inlier_theta(kept.size());
+  for (size_t j = 0; j < kept.size(); ++j) inlier_theta[j] = theta[kept[j]];
+  SolveData column;
+  column.objective = inliers.objective;
+  column.r = inliers.r;
+  column.target = CombinedTarget(inliers, log_scale);
+  set.segments =
+      FitSegments(column, inlier_theta, std::move(starts), options, &set.reports, &set.iterations);
+  if (options.shared_falloff && channels > 1) {
+    // Alternate the exact minimiser of the scales given the shapes (Eq. 5 is additive in the
+    // log-scales) with a sweep of the shapes on the updated combined target.
+    ExpFitOptions one_sweep = options;
+    one_sweep.segment_sweeps = 1;
+    for (int pass = 0; pass < 2; ++pass) {
+      const Eigen::ArrayXd log_m = AnisotropicLogModel(inliers, inlier_theta, set.segments);
+      for (int ch = 1; ch < channels; ++ch) log_scale[ch] = (inliers.target.col(ch) - log_m).mean();
+      column.target = CombinedTarget(inliers, log_scale);
+      set.segments =
+          FitSegments(column, inlier_theta, set.segments, one_sweep, &set.reports, &set.iterations);
+    }
+  }
+  set.log_scale = log_scale;
+  if (options.outlier_sigmas > 0.0 && options.objective == FitObjective::kLog) {
+    for (int round = 0; round < 3; ++round) {
+      const Eigen::ArrayXd e = AnisotropicResiduals(data, theta, set);
+      std::vector<double> all_e(e.data(), e.data() + e.size());
+      set.threshold =
+          std::max(options.outlier_sigmas * 1.4826 * Median(all_e), options.min_outlier_log_error);
+      const std::vector<int> keep = KeptRows(e, {}, options);
+      if (keep == kept) break;
+      kept = keep;
+      inliers = Subset(data, kept);
+      inlier_theta.resize(kept.size());
+      for (size_t j = 0; j < kept.size(); ++j) inlier_theta[j] = theta[kept[j]];
+      column.r = inliers.r;
+      column.target = CombinedTarget(inliers, log_scale);
+      set.segments =
+          FitSegments(column, inlier_theta, set.segments, options, &set.reports, &set.iterations);
+    }
+  }
+  set.num_rejected = data.size() - static_cast<int>(kept.size());
+  set.num_samples = inliers.size();
+  set.cost =
+      AnisotropicCost(inliers, AnisotropicLogModel(inliers, inlier_theta, set.segments), log_scale);
+  return set;
 }
 
 }  // namespace
@@ -716,9 +872,12 @@ PointFit FitPointModel(const PointSamples& samples, const ExpFitOptions& options
     data.objective = all.objective;
     data.r = all.r;
     data.target = options.shared_falloff ? all.target : Eigen::ArrayXXd(all.target.col(set));
+    // An anisotropic fit starts from the isotropic one and its inliers; since to an isotropic
+    // model the anisotropy itself can look like outliers, the final rejection below is made
+    // again from all samples against the anisotropic model.
     CoreFit core = FitCore(data, options);
     fit.report.iterations += core.report.iterations;
-    fit.report.num_outliers += core.report.num_outliers;
+    if (options.num_segments == 1) fit.report.num_outliers += core.report.num_outliers;
     fit.report.num_samples = core.report.num_samples;
     if (!core.report.converged) {
       fit.report.converged = false;
@@ -739,44 +898,41 @@ PointFit FitPointModel(const PointSamples& samples, const ExpFitOptions& options
       fit.report.final_cost += core.report.final_cost;
       continue;
     }
-    // Anisotropic: the inliers of the isotropic fit, one log target column.
-    SolveData inliers = Subset(data, core.inliers);
-    std::vector<double> inlier_theta(core.inliers.size());
-    for (size_t j = 0; j < core.inliers.size(); ++j) inlier_theta[j] = theta[core.inliers[j]];
-    std::vector<double> log_scale = core.log_scale;
-    SolveData column;
-    column.objective = inliers.objective;
-    column.r = inliers.r;
-    column.target = CombinedTarget(inliers, log_scale);
-    std::vector<FitReport> reports;
-    int iterations = 0;
-    std::vector<ExpProfile> segments =
-        FitSegments(column,
-                    inlier_theta,
-                    std::vector<ExpProfile>(options.num_segments, iso),
-                    options,
-                    &reports,
-                    &iterations);
-    if (options.shared_falloff && channels > 1) {
-      // Alternate the exact minimiser of the scales given the shapes (Eq. 5 is additive in the
-      // log-scales) with a sweep of the shapes on the updated combined target.
-      ExpFitOptions one_sweep = options;
-      one_sweep.segment_sweeps = 1;
-      for (int pass = 0; pass < 2; ++pass) {
-        const Eigen::ArrayXd log_m = AnisotropicLogModel(inliers, inlier_theta, segments);
-        for (int ch = 1; ch < channels; ++ch)
-          log_scale[ch] = (inliers.target.col(ch) - log_m).mean();
-        column.target = CombinedTarget(inliers, log_scale);
-        segments = FitSegments(column, inlier_theta, segments, one_sweep, &reports, &iterations);
+    // Anisotropic: every segment starts from the isotropic fit, on its inliers. To an isotropic
+    // model a strong anisotropy (an order of magnitude between directions) can look like
+    // outliers and hide real ones; so when the anisotropic model still finds outliers, the fit
+    // is repeated with each segment started from an isotropic fit of its own wedge (the samples
+    // nearest its centre, its outliers rejected), and the fit with the lower trimmed cost wins.
+    AnisotropicSet best = FitAnisotropicSet(data,
+                                            theta,
+                                            std::vector<ExpProfile>(options.num_segments, iso),
+                                            core.inliers,
+                                            core.log_scale,
+                                            options);
+    if (best.num_rejected > 0) {
+      std::vector<int> wedge_rows;
+      std::vector<ExpProfile> wedge_starts =
+          WedgeStarts(data, theta, iso, options, &wedge_rows, &fit.report.iterations);
+      AnisotropicSet other =
+          FitAnisotropicSet(data, theta, wedge_starts, wedge_rows, core.log_scale, options);
+      const double tau = best.threshold;
+      if (TrimmedCost(data, theta, other, tau) < TrimmedCost(data, theta, best, tau)) {
+        other.iterations += best.iterations;
+        best = std::move(other);
+      } else {
+        best.iterations += other.iterations;
       }
-      for (int ch = 0; ch < channels; ++ch) fit.model.channel_scale[ch] = std::exp(log_scale[ch]);
     }
-    fit.report.iterations += iterations;
-    fit.report.final_cost +=
-        AnisotropicCost(inliers, AnisotropicLogModel(inliers, inlier_theta, segments), log_scale);
+    if (options.shared_falloff)
+      for (int ch = 0; ch < channels; ++ch)
+        fit.model.channel_scale[ch] = std::exp(best.log_scale[ch]);
+    fit.report.num_outliers += best.num_rejected;
+    fit.report.num_samples = best.num_samples;
+    fit.report.iterations += best.iterations;
+    fit.report.final_cost += best.cost;
     for (int l = 0; l < options.num_segments; ++l) {
-      fit.model.profiles[set * options.num_segments + l] = segments[l];
-      fit.segment_reports[set * options.num_segments + l] = reports[l];
+      fit.model.profiles[set * options.num_segments + l] = best.segments[l];
+      fit.segment_reports[set * options.num_segments + l] = best.reports[l];
     }
   }
   return fit;

@@ -125,9 +125,9 @@ TEST(ExpFitter, PerChannelFitsEachChannel) {
   ExpectProfileNear(fit.model.profiles[2], ExpProfile{{2.0}, {0.7}}, 1e-6);
 }
 
-// An anisotropic truth: segment l has the two-term profile with direction-dependent scales and
-// fall-offs (a preferred direction, as in veined marble).
-PointModel AnisotropicTruth(int num_segments, int channels, bool shared) {
+// An anisotropic truth: segment l has a profile of 1..3 terms with direction-dependent scales
+// and fall-offs (a preferred direction, as in veined marble).
+PointModel AnisotropicTruth(int num_segments, int channels, bool shared, int terms = 2) {
   PointModel m;
   m.num_segments = num_segments;
   m.num_channels = channels;
@@ -139,32 +139,46 @@ PointModel AnisotropicTruth(int num_segments, int channels, bool shared) {
     for (int l = 0; l < num_segments; ++l) {
       const double theta = kTwoPi * l / num_segments;
       const double stretch = 1.0 + 0.4 * std::cos(theta - 0.5) + 0.1 * set;
-      m.profiles.push_back(ExpProfile{{3.0 * (1.0 + 0.3 * std::sin(theta)), 0.5 * stretch},
-                                      {8.0 / stretch, 1.5 / stretch}});
+      ExpProfile p{{3.0 * (1.0 + 0.3 * std::sin(theta)), 0.5 * stretch},
+                   {8.0 / stretch, 1.5 / stretch}};
+      if (terms == 1) p = ExpProfile{{p.c[0]}, {p.falloff_per_mm[1]}};
+      if (terms == 3) {
+        p.c.insert(p.c.begin(), 12.0 * (1.0 + 0.2 * std::cos(theta)));
+        p.falloff_per_mm.insert(p.falloff_per_mm.begin(), 20.0 / stretch);
+      }
+      m.profiles.push_back(p);
     }
   return m;
 }
 
-class AnisotropicRecovery : public ::testing::TestWithParam<std::tuple<bool, double>> {};
+class AnisotropicRecovery : public ::testing::TestWithParam<std::tuple<bool, double, int>> {};
 
 TEST_P(AnisotropicRecovery, RecoversEverySegment) {
-  const auto [shared, noise] = GetParam();
+  const auto [shared, noise, terms] = GetParam();
   const int channels = 3;
-  PointSamples s = GridSamples(0.1, 3.0, channels);
-  const PointModel truth = AnisotropicTruth(8, channels, shared);
+  // The fast third term (14..33/mm) lives within 0.3 mm of the spot: a finer grid shows it to
+  // more than a few pixels per direction.
+  PointSamples s = terms == 3 ? GridSamples(0.05, 2.0, channels) : GridSamples(0.1, 3.0, channels);
+  const PointModel truth = AnisotropicTruth(8, channels, shared, terms);
   Synthesize(truth, noise, 11, &s);
   ExpFitOptions options;
-  options.max_terms = 2;
+  options.max_terms = terms;
   options.num_segments = 8;
   options.shared_falloff = shared;
   options.segment_sweeps = 8;
   const PointFit fit = FitPointModel(s, options);
   ASSERT_TRUE(fit.report.converged) << fit.report;
-  ASSERT_EQ(fit.model.profiles.size(), truth.profiles.size());
+  ASSERT_EQ(fit.model.profiles.size(), truth.profiles.size()) << fit.report;
+  SCOPED_TRACE(::testing::Message() << fit.report);
   for (const FitReport& r : fit.segment_reports) EXPECT_TRUE(r.converged) << r;
-  const double max_rel_error = noise == 0.0 ? 2e-3 : 0.15;
-  for (size_t p = 0; p < truth.profiles.size(); ++p)
-    ExpectProfileNear(fit.model.profiles[p], truth.profiles[p], max_rel_error);
+  // Parameters, except for three terms under noise: at 2 % noise and fall-offs 2.5x apart,
+  // eight directions' worth of three-term parameters are not determined by any fit (some
+  // segments rightly settle for two terms), so there only the curve is compared.
+  if (noise == 0.0 || terms < 3) {
+    const double max_rel_error = noise == 0.0 ? 2e-3 : 0.15;
+    for (size_t p = 0; p < truth.profiles.size(); ++p)
+      ExpectProfileNear(fit.model.profiles[p], truth.profiles[p], max_rel_error);
+  }
   EXPECT_LT(LogErrorAgainstTruth(fit.model, truth, s), noise == 0.0 ? 1e-4 : 0.006);
   // The anisotropic model must explain the data better than the isotropic one.
   ExpFitOptions iso = options;
@@ -176,7 +190,9 @@ TEST_P(AnisotropicRecovery, RecoversEverySegment) {
 
 INSTANTIATE_TEST_SUITE_P(Variants,
                          AnisotropicRecovery,
-                         ::testing::Combine(::testing::Bool(), ::testing::Values(0.0, 0.02)));
+                         ::testing::Combine(::testing::Bool(),
+                                            ::testing::Values(0.0, 0.02),
+                                            ::testing::Values(1, 2, 3)));
 
 TEST(ExpFitter, ReducesOrderForNearlyEqualFalloffs) {
   PointSamples s = GridSamples(0.15, 3.0, 1);
@@ -212,6 +228,26 @@ TEST(ExpFitter, RejectsOutliers) {
   EXPECT_EQ(naive.report.num_outliers, 0);
   EXPECT_GT(std::abs(naive.model.profiles[0].c[1] / kTwoTerms.c[1] - 1.0), 0.05)
       << "outliers should bias the fit without rejection: " << naive.model;
+}
+
+TEST(ExpFitter, AnisotropicFitRejectsOutliersButNotAnisotropy) {
+  PointSamples s = GridSamples(0.1, 3.0, 1);
+  const PointModel truth = AnisotropicTruth(8, 1, false, 2);
+  Synthesize(truth, 0.01, 5, &s);
+  ExpFitOptions options;
+  options.max_terms = 2;
+  options.num_segments = 8;
+  // Strong anisotropy, no outliers: nothing may be rejected.
+  const PointFit clean = FitPointModel(s, options);
+  ASSERT_TRUE(clean.report.converged) << clean.report;
+  EXPECT_EQ(clean.report.num_outliers, 0);
+  int planted = 0;
+  for (int i = 7; i < s.size(); i += 20, ++planted) s.value[i] *= 8.0;  // 5 % hot pixels
+  const PointFit fit = FitPointModel(s, options);
+  ASSERT_TRUE(fit.report.converged) << fit.report;
+  EXPECT_EQ(fit.report.num_outliers, planted);
+  for (size_t p = 0; p < truth.profiles.size(); ++p)
+    ExpectProfileNear(fit.model.profiles[p], truth.profiles[p], /*max_rel_error=*/0.1);
 }
 
 TEST(ExpFitter, IsDeterministic) {
