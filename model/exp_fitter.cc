@@ -576,21 +576,8 @@ std::vector<ExpProfile> FitSegments(const SolveData& data,
       }
       int its = 0;
       // The peel target of a segment ignores the neighbour; it is only used after a failure.
-      SolveOutcome out =
+      const SolveOutcome out =
           SolveWithReduction(sub, segment_options, sub.target.col(0), {0.0}, &p, &its);
-      // The isotropic start may carry fewer terms than a direction needs (a fast term that the
-      // blend of all directions hid): in the first sweep, a segment also tries a peeled start at
-      // the full order the options and its samples allow, and keeps the lower cost.
-      const int full = SupportedTerms(sub, options.max_terms);
-      if (sweep == 0 && (!out.converged || p.n < full)) {
-        Params alt = PeelStart(sub.r, sub.target.col(0), full, {0.0});
-        const SolveOutcome again =
-            SolveWithReduction(sub, segment_options, sub.target.col(0), {0.0}, &alt, &its);
-        if (again.converged && (!out.converged || again.cost < out.cost)) {
-          p = alt;
-          out = again;
-        }
-      }
       *iterations += its;
       report.iterations += its;
       if (out.converged) {
