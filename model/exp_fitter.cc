@@ -66,10 +66,12 @@ Params PeelStart(const Eigen::ArrayXd& r,
       const double residual = y[i] - peeled[i];
       if (residual > 0.1 * y[i]) {
         rs.push_back(r[i]);
-        zs.push_back(std::log(residual));
+        zs.push_back(residual);
         mean_residual += residual;
       }
     }
+    Eigen::Map<Eigen::ArrayXd> log_residual(zs.data(), zs.size());
+    log_residual = log_residual.log();  // vectorised
     const double slower = k + 1 < n ? d[k + 1] : 0.0;
     double alpha = 0.0, beta = 0.0;
     const bool line = FitLine(Eigen::Map<Eigen::ArrayXd>(rs.data(), rs.size()),
@@ -315,13 +317,15 @@ Eigen::ArrayXd CombinedTarget(const SolveData& data, const std::vector<double>& 
   return z / data.channels();
 }
 
-// The rows of `data` picked by `rows`, with samples at the same distance merged into one row of
+// The rows of `data` picked by `rows` (sorted by distance), with samples at the same distance
+// merged into one row of
 // weight = count and their mean target: for an isotropic model, whose prediction depends on r
 // alone, sum_i (m(r) - z_i)^2 = w (m(r) - mean z)^2 + sum_i (z_i - mean z)^2, so the fit is
 // unchanged and only the constant, returned in *constant_cost, moves. Pixel grids repeat every
 // distance up to 8 times, so this cuts the rows several-fold.
-SolveData GroupByDistance(const SolveData& data, std::vector<int> rows, double* constant_cost) {
-  std::sort(rows.begin(), rows.end(), [&](int a, int b) { return data.r[a] < data.r[b]; });
+SolveData GroupByDistance(const SolveData& data,
+                          const std::vector<int>& rows,
+                          double* constant_cost) {
   const int channels = data.channels();
   std::vector<double> r, w, target;
   r.reserve(rows.size());
@@ -378,10 +382,26 @@ CoreFit FitCore(const SolveData& all,
   int iterations = 0;
   // Solves on a set of rows (grouped by distance), from *p; adds the grouping constant back so
   // that the reported cost is Eq. 4 over the individual samples.
+  // Every solve sees a subset of the rows in distance order: sort once, filter after.
+  std::vector<int> by_distance(all.size());
+  for (int i = 0; i < all.size(); ++i) by_distance[i] = i;
+  std::sort(
+      by_distance.begin(), by_distance.end(), [&](int a, int b) { return all.r[a] < all.r[b]; });
+  std::vector<char> member(all.size());
   auto solve_rows =
       [&](const std::vector<int>& rows, Params* p, bool peel, double window_exponent = 2.0) {
         double constant_cost = 0.0;
-        const SolveData data = GroupByDistance(all, rows, &constant_cost);
+        std::vector<int> sorted_rows;
+        if (static_cast<int>(rows.size()) == all.size()) {
+          sorted_rows = by_distance;
+        } else {
+          std::fill(member.begin(), member.end(), 0);
+          for (int i : rows) member[i] = 1;
+          sorted_rows.reserve(rows.size());
+          for (int i : by_distance)
+            if (member[i]) sorted_rows.push_back(i);
+        }
+        const SolveData data = GroupByDistance(all, sorted_rows, &constant_cost);
         const Eigen::ArrayXd peel_target =
             log_objective ? CombinedTarget(data, fit.log_scale)
                           : Eigen::ArrayXd(data.target.col(0).max(1e-300).log());
