@@ -31,8 +31,9 @@ struct LanczosCase {
   // Digits every parameter must agree to (LRE). The certified values carry 11 digits, computed
   // in 128-bit arithmetic; in double precision the parameters are resolved to about
   // eps * cond(J)^2 * |r| ~ 1e-8 (at the optimum the cost agrees with NIST's RSS to 10 digits,
-  // but the cost surface is that flat); measured 7.2..9 digits depending on start, problem and
-  // whether the compiler fuses multiply-adds, so the bound is 7 digits everywhere.
+  // but the cost surface is that flat); measured: Lanczos1 10.6 digits from both starts,
+  // Lanczos2 and 3 7.2..9.9 depending on start and on whether the compiler fuses multiply-adds
+  // (a QR Gauss-Newton step no longer lowers the cost there), so the bound is 7 digits.
   double min_lre;
 };
 
