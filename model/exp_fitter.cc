@@ -380,14 +380,14 @@ CoreFit FitCore(const SolveData& all,
     return fit;
   }
   int iterations = 0;
-  // Solves on a set of rows (grouped by distance), from *p; adds the grouping constant back so
-  // that the reported cost is Eq. 4 over the individual samples.
   // Every solve sees a subset of the rows in distance order: sort once, filter after.
   std::vector<int> by_distance(all.size());
   for (int i = 0; i < all.size(); ++i) by_distance[i] = i;
   std::sort(
       by_distance.begin(), by_distance.end(), [&](int a, int b) { return all.r[a] < all.r[b]; });
   std::vector<char> member(all.size());
+  // Solves on a set of rows (grouped by distance), from *p; adds the grouping constant back so
+  // that the reported cost is Eq. 4 over the individual samples.
   auto solve_rows =
       [&](const std::vector<int>& rows, Params* p, bool peel, double window_exponent = 2.0) {
         double constant_cost = 0.0;
