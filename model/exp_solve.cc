@@ -38,8 +38,6 @@ void FromParams(const Params& p, std::vector<double>* c, std::vector<double>* d)
   }
 }
 
-namespace {
-
 // Gauss-Newton polish (see ExpFitOptions::polish_iterations).
 double Polish(const ExpSumCost& cost, int iterations, Eigen::VectorXd* x) {
   const int m = cost.NumResiduals(), n = cost.NumParameters();
@@ -60,8 +58,6 @@ double Polish(const ExpSumCost& cost, int iterations, Eigen::VectorXd* x) {
   }
   return best;
 }
-
-}  // namespace
 
 SolveOutcome RunTinySolver(const SolveData& data, const ExpFitOptions& options, Params* p) {
   SolveOutcome out;

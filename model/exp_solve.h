@@ -181,6 +181,9 @@ struct SolveOutcome {
 
 // The back-ends; each minimises the objective of `data` from *p.
 SolveOutcome RunTinySolver(const SolveData& data, const ExpFitOptions& options, Params* p);
+// Up to `iterations` Gauss-Newton steps solved by QR from *x, each kept only if it lowers the
+// cost (ExpFitOptions::polish_iterations); returns the final cost.
+double Polish(const ExpSumCost& cost, int iterations, Eigen::VectorXd* x);
 SolveOutcome RunCeresProblem(const SolveData& data, const ExpFitOptions& options, Params* p);
 SolveOutcome RunVariableProjection(const SolveData& data, const ExpFitOptions& options, Params* p);
 

@@ -318,8 +318,12 @@ SolveOutcome RunCeresProblem(const SolveData& data, const ExpFitOptions& options
     out.failure = FitFailure::kNumerical;
     return out;
   }
-  // No Gauss-Newton polish (ExpFitOptions::polish_iterations): it makes up for TinySolver's
-  // normal equations, and these LM steps are solved by QR already.
+  // Ceres' LM steps are solved by QR but stay damped to the end, and on some CPUs (rounding,
+  // FMA) stopped 1.7e-7 off the certified Lanczos3 parameters: the same polish as TinySolver's.
+  if (options.polish_iterations > 0) {
+    ExpSumCost polish_cost(data, p->n);
+    out.cost = Polish(polish_cost, options.polish_iterations, &p->x);
+  }
   out.converged = summary.termination_type != ceres::NO_CONVERGENCE;
   if (!out.converged) out.failure = FitFailure::kNotConverged;
   return out;
