@@ -1,4 +1,26 @@
-# nodes/: filled by later issues (see docs/architecture.md). An INTERFACE library for now so that the
-# layer arrows of STYLE.md already hold in the link graph.
-add_library(lucent_nodes INTERFACE)
-target_link_libraries(lucent_nodes INTERFACE lucent_storage)
+# nodes/: one pipeline stage per file, each a plain function with Options, input and output
+# (STYLE.md). OpenCV stays inside the .cc files.
+lucent_add_library(lucent_nodes
+  SRCS
+    fit_config.cc
+    fit_variants.cc
+    noise_floor.cc
+    predict.cc
+    sample_binning.cc
+    selection.cc
+    spot_detector.cc
+  DEPS lucent_storage)
+target_link_libraries(lucent_nodes PRIVATE OpenCV::imgproc)
+
+# Synthetic spot frames with known truth for the tests of nodes/ and graph/; never in the product.
+lucent_add_library(lucent_nodes_fixtures
+  SRCS test_frames.cc
+  DEPS lucent_nodes lucent_model)
+
+lucent_add_test(spot_detector SRCS spot_detector_test.cc DEPS lucent_nodes_fixtures)
+lucent_add_test(selection SRCS selection_test.cc DEPS lucent_nodes)
+lucent_add_test(sample_binning SRCS sample_binning_test.cc DEPS lucent_nodes_fixtures)
+lucent_add_test(noise_floor SRCS noise_floor_test.cc DEPS lucent_nodes_fixtures)
+lucent_add_test(test_frames SRCS test_frames_test.cc DEPS lucent_nodes_fixtures)
+lucent_add_test(fit_variants SRCS fit_variants_test.cc DEPS lucent_nodes lucent_model_fixtures)
+lucent_add_test(fit_config SRCS fit_config_test.cc DEPS lucent_nodes)

@@ -1,0 +1,123 @@
+#include "nodes/predict.h"
+
+#include "model/exp_profile.h"
+#include "nodes/fit_variants.h"
+#include "storage/errors.h"
+
+#include <cmath>
+#include <limits>
+
+namespace lucent {
+
+std::string BestVariant(const RunFile& run) {
+  const std::vector<VariantSpec>& variants = run.info().variants;
+  if (!run.HasSummary()) return variants.empty() ? std::string() : variants[0].name;
+  const std::vector<VariantSummary> summary = run.ReadSummary();
+  int best = 0;
+  double best_error = std::numeric_limits<double>::infinity();
+  for (size_t v = 0; v < summary.size(); ++v) {
+    double sum = 0.0;
+    for (double e : summary[v].mean_log_error) sum += e;
+    if (sum < best_error) {  // NaN (a variant without fits) never wins
+      best_error = sum;
+      best = static_cast<int>(v);
+    }
+  }
+  return variants[best].name;
+}
+
+FittedField LoadFittedField(const RunFile& run, const std::string& variant) {
+  const RunInfo& info = run.info();
+  const std::string name = variant.empty() ? BestVariant(run) : variant;
+  const int v = run.VariantIndex(name);
+  if (v < 0) {
+    std::string has;
+    for (const VariantSpec& s : info.variants) has += (has.empty() ? "" : ", ") + s.name;
+    throw DataError(run.path() + ": no model variant '" + name + "' (has: " + has + ")");
+  }
+  FittedField field;
+  field.width = info.width;
+  field.height = info.height;
+  field.channels = info.channels;
+  field.pixel_pitch_mm = info.pixel_pitch_mm;
+  field.variant = info.variants[v];
+  field.points.resize(info.num_points());
+  const std::vector<PointStatus> statuses = run.ReadPointStatuses(v);
+  int fitted = 0;
+  for (int p = 0; p < info.num_points(); ++p) {
+    if (statuses[p] != PointStatus::kFitted && statuses[p] != PointStatus::kInterpolated) continue;
+    field.points[p] = run.ReadPointResult(v, p);
+    ++fitted;
+  }
+  if (fitted == 0) throw DataError(run.path() + ": variant '" + name + "' has no fitted point");
+  if (run.HasTexture()) {
+    field.texture = run.ReadTexture();
+  } else {
+    field.texture.width = info.width;
+    field.texture.height = info.height;
+    field.texture.num_channels = info.num_channels();
+    field.texture.rho.assign(static_cast<size_t>(info.num_points()) * info.num_channels(), 1.0);
+    field.texture.count.assign(field.texture.rho.size(), 0);
+  }
+  return field;
+}
+
+Frame PredictSpot(const FittedField& field, double x_px, double y_px) {
+  // The four pixel centres around the spot and their bilinear weights.
+  const double fx = x_px - 0.5, fy = y_px - 0.5;
+  const int x0 = static_cast<int>(std::floor(fx)), y0 = static_cast<int>(std::floor(fy));
+  const double ax = fx - x0, ay = fy - y0;
+  struct Neighbour {
+    int point;
+    double weight;
+  };
+  std::vector<Neighbour> used;
+  double total = 0.0;
+  for (int j = 0; j < 4; ++j) {
+    const int x = x0 + (j & 1), y = y0 + (j >> 1);
+    const double w = ((j & 1) ? ax : 1.0 - ax) * ((j >> 1) ? ay : 1.0 - ay);
+    if (x < 0 || y < 0 || x >= field.width || y >= field.height || w <= 0.0) continue;
+    const PointResult& r = field.points[y * field.width + x];
+    if (r.status != PointStatus::kFitted && r.status != PointStatus::kInterpolated) continue;
+    used.push_back({y * field.width + x, w});
+    total += w;
+  }
+  if (used.empty()) {
+    // No fitted neighbour: the nearest fitted point within one pixel, if any.
+    const int cx = static_cast<int>(std::floor(x_px)), cy = static_cast<int>(std::floor(y_px));
+    for (int dy = -1; dy <= 1 && used.empty(); ++dy)
+      for (int dx = -1; dx <= 1 && used.empty(); ++dx) {
+        const int x = cx + dx, y = cy + dy;
+        if (x < 0 || y < 0 || x >= field.width || y >= field.height) continue;
+        const PointResult& r = field.points[y * field.width + x];
+        if (r.status == PointStatus::kFitted || r.status == PointStatus::kInterpolated)
+          used.push_back({y * field.width + x, 1.0});
+      }
+    total = 1.0;
+  }
+  if (used.empty()) {
+    char where[64];
+    std::snprintf(where, sizeof where, "spot %.3f,%.3f", x_px, y_px);
+    throw DataError(std::string(where) + ": no fitted lit point near it (variant '" +
+                    field.variant.name + "')");
+  }
+  Frame frame = Frame::Zeros(field.width, field.height, field.channels);
+  const int channels = frame.num_channels();
+  for (int y = 0; y < field.height; ++y)
+    for (int x = 0; x < field.width; ++x) {
+      const double dx = x + 0.5 - x_px, dy = y + 0.5 - y_px;
+      const double r_mm = field.pixel_pitch_mm * std::sqrt(dx * dx + dy * dy);
+      const double theta = DirectionAngle(dx, dy);
+      for (int ch = 0; ch < channels; ++ch) {
+        double sum = 0.0;
+        for (const Neighbour& n : used)
+          sum += n.weight * EvalVariant(field.variant, field.points[n.point], ch, r_mm, theta);
+        const double rho =
+            field.texture.rho[(static_cast<size_t>(y) * field.width + x) * channels + ch];
+        frame.at(x, y, ch) = static_cast<float>(rho * sum / total);
+      }
+    }
+  return frame;
+}
+
+}  // namespace lucent

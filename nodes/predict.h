@@ -1,0 +1,45 @@
+#pragma once
+
+// Prediction from a fitted run (the stage `lucent render --spot` and the held-out error use):
+// the frame a laser spot at sub-pixel (X, Y) would give, per SPEC.md §3,
+//   s(xo) = rho(xo) * sum_j w_j Rd_j(xo - spot),
+// where j runs over the (up to) four lit points whose pixel centres surround the spot, w_j are
+// their bilinear weights (renormalised over the points that hold a fit), and Rd_j is the model
+// of lit point j evaluated at the distance and direction from the actual spot to xo's centre.
+// Values are in the sweep's frame units, since the models are fitted to frame values.
+
+#include "model/texture.h"
+#include "storage/frame.h"
+#include "storage/run_file.h"
+
+#include <string>
+#include <vector>
+
+namespace lucent {
+
+// One variant's model over the field, loaded from a run file.
+struct FittedField {
+  int width = 0;
+  int height = 0;
+  std::vector<std::string> channels;
+  double pixel_pitch_mm = 0.0;
+  VariantSpec variant;
+  // Per pixel (y * width + x): the point's result (kNotDone where no frame lit it).
+  std::vector<PointResult> points;
+  // rho(xo) per pixel and channel (all 1 when the run file has no texture).
+  TextureMap texture;
+};
+
+// The variant with the lowest mean logE over channels in the run's summary (the first variant
+// when the run has no summary yet).
+std::string BestVariant(const RunFile& run);
+
+// Loads one variant (by name; "" = BestVariant). DataError naming the run file when it has no
+// such variant ("has: ...") or no fitted point.
+FittedField LoadFittedField(const RunFile& run, const std::string& variant);
+
+// The predicted frame for a spot at (x_px, y_px) (SPEC.md §1 pixel units). DataError when no
+// lit point lies within one pixel of the spot's surrounding pixel centres.
+Frame PredictSpot(const FittedField& field, double x_px, double y_px);
+
+}  // namespace lucent

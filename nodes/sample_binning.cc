@@ -1,0 +1,155 @@
+#include "nodes/sample_binning.h"
+
+#include "model/exp_profile.h"
+#include "storage/errors.h"
+
+#include <algorithm>
+#include <cmath>
+#include <numeric>
+
+namespace lucent {
+
+bool SampleBinningOptions::Check(std::string* why) const {
+  auto fail = [&](const std::string& message) {
+    if (why) *why = message;
+    return false;
+  };
+  if (!(pixel_pitch_mm > 0.0) || !std::isfinite(pixel_pitch_mm))
+    return fail("pixel_pitch_mm must be finite and > 0");
+  if (!(noise_floor >= 0.0) || !std::isfinite(noise_floor))
+    return fail("noise_floor must be finite and >= 0");
+  if (!(noise_threshold >= 0.0) || !std::isfinite(noise_threshold))
+    return fail("noise_threshold must be finite and >= 0");
+  if (!(saturation > 0.0)) return fail("saturation must be > 0");
+  if (!(saturation > noise_threshold * noise_floor))
+    return fail("saturation must lie above noise_threshold x noise_floor");
+  if (!(max_radius_px > 0.0)) return fail("max_radius_px must be > 0");
+  if (!(max_radius_mm > 0.0)) return fail("max_radius_mm must be > 0");
+  if (num_segments < 1 || num_segments > 64) return fail("num_segments must be in 1..64");
+  return true;
+}
+
+std::ostream& operator<<(std::ostream& os, const SampleBinningOptions& o) {
+  return os << "SampleBinningOptions{pixel_pitch_mm=" << o.pixel_pitch_mm
+            << ", noise_floor=" << o.noise_floor << ", noise_threshold=" << o.noise_threshold
+            << ", saturation=" << o.saturation << ", max_radius_px=" << o.max_radius_px
+            << ", max_radius_mm=" << o.max_radius_mm
+            << ", exclude_lit_pixel=" << o.exclude_lit_pixel << ", num_segments=" << o.num_segments
+            << "}";
+}
+
+std::ostream& operator<<(std::ostream& os, const BinnedSamples& b) {
+  os << "BinnedSamples{" << b.size() << " samples x " << b.samples.num_channels << " channels of "
+     << b.considered << " pixels; dropped: non_finite=" << b.non_finite
+     << ", saturated=" << b.saturated << ", below_noise=" << b.below_noise
+     << ", excluded=" << b.excluded << "; per segment";
+  for (size_t l = 0; l + 1 < b.segment_begin.size(); ++l)
+    os << " " << b.segment_begin[l + 1] - b.segment_begin[l];
+  return os << "}";
+}
+
+BinnedSamples BinSamples(const Frame& frame,
+                         double spot_x_px,
+                         double spot_y_px,
+                         int lit_x,
+                         int lit_y,
+                         const SampleBinningOptions& options) {
+  std::string why;
+  if (!options.Check(&why)) throw ConfigError("sample binning: " + why);
+  const int channels = frame.num_channels();
+  const size_t expected =
+      static_cast<size_t>(std::max(frame.width, 0)) * std::max(frame.height, 0) * channels;
+  if (frame.width < 1 || frame.height < 1 || channels < 1 || frame.pixels.size() != expected)
+    throw DataError("sample binning: frame has " + std::to_string(frame.pixels.size()) +
+                    " values, not width x height x channels = " + std::to_string(expected));
+  if (!std::isfinite(spot_x_px) || !std::isfinite(spot_y_px))
+    throw DataError("sample binning: spot position is not finite");
+  if (lit_x < 0 || lit_y < 0 || lit_x >= frame.width || lit_y >= frame.height)
+    throw DataError("sample binning: lit pixel (" + std::to_string(lit_x) + ", " +
+                    std::to_string(lit_y) + ") is outside the " + std::to_string(frame.width) +
+                    "x" + std::to_string(frame.height) + " frame");
+
+  const double pitch = options.pixel_pitch_mm;
+  const double radius_px = std::min(options.max_radius_px, options.max_radius_mm / pitch);
+  const double radius2 = radius_px * radius_px;
+  // The pixels whose centre can lie within the radius.
+  int x0 = 0, x1 = frame.width - 1, y0 = 0, y1 = frame.height - 1;
+  if (std::isfinite(radius_px)) {
+    x0 = std::max(x0, static_cast<int>(std::floor(spot_x_px - radius_px - 0.5)));
+    x1 = std::min(x1, static_cast<int>(std::ceil(spot_x_px + radius_px)));
+    y0 = std::max(y0, static_cast<int>(std::floor(spot_y_px - radius_px - 0.5)));
+    y1 = std::min(y1, static_cast<int>(std::ceil(spot_y_px + radius_px)));
+  }
+  const float saturation = static_cast<float>(std::min(options.saturation, 3.0e38));
+  const double threshold = options.noise_threshold * options.noise_floor;
+  const int num_segments = options.num_segments;
+
+  BinnedSamples out;
+  out.samples.num_channels = channels;
+  // Samples in pixel order first, then reordered by segment.
+  std::vector<double> r_mm, theta, value;
+  std::vector<int32_t> pixel;
+  std::vector<int16_t> segment;
+  for (int y = y0; y <= y1; ++y) {
+    const double dy = y + 0.5 - spot_y_px;
+    for (int x = x0; x <= x1; ++x) {
+      const double dx = x + 0.5 - spot_x_px;
+      const double d2 = dx * dx + dy * dy;
+      if (d2 > radius2) continue;
+      ++out.considered;
+      if (options.exclude_lit_pixel && x == lit_x && y == lit_y) {
+        ++out.excluded;
+        continue;
+      }
+      const float* p = &frame.pixels[frame.index(x, y)];
+      bool non_finite = false, saturated = false, below = false;
+      for (int ch = 0; ch < channels; ++ch) {
+        if (!std::isfinite(p[ch])) {
+          non_finite = true;
+        } else if (p[ch] >= saturation) {
+          saturated = true;
+        } else if (!(p[ch] > threshold) || !(p[ch] > 0.0f)) {
+          below = true;
+        }
+      }
+      if (non_finite) {
+        ++out.non_finite;
+      } else if (saturated) {
+        ++out.saturated;
+      } else if (below) {
+        ++out.below_noise;
+      } else {
+        const double t = DirectionAngle(dx, dy);
+        r_mm.push_back(pitch * std::sqrt(d2));
+        theta.push_back(t);
+        for (int ch = 0; ch < channels; ++ch) value.push_back(p[ch]);
+        pixel.push_back(static_cast<int32_t>(y * frame.width + x));
+        segment.push_back(static_cast<int16_t>(
+            std::min(num_segments - 1, static_cast<int>(t * num_segments / kTwoPi))));
+      }
+    }
+  }
+
+  // Stable counting sort by segment: pixel order is kept inside each segment.
+  const size_t n = r_mm.size();
+  out.segment_begin.assign(num_segments + 1, 0);
+  for (int16_t l : segment) ++out.segment_begin[l + 1];
+  std::partial_sum(out.segment_begin.begin(), out.segment_begin.end(), out.segment_begin.begin());
+  std::vector<int32_t> next(out.segment_begin.begin(), out.segment_begin.end() - 1);
+  out.samples.r_mm.resize(n);
+  out.samples.theta.resize(n);
+  out.samples.value.resize(n * channels);
+  out.pixel.resize(n);
+  out.segment.resize(n);
+  for (size_t i = 0; i < n; ++i) {
+    const int32_t j = next[segment[i]]++;
+    out.samples.r_mm[j] = r_mm[i];
+    out.samples.theta[j] = theta[i];
+    std::copy_n(&value[i * channels], channels, &out.samples.value[j * channels]);
+    out.pixel[j] = pixel[i];
+    out.segment[j] = segment[i];
+  }
+  return out;
+}
+
+}  // namespace lucent

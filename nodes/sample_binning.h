@@ -1,0 +1,96 @@
+#pragma once
+
+// Sample binning (issue 4, stage 4): the valid samples s(xi, xo) of one winning frame, as the
+// fitter's PointSamples of its lit point xi.
+//
+// For every pixel xo of the frame (within the radius limits), with centre (c + 0.5, r + 0.5)
+// and the detected spot at (x_s, y_s) (SPEC.md §1):
+//   dx = c + 0.5 - x_s,  dy = r + 0.5 - y_s,
+//   r_mm = pixel_pitch_mm * sqrt(dx^2 + dy^2),   theta = atan2(dy, dx) in [0, 2 pi)
+// and the values of all channels. A sample is valid only when EVERY channel is: finite, above
+// noise_threshold x noise_floor (and > 0, since the error metric takes its log), below
+// saturation; the lit pixel is excluded when asked (SPEC.md §4: the valid samples lie "outside
+// the lit pixel"). All-or-nothing, because the fits of Eq. 5 share one fall-off over the
+// channels of a sample and PointSamples holds every channel of every sample; a pixel that fails
+// in one channel is lost for all (counted once, under the first failing reason in the order
+// non-finite, saturated, below noise).
+//
+// Direction index: with L = num_segments the sample lies between the segment centres
+// l = floor(theta L / (2 pi)) and l + 1 (mod L), so it feeds the hats of those two; samples are
+// ordered by that index (then by pixel), and segment_begin gives each index's range, so a
+// writer can append them per (xi, segment) without sorting again.
+//
+// Worked example: pitch 0.1 mm, spot at (10.5, 10.5), pixel (13, 14): dx = 3, dy = 4,
+// r_mm = 0.5, theta = 0.9273; with L = 8 its index is 1.
+
+#include "model/exp_fitter.h"
+#include "storage/frame.h"
+
+#include <cstdint>
+#include <limits>
+#include <ostream>
+#include <string>
+#include <vector>
+
+namespace lucent {
+
+// Options of the sample binning; configs/fit/*.yaml mirror these fields.
+struct SampleBinningOptions {
+  // Size of one camera pixel on the sample surface in mm (> 0).
+  double pixel_pitch_mm = 0.1;
+  // Camera noise floor in frame units (the manifest's, or the estimate of noise_floor.h).
+  double noise_floor = 0.0;
+  // A value must exceed noise_threshold x noise_floor to be a sample.
+  double noise_threshold = 3.0;
+  // Values at or above this are unusable; infinity = never.
+  double saturation = std::numeric_limits<double>::infinity();
+  // Pixels whose centre lies farther than this from the spot (pixels) are dropped; inf = none.
+  double max_radius_px = std::numeric_limits<double>::infinity();
+  // The same limit in mm; the smaller of the two applies.
+  double max_radius_mm = std::numeric_limits<double>::infinity();
+  // Leave out the lit pixel (the one holding the spot, dominated by the surface reflection).
+  bool exclude_lit_pixel = true;
+  // Direction segments L of the direction index (1 = isotropic).
+  int num_segments = 1;
+
+  // True when every field is in range; otherwise says why.
+  bool Check(std::string* why) const;
+};
+
+std::ostream& operator<<(std::ostream& os, const SampleBinningOptions& options);
+
+// The valid samples of one lit point and what was dropped.
+struct BinnedSamples {
+  // The samples: r_mm, theta and every channel's value (frame units), ordered by segment.
+  PointSamples samples;
+  // Row-major pixel index y * width + x of each sample's xo.
+  std::vector<int32_t> pixel;
+  // Direction index of each sample (see the header).
+  std::vector<int16_t> segment;
+  // Samples of index l are [segment_begin[l], segment_begin[l + 1]); size num_segments + 1.
+  std::vector<int32_t> segment_begin;
+  // Pixels looked at (inside the radius limits, lit pixel included).
+  int64_t considered = 0;
+  // Pixels dropped, each once: a non-finite channel, a saturated channel, a channel at or
+  // below the noise threshold, the lit pixel.
+  int64_t non_finite = 0;
+  int64_t saturated = 0;
+  int64_t below_noise = 0;
+  int64_t excluded = 0;
+
+  int size() const { return samples.size(); }
+};
+
+std::ostream& operator<<(std::ostream& os, const BinnedSamples& binned);
+
+// The valid samples of `frame` for the spot at (spot_x_px, spot_y_px) lighting pixel
+// (lit_x, lit_y). Throws ConfigError when the options fail Check(), DataError when the frame's
+// size and pixel count disagree, the spot is not finite or the lit pixel is outside the frame.
+BinnedSamples BinSamples(const Frame& frame,
+                         double spot_x_px,
+                         double spot_y_px,
+                         int lit_x,
+                         int lit_y,
+                         const SampleBinningOptions& options);
+
+}  // namespace lucent

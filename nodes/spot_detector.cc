@@ -1,0 +1,387 @@
+#include "nodes/spot_detector.h"
+
+#include "nodes/noise_floor.h"
+#include "storage/errors.h"
+
+#include <opencv2/core.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <limits>
+#include <numbers>
+#include <vector>
+
+namespace lucent {
+namespace {
+
+// Quality is capped so that noise-free frames get a finite figure.
+constexpr double kMaxQuality = 1e6;
+
+// Median of the finite values of the image; 0 when there are none.
+double FiniteMedian(const cv::Mat& image) {
+  std::vector<float> v;
+  v.reserve(image.total());
+  for (int y = 0; y < image.rows; ++y) {
+    const float* row = image.ptr<float>(y);
+    for (int x = 0; x < image.cols; ++x)
+      if (std::isfinite(row[x])) v.push_back(row[x]);
+  }
+  if (v.empty()) return 0.0;
+  const size_t mid = v.size() / 2;
+  std::nth_element(v.begin(), v.begin() + mid, v.end());
+  return v[mid];
+}
+
+// Robust noise sigma of a one-channel image (the fourth-difference MAD of noise_floor.h); 0
+// for an image too small to hold a stencil.
+double ImageNoiseSigma(const cv::Mat& image) {
+  Frame frame = Frame::Zeros(image.cols, image.rows, {"Y"});
+  for (int y = 0; y < image.rows; ++y)
+    std::copy_n(image.ptr<float>(y), image.cols, frame.pixels.begin() + y * image.cols);
+  NoiseFloorOptions options;
+  options.max_samples_per_frame = 1 << 20;
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  try {
+    return EstimateNoiseFloor(frame, nan, nan, options).noise_floor;
+  } catch (const DataError&) {
+    return 0.0;
+  }
+}
+
+// Centroid (pixel-centre convention) of the weights max(0, min(I, clip) - level) over a window.
+bool ClippedCentroid(const cv::Mat& image,
+                     const cv::Rect& window,
+                     double clip,
+                     double level,
+                     double* x_px,
+                     double* y_px) {
+  cv::Mat w;
+  cv::min(image(window), clip, w);
+  w -= level;
+  cv::threshold(w, w, 0.0, 0.0, cv::THRESH_TOZERO);
+  const cv::Moments m = cv::moments(w, /*binaryImage=*/false);
+  if (!(m.m00 > 0.0)) return false;
+  *x_px = window.x + m.m10 / m.m00 + 0.5;
+  *y_px = window.y + m.m01 / m.m00 + 0.5;
+  return true;
+}
+
+// Fits the Gaussian bell log(I - b) = a0 + a1 x + a2 y + a3 (x^2 + y^2) by weighted least
+// squares to the unsaturated pixels of `window` that stand more than `min_height` above the
+// background b; the centre is (-a1, -a2) / (2 a3). Leaves (*x_px, *y_px) when it cannot.
+bool FitRimBell(const cv::Mat& image,
+                const cv::Mat& saturated,
+                const cv::Rect& window,
+                double background,
+                double min_height,
+                double* x_px,
+                double* y_px) {
+  // Coordinates relative to the start keep the normal equations well conditioned.
+  const double x0 = *x_px, y0 = *y_px;
+  std::vector<double> rows, rhs;
+  for (int y = window.y; y < window.y + window.height; ++y) {
+    const float* row = image.ptr<float>(y);
+    const uint8_t* sat_row = saturated.ptr<uint8_t>(y);
+    for (int x = window.x; x < window.x + window.width; ++x) {
+      const double v = row[x] - background;
+      if (sat_row[x] || !(v > min_height)) continue;
+      const double dx = x + 0.5 - x0, dy = y + 0.5 - y0;
+      // Weight v: the rows are scaled by sqrt of the weight v^2.
+      rows.insert(rows.end(), {v, v * dx, v * dy, v * (dx * dx + dy * dy)});
+      rhs.push_back(v * std::log(v));
+    }
+  }
+  const int n = static_cast<int>(rhs.size());
+  if (n < 6) return false;
+  cv::Mat a(n, 4, CV_64F, rows.data()), b(n, 1, CV_64F, rhs.data()), p;
+  if (!cv::solve(a, b, p, cv::DECOMP_QR)) return false;
+  const double a3 = p.at<double>(3);
+  if (!(a3 < 0.0)) return false;
+  const double cx = x0 - p.at<double>(1) / (2.0 * a3), cy = y0 - p.at<double>(2) / (2.0 * a3);
+  if (!std::isfinite(cx) || !std::isfinite(cy) || !window.contains(cv::Point(cx, cy))) return false;
+  *x_px = cx;
+  *y_px = cy;
+  return true;
+}
+
+// The fixed point of the Gaussian-window centroid (see the header), started at (*x_px, *y_px).
+// Returns the iterations taken; leaves the start when the weights vanish or it runs away.
+int RefineCentre(const cv::Mat& image,
+                 double background,
+                 double s,
+                 const SpotDetectorOptions& options,
+                 double* x_px,
+                 double* y_px) {
+  const int radius = static_cast<int>(std::ceil(4.0 * s));
+  const double inv_two_s2 = 1.0 / (2.0 * s * s);
+  const double x_start = *x_px, y_start = *y_px;
+  double cx = x_start, cy = y_start;
+  int it = 0;
+  while (it < options.max_iterations) {
+    ++it;
+    const int px = static_cast<int>(std::floor(cx)), py = static_cast<int>(std::floor(cy));
+    double sw = 0.0, sx = 0.0, sy = 0.0;
+    for (int y = std::max(0, py - radius); y <= std::min(image.rows - 1, py + radius); ++y) {
+      const float* row = image.ptr<float>(y);
+      const double dy = y + 0.5 - cy;
+      for (int x = std::max(0, px - radius); x <= std::min(image.cols - 1, px + radius); ++x) {
+        const double dx = x + 0.5 - cx;
+        const double w = std::exp(-(dx * dx + dy * dy) * inv_two_s2) * (row[x] - background);
+        sw += w;
+        sx += w * dx;
+        sy += w * dy;
+      }
+    }
+    if (!(sw > 0.0)) break;
+    const double step_x = sx / sw, step_y = sy / sw;
+    cx += step_x;
+    cy += step_y;
+    if (std::hypot(cx - x_start, cy - y_start) > 2.0 * radius) break;
+    if (std::hypot(step_x, step_y) < options.tolerance_px) {
+      *x_px = cx;
+      *y_px = cy;
+      return it;
+    }
+  }
+  if (std::hypot(cx - x_start, cy - y_start) <= 2.0 * radius && std::isfinite(cx) &&
+      std::isfinite(cy)) {
+    *x_px = cx;
+    *y_px = cy;
+  }
+  return it;
+}
+
+}  // namespace
+
+bool SpotDetectorOptions::Check(std::string* why) const {
+  auto fail = [&](const std::string& message) {
+    if (why) *why = message;
+    return false;
+  };
+  if (!(saturation > 0.0)) return fail("saturation must be > 0");
+  if (!(noise_floor >= 0.0) || !std::isfinite(noise_floor))
+    return fail("noise_floor must be finite and >= 0");
+  if (!(min_snr > 0.0) || !std::isfinite(min_snr)) return fail("min_snr must be finite and > 0");
+  if (!(second_spot_ratio > 0.0 && second_spot_ratio < 1.0))
+    return fail("second_spot_ratio must be in (0, 1)");
+  if (!(second_spot_snr >= 0.0) || !std::isfinite(second_spot_snr))
+    return fail("second_spot_snr must be finite and >= 0");
+  if (min_spot_area_px < 1) return fail("min_spot_area_px must be at least 1");
+  if (max_hot_pixels < 0) return fail("max_hot_pixels must be >= 0");
+  if (max_saturated_area_px < 1) return fail("max_saturated_area_px must be at least 1");
+  if (!(rim_min_fraction > 0.0 && rim_min_fraction < 1.0))
+    return fail("rim_min_fraction must be in (0, 1)");
+  if (!(max_bad_pixel_fraction >= 0.0 && max_bad_pixel_fraction <= 1.0))
+    return fail("max_bad_pixel_fraction must be in [0, 1]");
+  if (!(window_sigma_px >= 0.5 && window_sigma_px <= 10.0))
+    return fail("window_sigma_px must be in [0.5, 10]");
+  if (max_iterations < 1) return fail("max_iterations must be at least 1");
+  if (!(tolerance_px > 0.0)) return fail("tolerance_px must be > 0");
+  return true;
+}
+
+std::ostream& operator<<(std::ostream& os, const SpotDetectorOptions& o) {
+  return os << "SpotDetectorOptions{saturation=" << o.saturation
+            << ", noise_floor=" << o.noise_floor << ", min_snr=" << o.min_snr
+            << ", second_spot_ratio=" << o.second_spot_ratio
+            << ", second_spot_snr=" << o.second_spot_snr
+            << ", min_spot_area_px=" << o.min_spot_area_px
+            << ", max_hot_pixels=" << o.max_hot_pixels
+            << ", max_saturated_area_px=" << o.max_saturated_area_px
+            << ", rim_min_fraction=" << o.rim_min_fraction
+            << ", max_bad_pixel_fraction=" << o.max_bad_pixel_fraction
+            << ", window_sigma_px=" << o.window_sigma_px << "}";
+}
+
+std::string_view ToString(SpotStatus status) {
+  switch (status) {
+    case SpotStatus::kFound:
+      return "found";
+    case SpotStatus::kNoSpot:
+      return "no_spot";
+    case SpotStatus::kTwoSpots:
+      return "two_spots";
+    case SpotStatus::kSaturatedBlobTooLarge:
+      return "saturated_blob_too_large";
+    case SpotStatus::kTooManyBadPixels:
+      return "too_many_bad_pixels";
+  }
+  return "unknown";
+}
+
+std::ostream& operator<<(std::ostream& os, SpotStatus status) { return os << ToString(status); }
+
+std::ostream& operator<<(std::ostream& os, const SpotDetection& d) {
+  os << "SpotDetection{" << d.status;
+  if (d.found()) os << " at (" << d.x_px << ", " << d.y_px << ")";
+  os << ", quality=" << d.quality << ", peak=" << d.peak << ", background=" << d.background
+     << ", noise_sigma=" << d.noise_sigma << ", blobs=" << d.num_blobs;
+  if (d.saturated) os << ", saturated " << d.saturated_area_px << " px";
+  if (d.clipped_by_edge) os << ", clipped by the edge";
+  if (d.hot_pixels > 0) os << ", hot_pixels=" << d.hot_pixels;
+  return os << ", non_finite=" << d.non_finite_values << ", iterations=" << d.iterations << "}";
+}
+
+SpotDetection DetectSpot(const Frame& frame, const SpotDetectorOptions& options) {
+  std::string why;
+  if (!options.Check(&why)) throw ConfigError("spot detector: " + why);
+  const int channels = frame.num_channels();
+  const size_t expected =
+      static_cast<size_t>(std::max(frame.width, 0)) * std::max(frame.height, 0) * channels;
+  if (frame.width < 1 || frame.height < 1 || channels < 1 || frame.pixels.size() != expected)
+    throw DataError("spot detector: frame has " + std::to_string(frame.pixels.size()) +
+                    " values, not width x height x channels = " + std::to_string(expected));
+
+  SpotDetection result;
+  // The channel mean, the saturated pixels (any channel), and the count of non-finite values.
+  cv::Mat image(frame.height, frame.width, CV_32F);
+  cv::Mat saturated = cv::Mat::zeros(frame.height, frame.width, CV_8U);
+  const float saturation = static_cast<float>(std::min(options.saturation, 3.0e38));
+  const float nan = std::numeric_limits<float>::quiet_NaN();
+  for (int y = 0; y < frame.height; ++y) {
+    float* row = image.ptr<float>(y);
+    uint8_t* sat_row = saturated.ptr<uint8_t>(y);
+    for (int x = 0; x < frame.width; ++x) {
+      const float* p = &frame.pixels[frame.index(x, y)];
+      double sum = 0.0;
+      bool finite = true;
+      for (int ch = 0; ch < channels; ++ch) {
+        if (!std::isfinite(p[ch])) {
+          finite = false;
+          ++result.non_finite_values;
+        } else if (p[ch] >= saturation) {
+          sat_row[x] = 1;
+        }
+        sum += p[ch];
+      }
+      row[x] = finite ? static_cast<float>(sum / channels) : nan;
+      if (!finite) sat_row[x] = 0;
+    }
+  }
+  if (result.non_finite_values > options.max_bad_pixel_fraction * static_cast<double>(expected)) {
+    result.status = SpotStatus::kTooManyBadPixels;
+    return result;
+  }
+  const double background = FiniteMedian(image);
+  if (result.non_finite_values > 0) {
+    for (int y = 0; y < image.rows; ++y) {
+      float* row = image.ptr<float>(y);
+      for (int x = 0; x < image.cols; ++x)
+        if (!std::isfinite(row[x])) row[x] = static_cast<float>(background);
+    }
+  }
+  result.background = background;
+  result.noise_sigma = options.noise_floor > 0.0 ? options.noise_floor : ImageNoiseSigma(image);
+
+  // The peak, and the blobs above the spot threshold. A peak whose blob has fewer than
+  // min_spot_area_px pixels is a hot pixel (or a small cluster): it is set to the background
+  // and the search repeated, so it is neither the spot nor a second one.
+  double max_value = 0.0, height = 0.0;
+  cv::Point max_loc;
+  cv::Mat labels, stats, centroids;
+  int num_labels = 0, spot_label = 0;
+  for (;;) {
+    cv::minMaxLoc(image, nullptr, &max_value, nullptr, &max_loc);
+    height = max_value - background;
+    result.peak = max_value;
+    if (!(height > 0.0) || !(height > options.min_snr * result.noise_sigma)) {
+      result.status = SpotStatus::kNoSpot;
+      result.quality = height > 0.0 && result.noise_sigma > 0.0 ? height / result.noise_sigma : 0.0;
+      return result;
+    }
+    const double threshold = background + std::max(options.second_spot_ratio * height,
+                                                   options.second_spot_snr * result.noise_sigma);
+    cv::Mat above;
+    cv::threshold(image, above, threshold, 255.0, cv::THRESH_BINARY);
+    above.convertTo(above, CV_8U);
+    above.at<uint8_t>(max_loc) = 255;
+    num_labels = cv::connectedComponentsWithStats(above, labels, stats, centroids, 8, CV_32S);
+    spot_label = labels.at<int>(max_loc);
+    if (stats.at<int>(spot_label, cv::CC_STAT_AREA) >= options.min_spot_area_px) break;
+    const cv::Mat hot = labels == spot_label;
+    result.hot_pixels += cv::countNonZero(hot);
+    if (result.hot_pixels > options.max_hot_pixels) {
+      result.status = SpotStatus::kTooManyBadPixels;
+      return result;
+    }
+    image.setTo(background, hot);
+    saturated.setTo(0, hot);
+  }
+  result.quality = std::min(kMaxQuality, height / std::max(result.noise_sigma, 1e-300));
+
+  // Every blob but the peak's is another spot.
+  result.num_blobs = 1;
+  for (int label = 1; label < num_labels; ++label)
+    if (label != spot_label && stats.at<int>(label, cv::CC_STAT_AREA) >= options.min_spot_area_px)
+      ++result.num_blobs;
+  if (result.num_blobs > 1) {
+    result.status = SpotStatus::kTwoSpots;
+    return result;
+  }
+  const cv::Rect blob(stats.at<int>(spot_label, cv::CC_STAT_LEFT),
+                      stats.at<int>(spot_label, cv::CC_STAT_TOP),
+                      stats.at<int>(spot_label, cv::CC_STAT_WIDTH),
+                      stats.at<int>(spot_label, cv::CC_STAT_HEIGHT));
+  // The blob with a margin of two pixels, inside the frame.
+  const cv::Rect window = cv::Rect(blob.x - 2, blob.y - 2, blob.width + 4, blob.height + 4) &
+                          cv::Rect(0, 0, frame.width, frame.height);
+
+  // Saturated pixels of the spot's blob.
+  cv::Mat in_blob = (labels == spot_label) & (saturated != 0);
+  result.saturated_area_px = cv::countNonZero(in_blob);
+  if (result.saturated_area_px > 0) {
+    result.saturated = true;
+    if (result.saturated_area_px > options.max_saturated_area_px) {
+      result.status = SpotStatus::kSaturatedBlobTooLarge;
+      return result;
+    }
+    // The plateau itself only fixes the centre to a fraction of its size; the unsaturated
+    // pixels of its rim still follow the reflection's bell. Fit log(I - b) = a + b x + c y +
+    // d (x^2 + y^2) to them (a Gaussian, weighted by (I - b)^2 for the log's noise); fall
+    // back to the blob's centroid when too few rim pixels remain or the fit is not a bell.
+    const cv::Moments m = cv::moments(in_blob, /*binaryImage=*/true);
+    double x = m.m10 / m.m00 + 0.5;
+    double y = m.m01 / m.m00 + 0.5;
+    double clip = 0.0;
+    cv::minMaxLoc(image, nullptr, &clip, nullptr, nullptr, in_blob);
+    const cv::Rect unclipped_rim(blob.x - 3, blob.y - 3, blob.width + 6, blob.height + 6);
+    const cv::Rect rim = unclipped_rim & cv::Rect(0, 0, frame.width, frame.height);
+    result.clipped_by_edge = rim != unclipped_rim;
+    if (FitRimBell(image,
+                   saturated,
+                   rim,
+                   background,
+                   std::max(options.min_snr * result.noise_sigma,
+                            options.rim_min_fraction * (clip - background)),
+                   &x,
+                   &y))
+      result.iterations = 1;
+    result.x_px = x;
+    result.y_px = y;
+    result.status = SpotStatus::kFound;
+    return result;
+  }
+
+  // Unsaturated: start at the centroid of the blob above half height, refine with the window.
+  double x = max_loc.x + 0.5, y = max_loc.y + 0.5;
+  ClippedCentroid(image, window, max_value, background + 0.5 * height, &x, &y);
+  // The window follows the spot's size (a Gaussian's half-maximum area is 2 pi ln 2 sigma^2),
+  // so a wide spot is not measured by its noisy top alone.
+  const cv::Mat half = (labels == spot_label) & (image > background + 0.5 * height);
+  const double spot_sigma_px =
+      std::sqrt(cv::countNonZero(half) / (2.0 * std::numbers::pi * std::numbers::ln2));
+  const double window_sigma_px = std::clamp(spot_sigma_px, options.window_sigma_px, 10.0);
+  result.iterations = RefineCentre(image, background, window_sigma_px, options, &x, &y);
+  const int radius = static_cast<int>(std::ceil(4.0 * window_sigma_px));
+  result.clipped_by_edge = std::floor(x) - radius < 0 || std::floor(y) - radius < 0 ||
+                           std::floor(x) + radius >= frame.width ||
+                           std::floor(y) + radius >= frame.height;
+  result.x_px = x;
+  result.y_px = y;
+  result.status = SpotStatus::kFound;
+  return result;
+}
+
+}  // namespace lucent

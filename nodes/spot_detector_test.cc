@@ -1,0 +1,348 @@
+#include "nodes/spot_detector.h"
+
+#include "nodes/test_frames.h"
+#include "storage/errors.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <limits>
+#include <random>
+#include <sstream>
+#include <vector>
+
+namespace lucent {
+namespace {
+
+// Errors of the detector over `count` random sub-pixel positions in the middle of the frame.
+struct PositionErrors {
+  double rms_px = 0.0;
+  double max_px = 0.0;
+  double bias_x_px = 0.0;
+  double bias_y_px = 0.0;
+  int not_found = 0;
+};
+
+PositionErrors MeasurePositionErrors(const SpotSceneOptions& scene,
+                                     const SpotDetectorOptions& options,
+                                     int count,
+                                     uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<double> ux(scene.width * 0.3, scene.width * 0.7);
+  std::uniform_real_distribution<double> uy(scene.height * 0.3, scene.height * 0.7);
+  PositionErrors e;
+  double sum2 = 0.0;
+  int found = 0;
+  for (int i = 0; i < count; ++i) {
+    const double x = ux(rng), y = uy(rng);
+    const SpotDetection d = DetectSpot(RenderSpotFrame(scene, x, y, seed + i), options);
+    if (!d.found()) {
+      ++e.not_found;
+      continue;
+    }
+    ++found;
+    const double ex = d.x_px - x, ey = d.y_px - y;
+    sum2 += ex * ex + ey * ey;
+    e.max_px = std::max(e.max_px, std::hypot(ex, ey));
+    e.bias_x_px += ex;
+    e.bias_y_px += ey;
+  }
+  if (found > 0) {
+    e.rms_px = std::sqrt(sum2 / found);
+    e.bias_x_px /= found;
+    e.bias_y_px /= found;
+  }
+  return e;
+}
+
+std::ostream& operator<<(std::ostream& os, const PositionErrors& e) {
+  return os << "rms " << e.rms_px << " px, max " << e.max_px << " px, bias (" << e.bias_x_px << ", "
+            << e.bias_y_px << ") px, not found " << e.not_found;
+}
+
+// RGB frames of marble (better dipole glow) with read noise: the sweep's typical frame.
+SpotSceneOptions MarbleScene() {
+  SpotSceneOptions scene;
+  scene.dipole_medium = "marble";
+  scene.glow_power = 1.0;
+  scene.read_noise = 1e-3;
+  return scene;
+}
+
+TEST(SpotDetector, UnsaturatedSpotsWithinTargetRms) {
+  const PositionErrors e = MeasurePositionErrors(MarbleScene(), {}, 300, 1);
+  std::cout << "unsaturated, marble glow, read noise 1e-3: " << e << "\n";
+  EXPECT_EQ(e.not_found, 0);
+  EXPECT_LT(e.rms_px, /*max_rms_px=*/0.05) << e;
+}
+
+TEST(SpotDetector, LowSnrSpotsStillWithinTargetRms) {
+  SpotSceneOptions scene = MarbleScene();
+  scene.read_noise = 1e-2;  // peak SNR about 20 per channel
+  const PositionErrors e = MeasurePositionErrors(scene, {}, 300, 11);
+  std::cout << "unsaturated, read noise 1e-2: " << e << "\n";
+  EXPECT_EQ(e.not_found, 0);
+  EXPECT_LT(e.rms_px, /*max_rms_px=*/0.05) << e;
+}
+
+TEST(SpotDetector, NarrowAndWideSpotsWithinTargetRms) {
+  for (double sigma : {0.6, 2.5}) {
+    SpotSceneOptions scene = MarbleScene();
+    scene.reflection_sigma_px = sigma;
+    const PositionErrors e = MeasurePositionErrors(scene, {}, 200, 12);
+    std::cout << "reflection sigma " << sigma << " px: " << e << "\n";
+    EXPECT_EQ(e.not_found, 0);
+    EXPECT_LT(e.rms_px, /*max_rms_px=*/0.05) << "sigma " << sigma << ": " << e;
+  }
+}
+
+TEST(SpotDetector, AnisotropicGlowDoesNotBiasTheCentre) {
+  SpotSceneOptions scene = MarbleScene();
+  scene.stretch = 2.0;
+  scene.stretch_angle = 0.6;
+  scene.glow_power = 4.0;
+  const PositionErrors e = MeasurePositionErrors(scene, {}, 300, 2);
+  std::cout << "anisotropic glow (a = 2, x4 power): " << e << "\n";
+  EXPECT_EQ(e.not_found, 0);
+  EXPECT_LT(e.rms_px, /*max_rms_px=*/0.05) << e;
+  EXPECT_LT(std::abs(e.bias_x_px), /*max_bias_px=*/0.01) << e;
+  EXPECT_LT(std::abs(e.bias_y_px), /*max_bias_px=*/0.01) << e;
+}
+
+TEST(SpotDetector, NoiseFreeSpotsAreExactToSamplingError) {
+  SpotSceneOptions scene = MarbleScene();
+  scene.read_noise = 0.0;
+  scene.stretch = 1.6;
+  scene.stretch_angle = 2.0;
+  const PositionErrors e = MeasurePositionErrors(scene, {}, 100, 3);
+  std::cout << "noise-free, anisotropic: " << e << "\n";
+  EXPECT_LT(e.max_px, /*max_error_px=*/0.01) << e;
+}
+
+TEST(SpotDetector, MonochromeFrameWithExponentialGlowAndDarkOffset) {
+  SpotSceneOptions scene;
+  scene.channels = {"Y"};
+  scene.glow_profiles = {ExpProfile{{0.5, 0.05}, {8.0, 1.5}}};
+  scene.background = 0.01;
+  scene.read_noise = 1e-3;
+  scene.reflection_sigma_px = 1.1;
+  const PositionErrors e = MeasurePositionErrors(scene, {}, 200, 4);
+  std::cout << "monochrome, exponential glow, dark offset: " << e << "\n";
+  EXPECT_EQ(e.not_found, 0);
+  EXPECT_LT(e.rms_px, /*max_rms_px=*/0.05) << e;
+}
+
+TEST(SpotDetector, SaturatedSpotsLocatedFromTheBlob) {
+  SpotSceneOptions scene = MarbleScene();
+  scene.reflection_power = 10.0;  // peak about 2.2
+  scene.saturation = 0.5;
+  SpotDetectorOptions options;
+  options.saturation = scene.saturation;
+  const PositionErrors e = MeasurePositionErrors(scene, options, 300, 5);
+  std::cout << "saturated (peak ~4x saturation): " << e << "\n";
+  EXPECT_EQ(e.not_found, 0);
+  EXPECT_LT(e.rms_px, /*max_rms_px=*/0.05) << e;
+
+  // A plateau of about 40 px (peak ~40x saturation) with a strong, stretched glow.
+  SpotSceneOptions heavy = scene;
+  heavy.reflection_power = 100.0;
+  heavy.glow_power = 4.0;
+  heavy.stretch = 2.0;
+  const PositionErrors h = MeasurePositionErrors(heavy, options, 200, 6);
+  std::cout << "heavily saturated (peak ~40x saturation), stretched glow: " << h << "\n";
+  EXPECT_EQ(h.not_found, 0);
+  EXPECT_LT(h.rms_px, /*max_rms_px=*/0.05) << h;
+
+  const SpotDetection d = DetectSpot(RenderSpotFrame(scene, 20.3, 22.7, 9), options);
+  ASSERT_TRUE(d.found()) << d;
+  EXPECT_TRUE(d.saturated) << d;
+  EXPECT_GE(d.saturated_area_px, 4) << d;
+}
+
+TEST(SpotDetector, FrameWithoutSpot) {
+  SpotSceneOptions scene = MarbleScene();
+  scene.reflection_power = 0.0;
+  scene.glow_power = 0.0;
+  const SpotDetection noise_only = DetectSpot(RenderSpotFrame(scene, 20, 20, 1), {});
+  EXPECT_EQ(noise_only.status, SpotStatus::kNoSpot) << noise_only;
+  EXPECT_TRUE(std::isnan(noise_only.x_px));
+
+  scene.read_noise = 0.0;
+  const SpotDetection black = DetectSpot(RenderSpotFrame(scene, 20, 20, 1), {});
+  EXPECT_EQ(black.status, SpotStatus::kNoSpot) << black;
+
+  scene.background = 0.3;
+  const SpotDetection flat = DetectSpot(RenderSpotFrame(scene, 20, 20, 1), {});
+  EXPECT_EQ(flat.status, SpotStatus::kNoSpot) << flat;
+}
+
+TEST(SpotDetector, FaintSpotBelowMinSnrIsNoSpot) {
+  SpotSceneOptions scene = MarbleScene();
+  scene.glow_power = 0.0;
+  scene.reflection_power = 0.01;  // peak about 2e-3 over noise 1e-3 (mean of 3 channels)
+  const SpotDetection d = DetectSpot(RenderSpotFrame(scene, 20.5, 20.5, 3), {});
+  EXPECT_EQ(d.status, SpotStatus::kNoSpot) << d;
+}
+
+TEST(SpotDetector, TwoSpots) {
+  const SpotSceneOptions scene = MarbleScene();
+  Frame frame = RenderSpotFrame(scene, 15.2, 16.8, 1);
+  AddReflection(scene, 30.6, 28.1, 0.5, &frame);
+  const SpotDetection d = DetectSpot(frame, {});
+  EXPECT_EQ(d.status, SpotStatus::kTwoSpots) << d;
+  EXPECT_EQ(d.num_blobs, 2) << d;
+
+  // A reflection far below second_spot_ratio of the main one is not a second spot.
+  Frame faint = RenderSpotFrame(scene, 15.2, 16.8, 1);
+  AddReflection(scene, 30.6, 28.1, 0.05, &faint);
+  const SpotDetection f = DetectSpot(faint, {});
+  EXPECT_EQ(f.status, SpotStatus::kFound) << f;
+}
+
+TEST(SpotDetector, HotPixelsAreNeitherSpotsNorSecondSpots) {
+  SpotSceneOptions scene = MarbleScene();
+  Frame frame = RenderSpotFrame(scene, 18.3, 27.9, 1);
+  for (int ch = 0; ch < 3; ++ch) {
+    frame.at(40, 6, ch) = 1.0f;  // five times the spot's peak
+    frame.at(5, 40, ch) = 0.15f;
+  }
+  const SpotDetection d = DetectSpot(frame, {});
+  ASSERT_TRUE(d.found()) << d;
+  EXPECT_EQ(d.hot_pixels, 1) << d;  // the fainter one stands below second_spot_ratio
+  EXPECT_EQ(d.num_blobs, 1) << d;
+  EXPECT_LT(std::hypot(d.x_px - 18.3, d.y_px - 27.9), /*max_error_px=*/0.05) << d;
+
+  scene.reflection_power = 0.0;
+  scene.glow_power = 0.0;
+  Frame dark = RenderSpotFrame(scene, 18.3, 27.9, 1);
+  for (int ch = 0; ch < 3; ++ch) dark.at(40, 6, ch) = 1.0f;
+  const SpotDetection none = DetectSpot(dark, {});
+  EXPECT_EQ(none.status, SpotStatus::kNoSpot) << none;
+  EXPECT_EQ(none.hot_pixels, 1) << none;
+
+  SpotDetectorOptions strict;
+  strict.max_hot_pixels = 0;
+  const SpotDetection refused = DetectSpot(dark, strict);
+  EXPECT_EQ(refused.status, SpotStatus::kTooManyBadPixels) << refused;
+}
+
+TEST(SpotDetector, TwoSaturatedSpots) {
+  SpotSceneOptions scene = MarbleScene();
+  scene.reflection_power = 10.0;
+  scene.saturation = 0.5;
+  Frame frame = RenderSpotFrame(scene, 12.5, 14.5, 1);
+  AddReflection(scene, 33.0, 30.0, 1.0, &frame);
+  for (float& v : frame.pixels) v = std::min(v, 0.5f);
+  SpotDetectorOptions options;
+  options.saturation = 0.5;
+  const SpotDetection d = DetectSpot(frame, options);
+  EXPECT_EQ(d.status, SpotStatus::kTwoSpots) << d;
+}
+
+TEST(SpotDetector, SaturatedBlobTooLarge) {
+  SpotSceneOptions scene = MarbleScene();
+  scene.reflection_power = 2000.0;
+  scene.reflection_sigma_px = 3.0;
+  scene.saturation = 1.0;
+  SpotDetectorOptions options;
+  options.saturation = 1.0;
+  options.max_saturated_area_px = 50;
+  const SpotDetection d = DetectSpot(RenderSpotFrame(scene, 24.0, 24.0, 1), options);
+  EXPECT_EQ(d.status, SpotStatus::kSaturatedBlobTooLarge) << d;
+  EXPECT_GT(d.saturated_area_px, 50) << d;
+}
+
+TEST(SpotDetector, FewNonFinitePixelsAreCountedAndIgnored) {
+  const SpotSceneOptions scene = MarbleScene();
+  Frame frame = RenderSpotFrame(scene, 21.3, 25.6, 7);
+  const float nan = std::numeric_limits<float>::quiet_NaN();
+  const float inf = std::numeric_limits<float>::infinity();
+  frame.at(3, 4, 0) = nan;
+  frame.at(40, 10, 2) = inf;
+  frame.at(10, 40, 1) = -inf;
+  const SpotDetection d = DetectSpot(frame, {});
+  ASSERT_TRUE(d.found()) << d;
+  EXPECT_EQ(d.non_finite_values, 3);
+  EXPECT_LT(std::hypot(d.x_px - 21.3, d.y_px - 25.6), /*max_error_px=*/0.05) << d;
+}
+
+TEST(SpotDetector, TooManyBadPixels) {
+  const SpotSceneOptions scene = MarbleScene();
+  Frame frame = RenderSpotFrame(scene, 21.3, 25.6, 7);
+  // Every 20th value: 5 % of the values, over the 1 % limit.
+  for (size_t i = 0; i < frame.pixels.size(); i += 20)
+    frame.pixels[i] = std::numeric_limits<float>::quiet_NaN();
+  const SpotDetection d = DetectSpot(frame, {});
+  EXPECT_EQ(d.status, SpotStatus::kTooManyBadPixels) << d;
+
+  for (float& v : frame.pixels) v = std::numeric_limits<float>::infinity();
+  const SpotDetection all = DetectSpot(frame, {});
+  EXPECT_EQ(all.status, SpotStatus::kTooManyBadPixels) << all;
+  EXPECT_EQ(all.non_finite_values, static_cast<int>(frame.pixels.size()));
+}
+
+TEST(SpotDetector, SpotAtTheFrameEdgeDoesNotCrash) {
+  const SpotSceneOptions scene = MarbleScene();
+  for (double x : {0.1, 0.5, 47.9}) {
+    const SpotDetection d = DetectSpot(RenderSpotFrame(scene, x, 47.7, 1), {});
+    ASSERT_TRUE(d.found()) << d;
+    EXPECT_TRUE(d.clipped_by_edge) << d;
+    EXPECT_LT(std::hypot(d.x_px - x, d.y_px - 47.7), /*max_error_px=*/1.0) << d;
+  }
+  const SpotDetection inside = DetectSpot(RenderSpotFrame(scene, 24.2, 23.9, 1), {});
+  EXPECT_FALSE(inside.clipped_by_edge) << inside;
+}
+
+TEST(SpotDetector, TinyFrames) {
+  SpotSceneOptions scene = MarbleScene();
+  scene.width = scene.height = 3;
+  const SpotDetection d = DetectSpot(RenderSpotFrame(scene, 1.4, 1.6, 1), {});
+  ASSERT_TRUE(d.found()) << d;
+  EXPECT_LT(std::hypot(d.x_px - 1.4, d.y_px - 1.6), /*max_error_px=*/0.5) << d;
+  scene.width = scene.height = 1;
+  const SpotDetection one = DetectSpot(RenderSpotFrame(scene, 0.5, 0.5, 1), {});
+  EXPECT_EQ(one.status, SpotStatus::kNoSpot) << one;  // the peak is the median itself
+}
+
+TEST(SpotDetector, KnownNoiseFloorIsUsed) {
+  SpotDetectorOptions options;
+  options.noise_floor = 0.002;
+  const SpotDetection d = DetectSpot(RenderSpotFrame(MarbleScene(), 20.5, 21.5, 1), options);
+  ASSERT_TRUE(d.found()) << d;
+  EXPECT_EQ(d.noise_sigma, 0.002);
+  EXPECT_NEAR(d.quality, (d.peak - d.background) / 0.002, 1e-9);
+}
+
+TEST(SpotDetector, EstimatedNoiseMatchesTheMeanImage) {
+  // Three channels of independent noise 1e-3: the mean image has 1e-3 / sqrt(3).
+  const SpotDetection d = DetectSpot(RenderSpotFrame(MarbleScene(), 20.5, 21.5, 1), {});
+  EXPECT_NEAR(d.noise_sigma, 1e-3 / std::sqrt(3.0), /*abs_error=*/0.1e-3) << d;
+}
+
+TEST(SpotDetector, BadOptionsAndMalformedFramesThrow) {
+  std::string why;
+  SpotDetectorOptions options;
+  EXPECT_TRUE(options.Check(&why)) << why;
+  options.second_spot_ratio = 1.5;
+  EXPECT_FALSE(options.Check(&why));
+  EXPECT_NE(why.find("second_spot_ratio"), std::string::npos) << why;
+  const Frame frame = RenderSpotFrame(MarbleScene(), 20.5, 21.5, 1);
+  EXPECT_THROW(DetectSpot(frame, options), ConfigError);
+
+  Frame truncated = frame;
+  truncated.pixels.resize(10);
+  EXPECT_THROW(DetectSpot(truncated, {}), DataError);
+  EXPECT_THROW(DetectSpot(Frame{}, {}), DataError);
+}
+
+TEST(SpotDetector, PrintsItself) {
+  std::ostringstream os;
+  os << DetectSpot(RenderSpotFrame(MarbleScene(), 20.5, 21.5, 1), {}) << " "
+     << SpotStatus::kSaturatedBlobTooLarge << " " << SpotDetectorOptions{};
+  EXPECT_NE(os.str().find("SpotDetection{found at ("), std::string::npos) << os.str();
+  EXPECT_NE(os.str().find("saturated_blob_too_large"), std::string::npos) << os.str();
+  EXPECT_NE(os.str().find("SpotDetectorOptions{"), std::string::npos) << os.str();
+}
+
+}  // namespace
+}  // namespace lucent
