@@ -1,0 +1,161 @@
+#include "synth/scene.h"
+
+#include "storage/errors.h"
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <numbers>
+
+namespace lucent {
+
+bool SceneOptions::Check(std::string* why) const {
+  std::string reason;
+  auto fail = [&](const char* section) {
+    if (why) *why = std::string(section) + ": " + reason;
+    return false;
+  };
+  if (!volume.Check(&reason)) return fail("volume");
+  if (!laser.Check(&reason)) return fail("laser");
+  if (!transport.Check(&reason)) return fail("transport");
+  if (!camera.Check(&reason)) return fail("camera");
+  if (!sweep.Check(&reason)) return fail("sweep");
+  return true;
+}
+
+std::ostream& operator<<(std::ostream& os, const SceneOptions& s) {
+  return os << "SceneOptions{seed " << s.seed << ", " << s.volume << ", " << s.laser << ", "
+            << s.transport << ", " << s.camera << ", " << s.sweep << "}";
+}
+
+CameraOptions ParseCameraOptions(const YamlMap& section) {
+  CameraOptions o;
+  section.Get("exposure", &o.exposure);
+  section.Get("gain", &o.gain);
+  section.Get("photons_per_unit", &o.photons_per_unit);
+  section.Get("read_noise", &o.read_noise);
+  section.Get("noise_floor", &o.noise_floor);
+  section.Get("saturation", &o.saturation);
+  std::string output;
+  if (section.Get("output", &output)) {
+    if (output == "half") {
+      o.output = ExrPixelType::kHalf;
+    } else if (output == "float") {
+      o.output = ExrPixelType::kFloat;
+    } else {
+      section.Fail("output", "expected 'half' or 'float', got '" + output + "'");
+    }
+  }
+  section.Get("first_surface", &o.first_surface);
+  section.Get("noise_free", &o.noise_free);
+  section.CheckAllUsed();
+  std::string why;
+  if (!o.Check(&why)) throw ConfigError(section.where() + ": camera: " + why);
+  return o;
+}
+
+SweepOptions ParseSweepOptions(const YamlMap& section) {
+  SweepOptions o;
+  section.Get("width_px", &o.width_px);
+  section.Get("height_px", &o.height_px);
+  section.Get("pixel_pitch_mm", &o.pixel_pitch_mm);
+  section.Get("step_px", &o.step_px);
+  section.Get("margin_px", &o.margin_px);
+  section.Get("jitter_px", &o.jitter_px);
+  section.Get("repeat_fraction", &o.repeat_fraction);
+  section.Get("repeat_offset_px", &o.repeat_offset_px);
+  section.Get("blank_frames", &o.blank_frames);
+  section.Get("heldout", &o.heldout);
+  section.Get("heldout_min_distance_px", &o.heldout_min_distance_px);
+  section.Get("shuffle", &o.shuffle);
+  section.Get("seed", &o.seed);
+  section.CheckAllUsed();
+  std::string why;
+  if (!o.Check(&why)) throw ConfigError(section.where() + ": sweep: " + why);
+  return o;
+}
+
+SceneOptions ParseScene(const YamlMap& scene) {
+  SceneOptions s;
+  scene.Get("seed", &s.seed);
+  YamlMap section;
+  if (scene.Get("volume", &section)) s.volume = ParseVolumeOptions(section);
+  if (scene.Get("laser", &section)) s.laser = ParseLaserOptions(section);
+  if (scene.Get("transport", &section)) s.transport = ParseTransportOptions(section);
+  if (scene.Get("camera", &section)) s.camera = ParseCameraOptions(section);
+  if (scene.Get("sweep", &section)) s.sweep = ParseSweepOptions(section);
+  scene.CheckAllUsed();
+  std::string why;
+  if (!s.Check(&why)) throw ConfigError(scene.where() + ": " + why);
+  return s;
+}
+
+SceneOptions LoadScene(const std::string& path) { return ParseScene(YamlMap::LoadFile(path)); }
+
+SceneOptions WithSeed(SceneOptions scene, uint64_t seed) {
+  scene.seed = seed;
+  scene.volume.seed = seed;
+  scene.sweep.seed = seed;
+  return scene;
+}
+
+SweepWriterOptions SceneWriterOptions(const SceneOptions& scene) {
+  SweepWriterOptions w;
+  w.seed = scene.seed;
+  const double pitch = scene.sweep.pixel_pitch_mm;
+  // A square source has the variance of a uniform distribution, side^2 / 12.
+  w.reflection_sigma_px = scene.laser.square_px > 0.0 ? scene.laser.square_px / std::sqrt(12.0)
+                                                      : scene.laser.sigma_mm / pitch;
+  if (scene.laser.diffuse) {
+    w.reflection_energy = 0.0;  // light from the whole hemisphere has no spot to reflect
+  } else {
+    const double cos_i = std::cos(scene.laser.incidence_deg * std::numbers::pi / 180.0);
+    w.reflection_energy =
+        SpotReflectionEnergy(FresnelDielectric(cos_i, scene.volume.eta), scene.laser.power, pitch);
+  }
+  return w;
+}
+
+RenderSpotFn SceneRenderer(const Volume& volume, const SceneOptions& scene) {
+  TransportOptions transport = scene.transport;
+  transport.threads = 1;
+  const LaserOptions laser = scene.laser;
+  const int width = scene.sweep.width_px, height = scene.sweep.height_px;
+  const double pitch = scene.sweep.pixel_pitch_mm;
+  return [volume, laser, transport, width, height, pitch](double x_px, double y_px, uint64_t seed) {
+    const SpotGeometry geometry{x_px, y_px, width, height, pitch};
+    return RenderSpot(volume, laser, transport, geometry, seed, nullptr);
+  };
+}
+
+SweepWriteSummary SynthesizeSweep(const SceneOptions& scene,
+                                  const std::string& scene_text,
+                                  const std::string& out_dir,
+                                  SweepWriterOptions writer,
+                                  const SweepProgressFn& progress) {
+  const Volume volume = Volume::Build(scene.volume);
+  const SweepPlan plan = PlanSweep(scene.sweep);
+  const SweepWriterOptions derived = SceneWriterOptions(scene);
+  writer.seed = derived.seed;
+  writer.reflection_sigma_px = derived.reflection_sigma_px;
+  writer.reflection_energy = derived.reflection_energy;
+  auto add_truth = writer.add_truth;
+  writer.add_truth = [&](const std::string& truth_dir) {
+    volume.Save(truth_dir);
+    const std::string path = (std::filesystem::path(truth_dir) / "scene.yaml").string();
+    std::ofstream file(path, std::ios::trunc);
+    file << scene_text;
+    file.close();
+    if (!file) throw DataError(path + ": cannot write");
+    if (add_truth) add_truth(truth_dir);
+  };
+  return WriteSweep(out_dir,
+                    plan,
+                    scene.camera,
+                    SweepManifestFor(plan, scene.camera, volume.channel_names()),
+                    SceneRenderer(volume, scene),
+                    writer,
+                    progress);
+}
+
+}  // namespace lucent

@@ -1,0 +1,102 @@
+#pragma once
+
+// A synthetic scene (configs/scenes/*.yaml): everything `lucent synth` needs to build a volume,
+// simulate the laser sweep through it and write the sweep directory. The file's top level has
+// one section per stage, whose keys mirror the Options fields, and an optional seed:
+//
+//   seed: 1                 # seeds the per-frame light transport and camera noise
+//   volume:    {...}        # VolumeOptions    (synth/volume.h, ParseVolumeOptions)
+//   laser:     {...}        # LaserOptions     (synth/transport.h, ParseLaserOptions)
+//   transport: {...}        # TransportOptions (synth/transport.h, ParseTransportOptions)
+//   camera:                 # CameraOptions    (synth/camera.h)
+//     exposure: 1.0
+//     gain: 1.0
+//     photons_per_unit: 1e4
+//     read_noise: 1e-4
+//     noise_floor: 0
+//     saturation: 65504
+//     output: half          # half | float
+//     first_surface: true
+//     noise_free: false
+//   sweep:                  # SweepOptions     (synth/sweep_plan.h)
+//     width_px: 32          # ... every field of SweepOptions by its name
+//
+// Every section is optional (absent = the defaults). A scene is configuration: every problem is a
+// ConfigError (exit status 2) whose message names the file and the key, raised before any work:
+//   "scene.yaml: key 'camera.exposure': expected a number, got 'bright'"
+//   "scene.yaml: key 'sweep.step': unknown key"
+//   "scene.yaml: camera: saturation must be at most 65504 for half output"
+
+#include "storage/sweep_manifest.h"
+#include "storage/yaml_config.h"
+#include "synth/camera.h"
+#include "synth/sweep_plan.h"
+#include "synth/sweep_writer.h"
+#include "synth/transport.h"
+#include "synth/volume.h"
+
+#include <cstdint>
+#include <ostream>
+#include <string>
+
+namespace lucent {
+
+// Everything a scene file says.
+struct SceneOptions {
+  // Seed of the per-frame seeds (light transport and camera noise).
+  uint64_t seed = 1;
+  // The material volume.
+  VolumeOptions volume;
+  // The laser beam.
+  LaserOptions laser;
+  // How the light transport runs.
+  TransportOptions transport;
+  // The camera model.
+  CameraOptions camera;
+  // Where the laser goes.
+  SweepOptions sweep;
+
+  // True when every section passes its own Check(); otherwise says which and why.
+  bool Check(std::string* why) const;
+};
+
+std::ostream& operator<<(std::ostream& os, const SceneOptions& scene);
+
+// Reads a scene's `camera:` section; ConfigError naming the key when bad.
+CameraOptions ParseCameraOptions(const YamlMap& section);
+
+// Reads a scene's `sweep:` section; ConfigError naming the key when bad.
+SweepOptions ParseSweepOptions(const YamlMap& section);
+
+// Reads a whole scene from its top-level mapping; ConfigError naming the key when bad.
+SceneOptions ParseScene(const YamlMap& scene);
+
+// Reads a scene file; ConfigError when it cannot be read or is bad.
+SceneOptions LoadScene(const std::string& path);
+
+// The scene with one seed for everything seeded (volume, sweep, frames): `lucent synth --seed N`.
+SceneOptions WithSeed(SceneOptions scene, uint64_t seed);
+
+// The first-surface reflection and seed of the scene's writer: the beam's width in pixels
+// (sigma_mm / pixel_pitch_mm; the oblique stretch of the footprint is not modelled) and the
+// Fresnel-reflected part of its power at the incidence angle, in RenderSpot's units. The other
+// fields keep their defaults.
+SweepWriterOptions SceneWriterOptions(const SceneOptions& scene);
+
+// A RenderSpotFn over RenderSpot for this volume and scene (the frame is the sweep's field).
+// Frames are the unit of parallelism of WriteSweep, so each RenderSpot runs on one thread.
+// The volume is copied (it is shared and immutable).
+RenderSpotFn SceneRenderer(const Volume& volume, const SceneOptions& scene);
+
+// What `lucent synth` runs once the scene is parsed: builds the volume, plans the sweep and writes
+// it into out_dir with WriteSweep, adding truth/volume.vdb (Volume::Save) and truth/scene.yaml
+// (scene_text, verbatim: pass the scene as used). `writer` supplies threads, overwrite, stop and
+// render_truth; its seed and reflection are replaced by SceneWriterOptions(scene). Throws as
+// Volume::Build and WriteSweep do.
+SweepWriteSummary SynthesizeSweep(const SceneOptions& scene,
+                                  const std::string& scene_text,
+                                  const std::string& out_dir,
+                                  SweepWriterOptions writer,
+                                  const SweepProgressFn& progress = {});
+
+}  // namespace lucent

@@ -1,0 +1,541 @@
+#include "synth/transport.h"
+
+#include "storage/errors.h"
+#include "synth/scene_volumes.h"
+
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+#include <tbb/task_arena.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <vector>
+
+namespace lucent {
+
+namespace {
+
+constexpr double kPi = 3.14159265358979323846;
+// Paths per block: the unit of the deterministic partition and reduction.
+constexpr uint64_t kBlockPaths = 256;
+// Blocks per round: early stopping is checked after each round (a thread-independent count).
+constexpr uint64_t kRoundBlocks = 64;
+// A free flight longer than this (mm) has left any sample for good.
+constexpr double kEscapeMm = 1e4;
+// How often (in real collisions) the field-of-view cut-off is tested.
+constexpr int kFovCheckEvery = 4;
+
+// Counter-based random numbers: SplitMix64 over a state derived from (seed, path, walk), so a
+// path's stream does not depend on which thread runs it.
+class PathRng {
+ public:
+  PathRng(uint64_t seed, uint64_t path, uint64_t walk)
+      : state_(Mix(Mix(seed) ^ Mix(path * 0xd1342543de82ef95ULL + walk))) {}
+  // Uniform in [0, 1).
+  double Next() {
+    state_ += 0x9e3779b97f4a7c15ULL;
+    uint64_t z = state_;
+    z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ULL;
+    z = (z ^ (z >> 27)) * 0x94d049bb133111ebULL;
+    z ^= z >> 31;
+    return static_cast<double>(z >> 11) * 0x1.0p-53;
+  }
+  // Uniform in (0, 1]: safe for -log.
+  double NextOpen() { return 1.0 - Next(); }
+
+ private:
+  static uint64_t Mix(uint64_t x) {
+    x += 0x9e3779b97f4a7c15ULL;
+    x = (x ^ (x >> 30)) * 0xbf58476d1ce4e5b9ULL;
+    x = (x ^ (x >> 27)) * 0x94d049bb133111ebULL;
+    return x ^ (x >> 31);
+  }
+  uint64_t state_;
+};
+
+// An exponential variate of mean 1, -ln(u). The float logarithm is about twice as fast as the
+// double one and its 1e-7 relative error is far below the noise of any frame.
+inline double FreeFlight(PathRng& rng) {
+  return -static_cast<double>(std::log(static_cast<float>(rng.NextOpen())));
+}
+
+struct Vec3 {
+  double x, y, z;
+};
+
+// A direction with cosine mu to d and a uniformly random azimuth (Duff et al. 2017 orthonormal
+// basis). The azimuth comes from a point drawn uniformly in the unit disc, which is cheaper than
+// sin and cos of a random angle.
+Vec3 Rotate(const Vec3& d, double mu, PathRng& rng) {
+  double p, q, r2;
+  do {
+    p = 2.0 * rng.Next() - 1.0;
+    q = 2.0 * rng.Next() - 1.0;
+    r2 = p * p + q * q;
+  } while (r2 > 1.0 || r2 < 1e-300);
+  const double sign = std::copysign(1.0, d.z);
+  const double a = -1.0 / (sign + d.z);
+  const double b = d.x * d.y * a;
+  const Vec3 t1{1.0 + sign * d.x * d.x * a, sign * b, -sign * d.x};
+  const Vec3 t2{b, sign + d.y * d.y * a, -d.y};
+  const double s = std::sqrt(std::max(0.0, 1.0 - mu * mu) / r2);
+  const double c = s * p, e = s * q;
+  return {c * t1.x + e * t2.x + mu * d.x,
+          c * t1.y + e * t2.y + mu * d.y,
+          c * t1.z + e * t2.z + mu * d.z};
+}
+
+// Cosine of the scattering angle drawn from Henyey-Greenstein with mean cosine g.
+double SampleHg(double g, double u) {
+  if (std::abs(g) < 1e-4) return 1.0 - 2.0 * u;
+  const double q = (1.0 - g * g) / (1.0 - g + 2.0 * g * u);
+  return std::clamp((1.0 + g * g - q * q) / (2.0 * g), -1.0, 1.0);
+}
+
+// One deposit of exitant weight into a pixel, for one walk (channel group).
+struct Deposit {
+  uint32_t pixel;
+  uint32_t group;
+  double weight;
+};
+
+// What one block of paths produced.
+struct BlockResult {
+  std::vector<Deposit> deposits;
+  uint64_t events = 0;
+  uint64_t nulls = 0;
+  double specular = 0.0, reflected = 0.0, transmitted = 0.0, absorbed = 0.0, lost = 0.0;
+  double in_frame = 0.0;
+};
+
+// Everything a walk needs, fixed for one RenderSpot call.
+struct WalkSetup {
+  const Volume::Impl* volume;
+  double eta;
+  double thickness;  // 0 = semi-infinite
+  int max_bounces;
+  double roulette;
+  double fov_cutoff;
+  // Field of view in mm: its far corner, centre and half-diagonal.
+  double fov_x1, fov_y1;
+  double fov_cx, fov_cy, fov_radius;
+  double inv_pitch;
+  int width, height;
+  // Beam.
+  double spot_x, spot_y;  // mm
+  Vec3 beam_dir;          // travel direction (z < 0)
+  double cos_i;           // of the beam
+  double sigma_mm, square_mm;
+  bool diffuse;
+};
+
+// Traces one walk of one channel (group) and adds what it produced to *out; IndexT is the type
+// of the volume's palette index (Volume::Impl::index8 or index).
+template <typename IndexT>
+void Walk(const WalkSetup& s,
+          const IndexT* index,
+          int channel,
+          uint32_t group,
+          PathRng& rng,
+          BlockResult* out) {
+  const Volume::Impl& vol = *s.volume;
+  // Channel `channel` of palette entry p is palette[p * stride].
+  const int stride = vol.channels;
+  const Voxel* palette = vol.palette.data() + channel;
+  const bool homogeneous = vol.homogeneous;
+  const double majorant = vol.max_sigma_t[channel];
+  const double inv_majorant = 1.0 / majorant;
+  const double sigma_tr = vol.min_sigma_tr[channel];
+
+  // Entry point on the surface.
+  double x = s.spot_x, y = s.spot_y;
+  Vec3 in = s.beam_dir;
+  double cos_i = s.cos_i;
+  if (s.square_mm > 0.0) {
+    x += (rng.Next() - 0.5) * s.square_mm;
+    y += (rng.Next() - 0.5) * s.square_mm;
+  } else if (s.sigma_mm > 0.0) {
+    // Box-Muller: a Gaussian across the beam, stretched by 1 / cos_i along its azimuth.
+    const double r = s.sigma_mm * std::sqrt(-2.0 * std::log(rng.NextOpen()));
+    const double phi = 2.0 * kPi * rng.Next();
+    const double g1 = r * std::cos(phi) / std::max(s.cos_i, 1e-6), g2 = r * std::sin(phi);
+    const double hx = s.beam_dir.x, hy = s.beam_dir.y;
+    const double hn = std::hypot(hx, hy);
+    const double ax = hn > 0.0 ? hx / hn : 1.0, ay = hn > 0.0 ? hy / hn : 0.0;
+    x += g1 * ax - g2 * ay;
+    y += g1 * ay + g2 * ax;
+  }
+  if (s.diffuse) {
+    // Cosine-distributed incidence from the upper hemisphere.
+    const double u = rng.Next();
+    const double phi = 2.0 * kPi * rng.Next();
+    cos_i = std::sqrt(1.0 - u);
+    const double sin_i = std::sqrt(u);
+    in = {sin_i * std::cos(phi), sin_i * std::sin(phi), -cos_i};
+  }
+  const double f_in = FresnelDielectric(cos_i, s.eta);
+  out->specular += f_in;
+  double w = 1.0 - f_in;
+  // Refraction into the material (normal +z, relative index 1 / eta).
+  const double inv_eta = 1.0 / s.eta;
+  const double sin2_t = (1.0 - cos_i * cos_i) * inv_eta * inv_eta;
+  const double cos_t = std::sqrt(std::max(0.0, 1.0 - sin2_t));
+  Vec3 d{in.x * inv_eta, in.y * inv_eta, -cos_t};
+  double z = 0.0;
+
+  const double thickness = s.thickness;
+  int bounces = 0;
+  while (true) {
+    // Free flight to the next real collision or to a boundary.
+    double t;
+    bool collided = false;
+    // The voxel of the real collision (found by the tracking).
+    const Voxel* voxel = palette;
+    // Distance to the boundary along d (infinite when none).
+    const double t_boundary = d.z > 0.0                        ? -z / d.z
+                              : (thickness > 0.0 && d.z < 0.0) ? (-thickness - z) / d.z
+                                                               : HUGE_VAL;
+    if (homogeneous) {
+      t = FreeFlight(rng) * inv_majorant;
+      collided = t < t_boundary;
+    } else {
+      t = 0.0;
+      while (true) {
+        t += FreeFlight(rng) * inv_majorant;
+        if (t >= t_boundary) break;
+        if (t > kEscapeMm) {
+          // Only through a void (sigma_t = 0) that the clamped grid extends without end.
+          out->lost += w;
+          return;
+        }
+        voxel = &palette[vol.Entry(x + t * d.x, y + t * d.y, z + t * d.z, index) * stride];
+        if (rng.Next() * majorant < voxel->sigma_t) {
+          collided = true;
+          break;
+        }
+        ++out->nulls;
+      }
+    }
+    if (!collided) {
+      // Reached the top surface or the bottom of the slab: the Fresnel-transmitted part leaves.
+      x += t_boundary * d.x;
+      y += t_boundary * d.y;
+      const bool top = d.z > 0.0;
+      z = top ? 0.0 : -thickness;
+      const double f = FresnelDielectric(std::abs(d.z), inv_eta);
+      const double leaving = w * (1.0 - f);
+      if (top) {
+        out->reflected += leaving;
+        if (leaving > 0.0 && x >= 0.0 && y >= 0.0 && x < s.fov_x1 && y < s.fov_y1) {
+          const int c = std::min(static_cast<int>(x * s.inv_pitch), s.width - 1);
+          const int r = std::min(static_cast<int>(y * s.inv_pitch), s.height - 1);
+          out->deposits.push_back(Deposit{static_cast<uint32_t>(r * s.width + c), group, leaving});
+          out->in_frame += leaving;
+        }
+      } else {
+        out->transmitted += leaving;
+      }
+      w *= f;
+      d.z = -d.z;
+    } else {
+      x += t * d.x;
+      y += t * d.y;
+      z += t * d.z;
+      const Voxel& v = *voxel;
+      ++out->events;
+      out->absorbed += w * (1.0 - v.albedo);
+      w *= v.albedo;
+      d = Rotate(d, SampleHg(v.g, rng.Next()), rng);
+      if (++bounces >= s.max_bounces) {
+        out->lost += w;
+        return;
+      }
+      if (s.fov_cutoff > 0.0 && bounces % kFovCheckEvery == 0) {
+        // The chance that diffuse light at distance D from the centre of the field of view
+        // (half-diagonal a) still reaches it is about the ratio of diffusion Green's functions,
+        // (a / D) e^(-sigma_tr (D - a)) for D > a, with the smallest sigma_tr of the volume.
+        const double dx = x - s.fov_cx, dy = y - s.fov_cy;
+        const double dist = std::sqrt(dx * dx + dy * dy + z * z);
+        if (dist > s.fov_radius &&
+            w * s.fov_radius / dist * std::exp(-sigma_tr * (dist - s.fov_radius)) < s.fov_cutoff) {
+          out->lost += w;
+          return;
+        }
+      }
+    }
+    if (w < s.roulette) {
+      if (w <= 0.0) return;
+      const double survive = w / s.roulette;
+      if (rng.Next() >= survive) return;
+      w = s.roulette;
+    }
+  }
+}
+
+}  // namespace
+
+double FresnelDielectric(double cos_i, double eta) {
+  cos_i = std::clamp(cos_i, 0.0, 1.0);
+  const double sin2_t = (1.0 - cos_i * cos_i) / (eta * eta);
+  if (sin2_t >= 1.0) return 1.0;
+  const double cos_t = std::sqrt(1.0 - sin2_t);
+  const double r_par = (eta * cos_i - cos_t) / (eta * cos_i + cos_t);
+  const double r_perp = (cos_i - eta * cos_t) / (cos_i + eta * cos_t);
+  return 0.5 * (r_par * r_par + r_perp * r_perp);
+}
+
+bool LaserOptions::Check(std::string* why) const {
+  auto fail = [&](const std::string& what) {
+    if (why) *why = what;
+    return false;
+  };
+  if (!(incidence_deg >= 0.0 && incidence_deg < 90.0))
+    return fail("incidence_deg must lie in [0, 90)");
+  if (!std::isfinite(azimuth_deg)) return fail("azimuth_deg must be finite");
+  if (!(sigma_mm >= 0.0) || !std::isfinite(sigma_mm)) return fail("sigma_mm must be >= 0");
+  if (!(square_px >= 0.0) || !std::isfinite(square_px)) return fail("square_px must be >= 0");
+  if (!(power > 0.0) || !std::isfinite(power)) return fail("power must be > 0");
+  return true;
+}
+
+std::ostream& operator<<(std::ostream& os, const LaserOptions& o) {
+  return os << "LaserOptions{incidence " << o.incidence_deg << " deg, azimuth " << o.azimuth_deg
+            << " deg, sigma " << o.sigma_mm << " mm, square " << o.square_px << " px"
+            << (o.diffuse ? ", diffuse" : "") << ", power " << o.power << "}";
+}
+
+LaserOptions ParseLaserOptions(const YamlMap& section) {
+  LaserOptions o;
+  if (section.Get("incidence_deg", &o.incidence_deg) &&
+      !(o.incidence_deg >= 0.0 && o.incidence_deg < 90.0)) {
+    section.Fail("incidence_deg", "must lie in [0, 90)");
+  }
+  section.Get("azimuth_deg", &o.azimuth_deg);
+  if (section.Get("sigma_mm", &o.sigma_mm) && !(o.sigma_mm >= 0.0)) {
+    section.Fail("sigma_mm", "must be >= 0");
+  }
+  if (section.Get("square_px", &o.square_px) && !(o.square_px >= 0.0)) {
+    section.Fail("square_px", "must be >= 0");
+  }
+  section.Get("diffuse", &o.diffuse);
+  if (section.Get("power", &o.power) && !(o.power > 0.0)) section.Fail("power", "must be > 0");
+  section.CheckAllUsed();
+  std::string why;
+  if (!o.Check(&why)) throw ConfigError(section.where() + ": laser: " + why);
+  return o;
+}
+
+bool TransportOptions::Check(std::string* why) const {
+  auto fail = [&](const std::string& what) {
+    if (why) *why = what;
+    return false;
+  };
+  if (paths < 1) return fail("paths must be >= 1");
+  if (max_bounces < 1) return fail("max_bounces must be >= 1");
+  if (!(roulette_weight > 0.0 && roulette_weight <= 1.0)) {
+    return fail("roulette_weight must lie in (0, 1]");
+  }
+  if (threads < 0) return fail("threads must be >= 0 (0 = default)");
+  if (!(target_rel_noise >= 0.0)) return fail("target_rel_noise must be >= 0");
+  if (!(fov_cutoff_weight >= 0.0 && fov_cutoff_weight < 1.0)) {
+    return fail("fov_cutoff_weight must lie in [0, 1)");
+  }
+  return true;
+}
+
+std::ostream& operator<<(std::ostream& os, const TransportOptions& o) {
+  return os << "TransportOptions{paths " << o.paths << ", max_bounces " << o.max_bounces
+            << ", roulette " << o.roulette_weight << ", threads " << o.threads
+            << ", target_rel_noise " << o.target_rel_noise << ", fov_cutoff " << o.fov_cutoff_weight
+            << "}";
+}
+
+TransportOptions ParseTransportOptions(const YamlMap& section) {
+  TransportOptions o;
+  if (section.Get("paths", &o.paths) && o.paths < 1) section.Fail("paths", "must be >= 1");
+  if (section.Get("max_bounces", &o.max_bounces) && o.max_bounces < 1) {
+    section.Fail("max_bounces", "must be >= 1");
+  }
+  if (section.Get("roulette_weight", &o.roulette_weight) &&
+      !(o.roulette_weight > 0.0 && o.roulette_weight <= 1.0)) {
+    section.Fail("roulette_weight", "must lie in (0, 1]");
+  }
+  if (section.Get("threads", &o.threads) && o.threads < 0) {
+    section.Fail("threads", "must be >= 0 (0 = default)");
+  }
+  if (section.Get("target_rel_noise", &o.target_rel_noise) && !(o.target_rel_noise >= 0.0)) {
+    section.Fail("target_rel_noise", "must be >= 0");
+  }
+  if (section.Get("fov_cutoff_weight", &o.fov_cutoff_weight) &&
+      !(o.fov_cutoff_weight >= 0.0 && o.fov_cutoff_weight < 1.0)) {
+    section.Fail("fov_cutoff_weight", "must lie in [0, 1)");
+  }
+  section.CheckAllUsed();
+  return o;
+}
+
+std::ostream& operator<<(std::ostream& os, const SpotGeometry& g) {
+  return os << "SpotGeometry{spot (" << g.x_px << ", " << g.y_px << ") px, " << g.width << "x"
+            << g.height << " px of " << g.pixel_pitch_mm << " mm}";
+}
+
+std::ostream& operator<<(std::ostream& os, const TransportStats& s) {
+  return os << "TransportStats{" << s.paths << " paths, " << s.walks << " walks, "
+            << s.scattering_events << " events, " << s.null_collisions << " null, " << s.seconds
+            << " s; specular " << s.specular << ", reflected " << s.reflected << ", transmitted "
+            << s.transmitted << ", absorbed " << s.absorbed << ", lost " << s.lost << ", in frame "
+            << s.in_frame << " (rel noise " << s.rel_noise << ")"
+            << (s.stopped_early ? ", stopped early" : "") << "}";
+}
+
+Frame RenderSpot(const Volume& volume,
+                 const LaserOptions& laser,
+                 const TransportOptions& options,
+                 const SpotGeometry& geometry,
+                 uint64_t seed,
+                 TransportStats* stats) {
+  const auto start = std::chrono::steady_clock::now();
+  std::string why;
+  if (!laser.Check(&why)) throw ConfigError("laser: " + why);
+  if (!options.Check(&why)) throw ConfigError("transport: " + why);
+  if (geometry.width < 1 || geometry.height < 1 || !(geometry.pixel_pitch_mm > 0.0)) {
+    throw ConfigError("transport: the frame needs width, height >= 1 and pixel_pitch_mm > 0");
+  }
+  const Volume::Impl& vol = volume.impl();
+  const int channels = vol.channels;
+
+  // Channel groups: one walk serves every channel identical to the group's first.
+  std::vector<int> group_of(channels, -1);
+  std::vector<int> group_channel;
+  for (int c = 0; c < channels; ++c) {
+    for (size_t gi = 0; gi < group_channel.size() && group_of[c] < 0; ++gi) {
+      if (volume.same_channels(group_channel[gi], c)) group_of[c] = static_cast<int>(gi);
+    }
+    if (group_of[c] < 0) {
+      group_of[c] = static_cast<int>(group_channel.size());
+      group_channel.push_back(c);
+    }
+  }
+  const int groups = static_cast<int>(group_channel.size());
+
+  WalkSetup s;
+  s.volume = &vol;
+  s.eta = vol.options.eta;
+  s.thickness = vol.options.thickness_mm;
+  s.max_bounces = options.max_bounces;
+  s.roulette = options.roulette_weight;
+  s.fov_cutoff = options.fov_cutoff_weight;
+  s.fov_x1 = geometry.width * geometry.pixel_pitch_mm;
+  s.fov_y1 = geometry.height * geometry.pixel_pitch_mm;
+  s.fov_cx = 0.5 * s.fov_x1;
+  s.fov_cy = 0.5 * s.fov_y1;
+  s.fov_radius = std::hypot(s.fov_cx, s.fov_cy);
+  s.inv_pitch = 1.0 / geometry.pixel_pitch_mm;
+  s.width = geometry.width;
+  s.height = geometry.height;
+  s.spot_x = geometry.x_px * geometry.pixel_pitch_mm;
+  s.spot_y = geometry.y_px * geometry.pixel_pitch_mm;
+  const double theta = laser.incidence_deg * kPi / 180.0;
+  const double phi = laser.azimuth_deg * kPi / 180.0;
+  s.beam_dir = {std::sin(theta) * std::cos(phi), std::sin(theta) * std::sin(phi), -std::cos(theta)};
+  s.cos_i = std::cos(theta);
+  s.sigma_mm = laser.sigma_mm;
+  s.square_mm = laser.square_px * geometry.pixel_pitch_mm;
+  s.diffuse = laser.diffuse;
+
+  const size_t num_pixels = static_cast<size_t>(geometry.width) * geometry.height;
+  std::vector<double> sums(num_pixels * groups, 0.0);
+  TransportStats total;
+  std::vector<double> block_flux;  // in-frame flux per block, for the noise estimate
+
+  const uint64_t num_blocks = (options.paths + kBlockPaths - 1) / kBlockPaths;
+  tbb::task_arena arena(options.threads > 0 ? options.threads : tbb::task_arena::automatic);
+  uint64_t paths_done = 0;
+  // Reused from round to round, so that the deposit lists keep their memory.
+  std::vector<BlockResult> results(std::min(num_blocks, kRoundBlocks));
+  for (uint64_t round_start = 0; round_start < num_blocks; round_start += kRoundBlocks) {
+    const uint64_t round_end = std::min(num_blocks, round_start + kRoundBlocks);
+    for (BlockResult& r : results) {
+      std::vector<Deposit> keep = std::move(r.deposits);
+      keep.clear();
+      r = BlockResult{};
+      r.deposits = std::move(keep);
+    }
+    arena.execute([&] {
+      tbb::parallel_for(tbb::blocked_range<uint64_t>(round_start, round_end, 1),
+                        [&](const tbb::blocked_range<uint64_t>& range) {
+                          for (uint64_t b = range.begin(); b != range.end(); ++b) {
+                            BlockResult& out = results[b - round_start];
+                            const uint64_t first = b * kBlockPaths;
+                            const uint64_t last = std::min(options.paths, first + kBlockPaths);
+                            for (uint64_t p = first; p < last; ++p) {
+                              for (int gi = 0; gi < groups; ++gi) {
+                                PathRng rng(seed, p, static_cast<uint64_t>(gi));
+                                const int ch = group_channel[gi];
+                                const uint32_t group = static_cast<uint32_t>(gi);
+                                if (!vol.index8.empty()) {
+                                  Walk(s, vol.index8.data(), ch, group, rng, &out);
+                                } else {
+                                  Walk(s, vol.index.data(), ch, group, rng, &out);
+                                }
+                              }
+                            }
+                          }
+                        });
+    });
+    // Deterministic reduction: blocks in index order.
+    for (uint64_t b = round_start; b < round_end; ++b) {
+      const BlockResult& r = results[b - round_start];
+      for (const Deposit& d : r.deposits) sums[d.pixel * groups + d.group] += d.weight;
+      total.scattering_events += r.events;
+      total.null_collisions += r.nulls;
+      total.specular += r.specular;
+      total.reflected += r.reflected;
+      total.transmitted += r.transmitted;
+      total.absorbed += r.absorbed;
+      total.lost += r.lost;
+      total.in_frame += r.in_frame;
+      block_flux.push_back(r.in_frame);
+      paths_done += std::min(options.paths, (b + 1) * kBlockPaths) - b * kBlockPaths;
+    }
+    // Relative standard error of the mean in-frame flux per block.
+    const double n = static_cast<double>(block_flux.size());
+    double mean = 0.0, var = 0.0;
+    for (double f : block_flux) mean += f;
+    mean /= n;
+    for (double f : block_flux) var += (f - mean) * (f - mean);
+    var = n > 1 ? var / (n - 1) : 0.0;
+    total.rel_noise = mean > 0.0 && n > 1 ? std::sqrt(var / n) / mean : 1.0;
+    if (options.target_rel_noise > 0.0 && round_end < num_blocks && n > 1 &&
+        total.rel_noise <= options.target_rel_noise) {
+      total.stopped_early = true;
+      break;
+    }
+  }
+
+  Frame frame = Frame::Zeros(geometry.width, geometry.height, volume.channel_names());
+  const double pixel_area = geometry.pixel_pitch_mm * geometry.pixel_pitch_mm;
+  const double scale = laser.power / (static_cast<double>(paths_done) * pixel_area * kPi);
+  for (size_t i = 0; i < num_pixels; ++i) {
+    for (int c = 0; c < channels; ++c) {
+      frame.pixels[i * channels + c] = static_cast<float>(sums[i * groups + group_of[c]] * scale);
+    }
+  }
+  if (stats) {
+    const double walks = static_cast<double>(paths_done) * groups;
+    total.paths = paths_done;
+    total.walks = paths_done * groups;
+    total.specular /= walks;
+    total.reflected /= walks;
+    total.transmitted /= walks;
+    total.absorbed /= walks;
+    total.lost /= walks;
+    total.in_frame /= walks;
+    total.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    *stats = total;
+  }
+  return frame;
+}
+
+}  // namespace lucent

@@ -1,0 +1,149 @@
+#pragma once
+
+// Monte Carlo light transport through a Volume (synth/volume.h): the ground truth of the
+// synthetic sweeps. A laser beam hits the surface z = 0; the part that the surface does not
+// reflect (Fresnel) refracts into the material and random-walks through it:
+//   - free flights by delta (Woodcock) tracking against the channel's majorant sigma_t, or in
+//     closed form t = -ln(u) / sigma_t where the volume is homogeneous;
+//   - at a real collision the weight is multiplied by the albedo (the rest is absorbed) and the
+//     direction is drawn from the Henyey-Greenstein phase function;
+//   - at the top surface (and the bottom of a finite slab) the weight w (1 - F) leaves the
+//     material and w F is reflected back (F: unpolarised Fresnel reflectance, total internal
+//     reflection included);
+//   - Russian roulette below a weight threshold, so the estimate stays unbiased.
+// Channels with identical properties share one walk; others get a walk each.
+//
+// Random numbers are counter-based: the stream of path i depends only on (seed, i), and the
+// paths are summed in a fixed block order, so a frame is bit-identical for any thread count.
+//
+// The frame holds the subsurface light only (the camera model adds the first-surface reflection
+// of the spot, F(cos_i) * power, with FresnelDielectric below). Its units: pixel value =
+// power * (flux leaving the surface through the pixel) / (pixel area in mm^2 * pi), the radiance
+// of a Lambertian emitter with that exitance, seen by an orthographic camera looking straight
+// down. So pi * value / power is Rd averaged over the pixel in 1/mm^2, directly comparable with
+// model/dipole.h.
+
+#include "storage/frame.h"
+#include "storage/yaml_config.h"
+#include "synth/volume.h"
+
+#include <cstdint>
+#include <ostream>
+#include <string>
+
+namespace lucent {
+
+// The laser beam.
+struct LaserOptions {
+  // Angle of the beam from the surface normal in degrees, in [0, 90).
+  double incidence_deg = 0.0;
+  // Direction the beam travels along the surface, degrees from +x towards +y.
+  double azimuth_deg = 0.0;
+  // Standard deviation of the Gaussian beam profile (perpendicular to the beam) in mm; 0 = a
+  // pencil beam.
+  double sigma_mm = 0.02;
+  // When > 0 the beam is instead uniform over a square of this side in pixels centred on the
+  // spot (a pixel-sized source makes source and detector interchangeable: reciprocity tests).
+  double square_px = 0.0;
+  // When true the light arrives from the whole hemisphere, cosine-distributed, instead of along
+  // the beam direction (uniform illumination; reciprocity tests).
+  bool diffuse = false;
+  // Total power of the beam in frame units.
+  double power = 1.0;
+
+  // True when every field is in range; otherwise says why.
+  bool Check(std::string* why) const;
+};
+
+std::ostream& operator<<(std::ostream& os, const LaserOptions& options);
+
+// Reads a scene's `laser:` section (keys as the fields); ConfigError naming the key when bad.
+LaserOptions ParseLaserOptions(const YamlMap& section);
+
+// How the light transport is run.
+struct TransportOptions {
+  // Paths traced per frame (the most, when early stopping is on); >= 1.
+  uint64_t paths = 200000;
+  // A path is ended after this many real scattering events (its weight counted as lost).
+  int max_bounces = 100000;
+  // Russian roulette starts when a path's weight falls below this, in (0, 1].
+  double roulette_weight = 0.1;
+  // Worker threads; 0 = oneTBB's default. The result does not depend on it.
+  int threads = 0;
+  // Stop early once the relative standard error of the flux into the field of view is below
+  // this (checked after each round of paths; 0 = never stop early).
+  double target_rel_noise = 0.0;
+  // A path is ended when its weight times the chance that diffuse light reaches the field of
+  // view from where it is, (a / D) exp(-sigma_tr (D - a)) at distance D from the centre of a
+  // field of half-diagonal a, falls below this (0 = follow every path to its end).
+  double fov_cutoff_weight = 1e-4;
+
+  // True when every field is in range; otherwise says why.
+  bool Check(std::string* why) const;
+};
+
+std::ostream& operator<<(std::ostream& os, const TransportOptions& options);
+
+// Reads a scene's `transport:` section (keys as the fields); ConfigError naming the key when bad.
+TransportOptions ParseTransportOptions(const YamlMap& section);
+
+// Where the spot is and what the camera sees: pixel (c, r) covers [c, c+1) x [r, r+1) in pixel
+// units, x_mm = x_px * pixel_pitch_mm (the volume's coordinates).
+struct SpotGeometry {
+  // Centre of the beam on the surface in pixels.
+  double x_px = 0.0;
+  double y_px = 0.0;
+  // Size of the frame in pixels.
+  int width = 0;
+  int height = 0;
+  // Size of one pixel on the sample in mm.
+  double pixel_pitch_mm = 0.1;
+};
+
+std::ostream& operator<<(std::ostream& os, const SpotGeometry& geometry);
+
+// Counters of one RenderSpot call; energies are fractions of the beam power, averaged over the
+// walks (one per group of identical channels).
+struct TransportStats {
+  // Paths started (per channel group: a frame with 3 distinct channels runs 3 walks per path).
+  uint64_t paths = 0;
+  // Walks run (paths times the number of distinct channel groups).
+  uint64_t walks = 0;
+  // Real scattering events and null (fictitious) collisions of delta tracking.
+  uint64_t scattering_events = 0;
+  uint64_t null_collisions = 0;
+  // Wall-clock seconds spent.
+  double seconds = 0.0;
+  // Reflected by the first surface (not in the frame), left through the top (anywhere, not only
+  // in the field of view), left through the bottom of a finite slab, absorbed inside.
+  double specular = 0.0;
+  double reflected = 0.0;
+  double transmitted = 0.0;
+  double absorbed = 0.0;
+  // Weight of paths ended by max_bounces or the field-of-view cut-off.
+  double lost = 0.0;
+  // Share of the flux that left through the top inside the frame.
+  double in_frame = 0.0;
+  // Relative standard error of the in-frame flux, from the per-block sums.
+  double rel_noise = 0.0;
+  // True when target_rel_noise ended the frame before all paths were traced.
+  bool stopped_early = false;
+};
+
+std::ostream& operator<<(std::ostream& os, const TransportStats& stats);
+
+// Unpolarised Fresnel reflectance of a dielectric interface for light arriving with cosine cos_i
+// (> 0) to the normal, eta = n_transmitted / n_incident; 1 under total internal reflection.
+double FresnelDielectric(double cos_i, double eta);
+
+// Renders the subsurface light of one laser spot: a Frame of geometry.width x height with the
+// volume's channels (units: see the header comment). Deterministic for (volume, options, seed)
+// whatever options.threads. Fills *stats when not null. Options must pass Check().
+Frame RenderSpot(const Volume& volume,
+                 const LaserOptions& laser,
+                 const TransportOptions& options,
+                 const SpotGeometry& geometry,
+                 uint64_t seed,
+                 TransportStats* stats);
+
+}  // namespace lucent

@@ -1,0 +1,168 @@
+// Scattering events per second of the Monte Carlo transport (synth/transport.h) on the three
+// procedural scenes, and the cost of one property lookup through the dense copy that the walk
+// uses versus OpenVDB's ValueAccessor and trilinear GridSampler (the choice DEPS.md asks to
+// measure).
+//
+//   <build>/synth/transport_benchmark                          # everything, ~30 s on 2 cores
+//   <build>/synth/transport_benchmark --benchmark_filter=transport/
+//
+// Scenes: marble (RGB, three walks per path) over a 12.8 x 12.8 mm field of 128 x 128 pixels,
+// the spot in the middle, normal incidence, Gaussian beam of 0.05 mm:
+//   homogeneous  marble, closed-form free flights;
+//   veins        marble with veins of skin1 (period 2.5 mm, 30 degrees), 0.1 mm voxels, 4 mm deep;
+//   inclusions   marble with 60 spheres of apple (0.2-0.6 mm), 0.1 mm voxels, 4 mm deep.
+//
+// Measured 2026-12-14 on the 2-core development machine while four other engineers were building
+// (load average 3-4), Release build, 8192 paths per frame:
+//   scene        events/CPU-s   events/s wall, 2 threads         events/walk  nulls/event
+//   homogeneous  18-23 M        12-23 M                          243          0
+//   veins        10.5-13.5 M    7.6-11.7 M loaded, 23-25 M when  66           0.18
+//                               both cores were free
+//   inclusions   14-18 M        9-15 M                           241          0.02
+// With two free cores the wall rate is ~2x the CPU rate (the reduction is serial but tiny), so
+// the veins scene reaches the >= 20 M/s target only when the machine is not shared.
+// lookup/: dense copy 9 ns, ValueAccessor 85 ns, trilinear BoxSampler 87 ns (CPU per lookup).
+// perf record of veins, 2 threads: Walk 58 % (of that the voxel lookups ~15-20 %: the brick
+// table and, in mixed bricks, the byte index), Rotate (HG direction) 14 %, logf 9 %, page
+// faults and copies of the per-frame buffers ~7 %, the rest set-up outside the timed loop.
+//
+// Counters: events_per_s (real scattering events per wall-clock second), events_per_cpu_s (per
+// CPU second of the whole process, all threads), nulls_per_event (the
+// fictitious collisions of delta tracking per real one), events_per_walk.
+
+#include "storage/vdb_volume.h"
+#include "synth/transport.h"
+
+#include <benchmark/benchmark.h>
+#include <openvdb/openvdb.h>
+#include <openvdb/tools/Interpolation.h>
+
+#include <ctime>
+#include <filesystem>
+#include <string>
+
+namespace lucent {
+namespace {
+
+VolumeOptions Scene(const std::string& name) {
+  VolumeOptions o;
+  o.voxel_mm = 0.1;
+  o.extent_mm = {12.8, 12.8, 4.0};
+  if (name == "veins") {
+    o.generator = VolumeGenerator::kVeins;
+    o.second_medium = NamedMedium("skin1");
+  } else if (name == "inclusions") {
+    o.generator = VolumeGenerator::kInclusions;
+    o.second_medium = NamedMedium("apple");
+    o.inclusions.count = 60;
+  }
+  return o;
+}
+
+void Transport(benchmark::State& state, const std::string& scene, int threads) {
+  const Volume volume = Volume::Build(Scene(scene));
+  LaserOptions laser;
+  laser.sigma_mm = 0.05;
+  TransportOptions options;
+  options.paths = 8192;
+  options.threads = threads;
+  const SpotGeometry geometry{64.0, 64.0, 128, 128, 0.1};
+  uint64_t events = 0, nulls = 0, walks = 0;
+  uint64_t seed = 1;
+  const std::clock_t cpu_start = std::clock();
+  for (auto _ : state) {
+    TransportStats stats;
+    benchmark::DoNotOptimize(RenderSpot(volume, laser, options, geometry, seed++, &stats));
+    events += stats.scattering_events;
+    nulls += stats.null_collisions;
+    walks += stats.walks;
+  }
+  state.counters["events_per_s"] =
+      benchmark::Counter(static_cast<double>(events), benchmark::Counter::kIsRate);
+  // Per second of CPU time summed over the threads: what a loaded (shared) machine still
+  // measures fairly; on an idle machine events_per_s ~ threads * events_per_cpu_s.
+  const double cpu_s = static_cast<double>(std::clock() - cpu_start) / CLOCKS_PER_SEC;
+  state.counters["events_per_cpu_s"] = static_cast<double>(events) / cpu_s;
+  state.counters["nulls_per_event"] = static_cast<double>(nulls) / static_cast<double>(events);
+  state.counters["events_per_walk"] = static_cast<double>(events) / static_cast<double>(walks);
+}
+
+// Pseudo-random points inside the veins grid (a cheap LCG; the lookups are what is timed).
+struct Points {
+  uint64_t state = 12345;
+  double Next(double scale) {
+    state = state * 6364136223846793005ULL + 1442695040888963407ULL;
+    return static_cast<double>(state >> 11) * 0x1.0p-53 * scale;
+  }
+};
+
+void LookupDense(benchmark::State& state) {
+  const Volume volume = Volume::Build(Scene("veins"));
+  Points p;
+  double sum = 0.0;
+  for (auto _ : state) {
+    sum += volume.Sample(1, p.Next(12.8), p.Next(12.8), -p.Next(4.0)).sigma_t_per_mm;
+  }
+  benchmark::DoNotOptimize(sum);
+  state.SetItemsProcessed(state.iterations());
+}
+
+// The same grid as OpenVDB holds it (written by Volume::Save and read back).
+openvdb::FloatGrid::Ptr VeinsGrid() {
+  const Volume volume = Volume::Build(Scene("veins"));
+  const auto dir = std::filesystem::temp_directory_path() / "lucent_transport_benchmark";
+  const std::string path = volume.Save(dir.string());
+  openvdb::initialize();
+  openvdb::io::File file(path);
+  file.open();
+  auto grid = openvdb::gridPtrCast<openvdb::FloatGrid>(file.readGrid("sigma_s_G"));
+  file.close();
+  return grid;
+}
+
+void LookupVdbAccessor(benchmark::State& state) {
+  const openvdb::FloatGrid::Ptr grid = VeinsGrid();
+  auto accessor = grid->getConstAccessor();
+  const openvdb::math::Transform& xform = grid->transform();
+  Points p;
+  double sum = 0.0;
+  for (auto _ : state) {
+    const openvdb::Vec3d world(p.Next(12.8), p.Next(12.8), -p.Next(4.0));
+    sum += accessor.getValue(xform.worldToIndexNodeCentered(world));
+  }
+  benchmark::DoNotOptimize(sum);
+  state.SetItemsProcessed(state.iterations());
+}
+
+void LookupVdbBoxSampler(benchmark::State& state) {
+  const openvdb::FloatGrid::Ptr grid = VeinsGrid();
+  auto accessor = grid->getConstAccessor();
+  openvdb::tools::GridSampler<openvdb::FloatGrid::ConstAccessor, openvdb::tools::BoxSampler>
+      sampler(accessor, grid->transform());
+  Points p;
+  double sum = 0.0;
+  for (auto _ : state) {
+    sum += sampler.wsSample(openvdb::Vec3d(p.Next(12.8), p.Next(12.8), -p.Next(4.0)));
+  }
+  benchmark::DoNotOptimize(sum);
+  state.SetItemsProcessed(state.iterations());
+}
+
+// clang-format off
+BENCHMARK_CAPTURE(Transport, transport/homogeneous/threads:2, "homogeneous", 2)
+    ->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK_CAPTURE(Transport, transport/veins/threads:2, "veins", 2)
+    ->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK_CAPTURE(Transport, transport/inclusions/threads:2, "inclusions", 2)
+    ->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK_CAPTURE(Transport, transport/veins/threads:1, "veins", 1)
+    ->Unit(benchmark::kMillisecond)->UseRealTime();
+// clang-format on
+BENCHMARK(LookupDense)->Name("lookup/dense");
+BENCHMARK(LookupVdbAccessor)->Name("lookup/vdb_accessor");
+BENCHMARK(LookupVdbBoxSampler)->Name("lookup/vdb_box_sampler");
+
+}  // namespace
+}  // namespace lucent
+
+BENCHMARK_MAIN();

@@ -1,0 +1,347 @@
+#include "synth/transport.h"
+
+#include "model/dipole.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <numeric>
+#include <vector>
+
+namespace lucent {
+namespace {
+
+constexpr double kPi = 3.14159265358979323846;
+
+// A single-channel homogeneous medium of sigma_t = 1/mm (so lengths are in mean free paths).
+VolumeOptions UnitMedium(double albedo, double eta, double thickness_mm = 0.0) {
+  VolumeOptions o;
+  o.generator = VolumeGenerator::kHomogeneous;
+  o.medium.name.clear();
+  o.medium.sigma_s_per_mm = {albedo};
+  o.medium.sigma_a_per_mm = {1.0 - albedo};
+  o.eta = eta;
+  o.thickness_mm = thickness_mm;
+  return o;
+}
+
+// Unbiased settings: no field-of-view cut-off, no bounce limit in practice.
+TransportOptions Exact(uint64_t paths, int threads = 2) {
+  TransportOptions t;
+  t.paths = paths;
+  t.fov_cutoff_weight = 0.0;
+  t.max_bounces = 1000000;
+  t.threads = threads;
+  return t;
+}
+
+LaserOptions Pencil() {
+  LaserOptions l;
+  l.sigma_mm = 0.0;
+  return l;
+}
+
+// Mean and standard error of the mean of independent estimates.
+struct Estimate {
+  double mean = 0.0;
+  double std_error = 0.0;
+};
+
+Estimate MeanOf(const std::vector<double>& v) {
+  Estimate e;
+  const double n = static_cast<double>(v.size());
+  e.mean = std::accumulate(v.begin(), v.end(), 0.0) / n;
+  double var = 0.0;
+  for (double x : v) var += (x - e.mean) * (x - e.mean);
+  e.std_error = std::sqrt(var / (n - 1.0) / n);
+  return e;
+}
+
+std::ostream& operator<<(std::ostream& os, const Estimate& e) {
+  return os << e.mean << " +- " << e.std_error;
+}
+
+TEST(Fresnel, MatchesNormalIncidenceAndTotalInternalReflection) {
+  // ((eta - 1) / (eta + 1))^2 at normal incidence.
+  EXPECT_NEAR(FresnelDielectric(1.0, 1.5), 0.04, 1e-12);
+  EXPECT_NEAR(FresnelDielectric(1.0, 1.0 / 1.5), 0.04, 1e-12);
+  EXPECT_DOUBLE_EQ(FresnelDielectric(0.5, 1.0), 0.0);
+  // Critical angle from inside glass: sin = 1 / 1.5, cos = 0.745.
+  EXPECT_EQ(FresnelDielectric(0.70, 1.0 / 1.5), 1.0);
+  EXPECT_LT(FresnelDielectric(0.76, 1.0 / 1.5), 1.0);
+  EXPECT_NEAR(FresnelDielectric(1e-9, 1.5), 1.0, 1e-6);
+}
+
+// Exact transport theory: a semi-infinite, index-matched, isotropically scattering half-space of
+// albedo 0.99 lit at normal incidence reflects R = 1 - H(1) sqrt(1 - albedo) (Chandrasekhar's
+// H-function; H(1) = 2.472793 from its non-linear integral equation by midpoint quadrature,
+// where 200, 400 and 800 nodes agree to 1e-6, so R = 0.752721 and 1e-4 is a generous bound).
+TEST(Transport, TotalReflectanceMatchesTheHFunction) {
+  const Volume volume = Volume::Build(UnitMedium(0.99, 1.0));
+  std::vector<double> r;
+  for (uint64_t seed = 1; seed <= 6; ++seed) {
+    TransportStats stats;
+    RenderSpot(volume, Pencil(), Exact(25000), {8, 8, 16, 16, 1.0}, seed, &stats);
+    r.push_back(stats.reflected);
+  }
+  const Estimate e = MeanOf(r);
+  // The MC standard error is measured from the six runs (~0.0013); 4 of them bound it.
+  EXPECT_NEAR(e.mean, 0.75272, 4.0 * e.std_error + /*reference error=*/1e-4) << e;
+  EXPECT_LT(e.std_error, 0.005) << e;
+}
+
+// The closed forms of PAPER.md (Jensen 2001, J2) and of the better dipole (B8) against the walk
+// in the diffusion regime (albedo >= 0.99, eta = 1.3). Both are diffusion approximations: at
+// albedo 0.99 they come out 1.3 % (better) and 1.9 % (Jensen) below this walk (1.6 M paths;
+// the H-function test above shows the walk is exact to 0.1 %), so the tolerance is the
+// diffusion error, 3 %, plus 4 measured MC standard errors.
+TEST(Transport, TotalDiffuseReflectanceMatchesTheDipoles) {
+  const double eta = 1.3;
+  for (double albedo : {0.99, 0.995}) {
+    const Volume volume = Volume::Build(UnitMedium(albedo, eta));
+    std::vector<double> r;
+    for (uint64_t seed = 1; seed <= 4; ++seed) {
+      TransportStats stats;
+      RenderSpot(volume, Pencil(), Exact(20000), {8, 8, 16, 16, 1.0}, seed, &stats);
+      // Per unit power that entered (the dipoles start inside the medium).
+      r.push_back(stats.reflected / (1.0 - FresnelDielectric(1.0, eta)));
+    }
+    const Estimate e = MeanOf(r);
+    const double tolerance = /*max_rel_error=*/0.03 * e.mean + 4.0 * e.std_error;
+    EXPECT_NEAR(e.mean, JensenDipoleTotalReflectance(albedo, JensenBoundaryA(eta)), tolerance)
+        << "albedo " << albedo << ": " << e;
+    EXPECT_NEAR(e.mean, BetterDipoleTotalReflectance(albedo, eta), tolerance)
+        << "albedo " << albedo << ": " << e;
+  }
+}
+
+// The radial profile against the better dipole for r >= 2 mean free paths. The dipole is a
+// diffusion approximation with one point source at depth 1 mfp; this walk comes out below it by
+// 17 % at 2 mfp, 13 % at 4 mfp and 6-9 % at 6-7.5 mfp (ring means of 1.6 M paths, albedo 0.99,
+// eta 1.3), the known near-field error of the classical dipole that photon beam diffusion
+// corrects (the H-function test above pins the walk itself to 0.1 %). The tolerance is that
+// diffusion error (25 % below 4 mfp, 15 % from 4 to 8 mfp) plus 4 MC standard errors measured
+// per ring over 4 seeds.
+TEST(Transport, RadialProfileFollowsTheBetterDipoleBeyondTwoMeanFreePaths) {
+  const double eta = 1.3, albedo = 0.99, pitch = 0.25;
+  const int size = 64;
+  const Volume volume = Volume::Build(UnitMedium(albedo, eta));
+  const Medium medium{albedo, 1.0 - albedo, 0.0, eta};
+  const double entered = 1.0 - FresnelDielectric(1.0, eta);
+  const int rings = 12;  // 0.5 mm rings from 2 to 8 mm
+  std::vector<std::vector<double>> mc(rings);
+  std::vector<double> dipole(rings, 0.0);
+  std::vector<int> count(rings, 0);
+  for (uint64_t seed = 1; seed <= 4; ++seed) {
+    const Frame f =
+        RenderSpot(volume, Pencil(), Exact(40000), {32, 32, size, size, pitch}, seed, nullptr);
+    std::vector<double> sum(rings, 0.0);
+    for (int y = 0; y < size; ++y) {
+      for (int x = 0; x < size; ++x) {
+        const double dx = (x + 0.5) * pitch - 8.0, dy = (y + 0.5) * pitch - 8.0;
+        const int ring = static_cast<int>((std::hypot(dx, dy) - 2.0) / 0.5);
+        if (ring < 0 || ring >= rings) continue;
+        sum[ring] += kPi * f.at(x, y) / entered;
+        if (seed == 1) {
+          // The dipole averaged over the pixel (4 x 4 points).
+          double d = 0.0;
+          for (int a = 0; a < 4; ++a)
+            for (int b = 0; b < 4; ++b)
+              d += BetterDipoleRd(
+                  medium, std::hypot(dx + (a - 1.5) * pitch / 4, dy + (b - 1.5) * pitch / 4));
+          dipole[ring] += d / 16.0;
+          ++count[ring];
+        }
+      }
+    }
+    for (int i = 0; i < rings; ++i) mc[i].push_back(sum[i]);
+  }
+  for (int i = 0; i < rings; ++i) {
+    const Estimate e = MeanOf(mc[i]);
+    const double r_mm = 2.0 + 0.5 * i;
+    const double model_error = r_mm < 4.0 ? 0.25 : 0.15;
+    EXPECT_NEAR(e.mean / dipole[i], 1.0, model_error + 4.0 * e.std_error / dipole[i])
+        << "ring at " << r_mm << " mm: MC " << e.mean / count[i] << " +- " << e.std_error / count[i]
+        << ", dipole " << dipole[i] / count[i];
+  }
+}
+
+// On a finite heterogeneous slab every path ends reflected, transmitted or absorbed: their sum
+// is 1 in expectation (Russian roulette only adds noise), within 4 MC standard errors measured
+// over 4 seeds.
+TEST(Transport, EnergyIsConservedOnAFiniteSlab) {
+  VolumeOptions o;
+  o.generator = VolumeGenerator::kInclusions;
+  o.medium.name.clear();
+  o.medium.sigma_s_per_mm = {2.0};
+  o.medium.sigma_a_per_mm = {0.1};
+  o.medium.g = 0.5;
+  o.second_medium.name.clear();
+  o.second_medium.sigma_s_per_mm = {0.5};
+  o.second_medium.sigma_a_per_mm = {0.8};
+  o.second_medium.g = -0.3;
+  o.inclusions.count = 30;
+  o.eta = 1.4;
+  o.thickness_mm = 1.5;
+  o.voxel_mm = 0.1;
+  o.extent_mm = {4.0, 4.0, 1.5};
+  const Volume volume = Volume::Build(o);
+  ASSERT_FALSE(volume.homogeneous()) << volume;
+  LaserOptions laser = Pencil();
+  laser.incidence_deg = 30.0;
+  std::vector<double> sum, transmitted;
+  for (uint64_t seed = 1; seed <= 4; ++seed) {
+    TransportStats stats;
+    RenderSpot(volume, laser, Exact(20000), {20, 20, 40, 40, 0.1}, seed, &stats);
+    EXPECT_EQ(stats.lost, 0.0) << stats;
+    sum.push_back(stats.specular + stats.reflected + stats.transmitted + stats.absorbed);
+    transmitted.push_back(stats.transmitted);
+  }
+  const Estimate e = MeanOf(sum);
+  EXPECT_NEAR(e.mean, 1.0, 4.0 * e.std_error + 1e-9) << e;
+  // The slab is thin enough to transmit a sizeable share: the bottom boundary is exercised.
+  EXPECT_GT(MeanOf(transmitted).mean, 0.05);
+}
+
+// Reciprocity: with a pixel-sized source of diffuse light and a pixel as detector, the light
+// from pixel a into pixel b equals that from b into a, on a veined (heterogeneous, anisotropic)
+// volume, within 4 MC standard errors of the difference measured over 4 seeds.
+TEST(Transport, IsReciprocalOnAHeterogeneousVolume) {
+  VolumeOptions o;
+  o.generator = VolumeGenerator::kVeins;
+  o.medium.name.clear();
+  o.medium.sigma_s_per_mm = {3.0};
+  o.medium.sigma_a_per_mm = {0.05};
+  o.second_medium.name.clear();
+  o.second_medium.sigma_s_per_mm = {0.6};
+  o.second_medium.sigma_a_per_mm = {0.4};
+  o.veins.period_mm = 1.5;
+  o.veins.width = 0.35;
+  o.eta = 1.3;
+  o.voxel_mm = 0.05;
+  o.extent_mm = {6.0, 6.0, 3.0};
+  o.seed = 7;
+  const Volume volume = Volume::Build(o);
+  ASSERT_FALSE(volume.homogeneous()) << volume;
+  LaserOptions laser;
+  laser.diffuse = true;
+  laser.square_px = 1.0;
+  const double pitch = 0.5;
+  const int size = 12;
+  // a = pixel (4, 5), b = pixel (6, 6): 1.1 mm apart, across a vein boundary.
+  const int ax = 4, ay = 5, bx = 6, by = 6;
+  std::vector<double> diff, ab_values;
+  for (uint64_t seed = 1; seed <= 4; ++seed) {
+    const Frame from_a = RenderSpot(
+        volume, laser, Exact(30000), {ax + 0.5, ay + 0.5, size, size, pitch}, seed, nullptr);
+    const Frame from_b = RenderSpot(
+        volume, laser, Exact(30000), {bx + 0.5, by + 0.5, size, size, pitch}, seed + 100, nullptr);
+    diff.push_back(from_a.at(bx, by) - from_b.at(ax, ay));
+    ab_values.push_back(from_a.at(bx, by));
+  }
+  const Estimate d = MeanOf(diff);
+  const Estimate ab = MeanOf(ab_values);
+  ASSERT_GT(ab.mean, 20.0 * ab.std_error) << ab;
+  EXPECT_NEAR(d.mean, 0.0, 4.0 * d.std_error) << "a->b " << ab << ", a->b - b->a " << d;
+}
+
+// Determinism: the same frame, bit for bit, on 1 and on 2 threads (and another seed differs).
+TEST(Transport, FramesAreIdenticalForAnyThreadCount) {
+  VolumeOptions o;
+  o.generator = VolumeGenerator::kVeins;
+  o.voxel_mm = 0.1;
+  o.extent_mm = {3.2, 3.2, 2.0};
+  const Volume volume = Volume::Build(o);
+  LaserOptions laser;
+  laser.incidence_deg = 20.0;
+  TransportOptions t;
+  t.paths = 3000;
+  const SpotGeometry geometry{16, 16, 32, 32, 0.1};
+  t.threads = 1;
+  TransportStats s1, s2;
+  const Frame one = RenderSpot(volume, laser, t, geometry, 5, &s1);
+  t.threads = 2;
+  const Frame two = RenderSpot(volume, laser, t, geometry, 5, &s2);
+  ASSERT_EQ(one.channels, (std::vector<std::string>{"R", "G", "B"}));
+  EXPECT_EQ(one.pixels, two.pixels);
+  EXPECT_EQ(s1.scattering_events, s2.scattering_events);
+  EXPECT_EQ(s1.walks, 3u * s1.paths) << s1;  // marble's channels differ: a walk each
+  const Frame other = RenderSpot(volume, laser, t, geometry, 6, nullptr);
+  EXPECT_NE(one.pixels, other.pixels);
+}
+
+// Channels with equal properties share one walk, so they come out identical.
+TEST(Transport, EqualChannelsShareOneWalk) {
+  VolumeOptions o = UnitMedium(0.95, 1.3);
+  o.medium.sigma_s_per_mm = {0.95, 0.95, 0.95};
+  o.medium.sigma_a_per_mm = {0.05, 0.05, 0.05};
+  const Volume volume = Volume::Build(o);
+  TransportStats stats;
+  const Frame f = RenderSpot(volume, Pencil(), Exact(2000), {8, 8, 16, 16, 0.5}, 3, &stats);
+  EXPECT_EQ(stats.walks, stats.paths);
+  double total = 0.0;
+  for (size_t i = 0; i < f.pixels.size(); i += 3) {
+    EXPECT_EQ(f.pixels[i], f.pixels[i + 1]);
+    EXPECT_EQ(f.pixels[i], f.pixels[i + 2]);
+    total += f.pixels[i];
+  }
+  EXPECT_GT(total, 0.0);
+}
+
+// Early stopping ends a frame once its measured noise reaches the target, and then says so.
+TEST(Transport, StopsEarlyAtTheTargetNoise) {
+  const Volume volume = Volume::Build(UnitMedium(0.9, 1.3));
+  TransportOptions t = Exact(1000000);
+  t.target_rel_noise = 0.01;
+  TransportStats stats;
+  RenderSpot(volume, Pencil(), t, {8, 8, 16, 16, 0.5}, 1, &stats);
+  EXPECT_TRUE(stats.stopped_early) << stats;
+  EXPECT_LT(stats.paths, 1000000u);
+  EXPECT_LE(stats.rel_noise, 0.01) << stats;
+}
+
+// The field-of-view cut-off ends paths that wander off and keeps the light in the frame. The
+// walks use the same random streams with and without it, so a cut path that would have come back
+// into the frame is the only difference: the bias, not noise.
+TEST(Transport, FieldOfViewCutOffKeepsTheFrame) {
+  const Volume volume = Volume::Build(UnitMedium(0.95, 1.3));
+  const SpotGeometry geometry{2, 2, 4, 4, 0.25};
+  TransportStats exact, cut;
+  RenderSpot(volume, Pencil(), Exact(20000), geometry, 2, &exact);
+  TransportOptions t = Exact(20000);
+  t.fov_cutoff_weight = 1e-2;
+  RenderSpot(volume, Pencil(), t, geometry, 2, &cut);
+  EXPECT_GT(cut.lost, 0.0) << cut;
+  EXPECT_LT(cut.scattering_events, 0.8 * exact.scattering_events) << exact << " vs " << cut;
+  EXPECT_NEAR(cut.in_frame, exact.in_frame, /*max_rel_error=*/0.01 * exact.in_frame)
+      << exact << " vs " << cut;
+}
+
+TEST(TransportOptions, BadSectionsFailWithTheKey) {
+  auto parse = [](const std::string& text) {
+    const YamlMap map = YamlMap::FromString(text, "scene.yaml");
+    YamlMap section;
+    map.Require("transport", &section);
+    return ParseTransportOptions(section);
+  };
+  EXPECT_EQ(parse("transport: {paths: 500, threads: 2}").paths, 500u);
+  auto message = [&](const std::string& text) {
+    try {
+      parse(text);
+    } catch (const ConfigError& e) {
+      return std::string(e.what());
+    }
+    return std::string("no error");
+  };
+  EXPECT_EQ(message("transport: {pathz: 5}"), "scene.yaml: key 'transport.pathz': unknown key");
+  EXPECT_NE(message("transport: {roulette_weight: 0}").find("'transport.roulette_weight'"),
+            std::string::npos);
+  EXPECT_NE(message("transport: {paths: -3}").find("'transport.paths'"), std::string::npos);
+  const YamlMap map = YamlMap::FromString("laser: {incidence_deg: 95}", "scene.yaml");
+  YamlMap laser;
+  map.Require("laser", &laser);
+  EXPECT_THROW(ParseLaserOptions(laser), ConfigError);
+}
+
+}  // namespace
+}  // namespace lucent
