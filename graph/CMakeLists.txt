@@ -1,4 +1,5 @@
-# graph/: filled by later issues (see docs/architecture.md). An INTERFACE library for now so that the
-# layer arrows of STYLE.md already hold in the link graph.
-add_library(lucent_graph INTERFACE)
-target_link_libraries(lucent_graph INTERFACE lucent_nodes TBB::tbb)
+# graph/: topology only (STYLE.md): the oneTBB flow graphs of `lucent fit` over the stage bodies
+# of nodes/, with the run file as the single source of truth.
+lucent_add_library(lucent_graph
+  SRCS fit_run.cc
+  DEPS lucent_nodes TBB::tbb)

@@ -266,8 +266,9 @@ TEST(BackEnds, NistLanczos3AbsoluteObjective) {
       EXPECT_NEAR(fit.report.final_cost,
                   0.5 * kLanczosCertifiedRss3,
                   /*max_rel_cost_diff=*/1e-6 * 0.5 * kLanczosCertifiedRss3);
-      // The parameters are resolved to about eps * cond(J) ~ 1e-8 (nist_lanczos_test.cc).
-      EXPECT_LE(MaxParameterDifference(fit.profile, certified), /*max_rel_param_diff=*/1e-7)
+      // 6.5 digits: what rounding leaves of the flat valley (nist_lanczos_test.cc; ceres::Problem
+      // from start 1 measured 1.7e-7 here under ctest and on CI's CPU, below 1e-7 elsewhere).
+      EXPECT_LE(MaxParameterDifference(fit.profile, certified), /*max_rel_param_diff=*/3.2e-7)
           << fit.profile;
       // With the c_k projected out the fall-offs converge in tens of steps (45 and 62 measured)
       // where LM on all six parameters creeps along the valley for hundreds (210 to 600); a

@@ -126,20 +126,21 @@ INSTANTIATE_TEST_SUITE_P(
     ValidArguments,
     UnbuiltCommandTest,
     ::testing::Values(
-        UnbuiltCase{{"synth", "--out", "sweep"}, 3},
-        UnbuiltCase{{"synth", "scene.yaml", "--out", "sweep", "--seed", "7"}, 3},
-        UnbuiltCase{{"fit", "sweep", "--out", "run.h5"}, 4},
-        UnbuiltCase{{"fit", "sweep", "--out", "run.h5", "--config", "fit.yaml", "--resume"}, 4},
-        UnbuiltCase{{"render", "run.h5", "--spot", "12.5,40", "--out", "img.exr"}, 5},
-        UnbuiltCase{{"render", "run.h5", "--spots", "list.csv", "--out", "dir", "--variant", "L4"},
-                    5},
-        UnbuiltCase{{"render", "run.h5", "--diffuse", "--out", "img.exr"}, 5},
-        UnbuiltCase{{"render", "run.h5", "--pattern", "irr.exr", "--out", "img.exr"}, 5},
         UnbuiltCase{{"report", "run.h5", "--out", "report"}, 5},
-        UnbuiltCase{{"export", "run.h5", "spots", "--out", "spots.csv"}, 4},
-        UnbuiltCase{{"export", "run.h5", "texture", "--out", "texture.exr"}, 4},
         UnbuiltCase{{"bench"}, 6},
         UnbuiltCase{{"bench", "--threads", "2", "--out", "bench"}, 6}));
+
+// The parts of built commands that belong to later issues say so, naming the option.
+TEST(CliTest, UnbuiltPartsOfBuiltCommandsSayWhichIssue) {
+  RunResult r = RunLucent({"render", "run.h5", "--diffuse", "--out", "img.exr"});
+  EXPECT_EQ(r.exit_code, 2) << r;
+  EXPECT_EQ(r.err, "lucent: error: render: --diffuse: not built yet (issue 5)\n") << r;
+  r = RunLucent({"render", "run.h5", "--pattern", "irr.exr", "--out", "img.exr"});
+  EXPECT_EQ(r.err, "lucent: error: render: --pattern: not built yet (issue 5)\n") << r;
+  r = RunLucent({"export", "run.h5", "params", "--out", "p.exr"});
+  EXPECT_EQ(r.exit_code, 2) << r;
+  EXPECT_EQ(r.err, "lucent: error: export: params: not built yet (issue 5)\n") << r;
+}
 
 TEST(CliTest, NoSubCommandIsAUsageError) { ExpectUsageError(RunLucent({}), "lucent: error: "); }
 

@@ -1,0 +1,130 @@
+// `lucent synth`: parse the scene (every error before any work), build, simulate, write.
+
+#include "apps/synth_command.h"
+
+#include <unistd.h>
+
+#include <atomic>
+#include <chrono>
+#include <csignal>
+#include <cstdio>
+#include <fstream>
+#include <sstream>
+
+#include "apps/commands.h"
+#include "storage/errors.h"
+#include "storage/yaml_config.h"
+#include "apps/default_scene.h"
+#include "synth/scene.h"
+
+namespace lucent {
+namespace {
+
+std::atomic<bool> g_stop{false};
+
+extern "C" void OnSynthInterrupt(int) {
+  g_stop.store(true);
+  std::signal(SIGINT, SIG_DFL);
+  std::signal(SIGTERM, SIG_DFL);
+}
+
+}  // namespace
+
+int RunSynthCommand(const SynthArgs& args) {
+  const auto start = std::chrono::steady_clock::now();
+  SceneOptions scene;
+  std::string scene_text;
+  const std::string where = args.scene_path.empty() ? "<built-in default scene>" : args.scene_path;
+  try {
+    if (args.scene_path.empty()) {
+      scene_text = kDefaultSceneYaml;
+      scene = ParseScene(YamlMap::FromString(scene_text, where));
+    } else {
+      std::ifstream in(args.scene_path, std::ios::binary);
+      if (!in) {
+        PrintError("synth", args.scene_path + ": cannot be read");
+        return kExitUsage;
+      }
+      std::ostringstream text;
+      text << in.rdbuf();
+      scene_text = text.str();
+      scene = LoadScene(args.scene_path);
+    }
+    if (args.seed >= 0) scene = WithSeed(scene, static_cast<uint64_t>(args.seed));
+    std::string why;
+    if (!scene.Check(&why)) {
+      PrintError("synth", where + ": " + why);
+      return kExitUsage;
+    }
+  } catch (const ConfigError& e) {
+    PrintError("synth", e.what());
+    return kExitUsage;
+  } catch (const DataError& e) {
+    PrintError("synth", e.what());
+    return kExitUsage;
+  }
+  SweepWriterOptions writer;
+  writer.threads = args.threads;
+  writer.overwrite = args.force;
+  g_stop.store(false);
+  writer.stop = &g_stop;
+  const bool tty = isatty(STDERR_FILENO) != 0;
+  auto last = std::chrono::steady_clock::time_point{};
+  const auto progress = [&](int done, int total) {
+    const auto now = std::chrono::steady_clock::now();
+    if (done < total && now - last < std::chrono::milliseconds(tty ? 200 : 5000)) return;
+    last = now;
+    const double s = std::chrono::duration<double>(now - start).count();
+    std::fprintf(stderr,
+                 "%ssynth: %d/%d frames (%.1f s)%s",
+                 tty ? "\r" : "",
+                 done,
+                 total,
+                 s,
+                 tty ? (done >= total ? "\n" : "") : "\n");
+    std::fflush(stderr);
+  };
+  std::fprintf(stderr,
+               "synth: %s: %s volume, %dx%d px at %.3g mm, %llu paths per frame\n",
+               where.c_str(),
+               std::string(VolumeGeneratorName(scene.volume.generator)).c_str(),
+               scene.sweep.width_px,
+               scene.sweep.height_px,
+               scene.sweep.pixel_pitch_mm,
+               static_cast<unsigned long long>(scene.transport.paths));
+  auto previous_int = std::signal(SIGINT, OnSynthInterrupt);
+  auto previous_term = std::signal(SIGTERM, OnSynthInterrupt);
+  int status = kExitOk;
+  SweepWriteSummary summary;
+  try {
+    summary = SynthesizeSweep(scene, scene_text, args.out_dir, writer, progress);
+  } catch (const ConfigError& e) {
+    PrintError("synth", e.what());
+    status = kExitUsage;
+  } catch (const DataError& e) {
+    PrintError("synth", e.what());
+    status = kExitBadData;
+  }
+  std::signal(SIGINT, previous_int);
+  std::signal(SIGTERM, previous_term);
+  if (status != kExitOk) return status;
+  const double seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  if (summary.stopped) {
+    std::fprintf(stderr, "synth: interrupted after %.1f s; nothing was written\n", seconds);
+    return 130;
+  }
+  std::fprintf(stderr,
+               "synth: %d frames (%d with a spot), %d held-out truth frames, %lld saturated "
+               "values, %.1f s, peak memory %.0f MiB -> %s\n",
+               summary.frames,
+               summary.spot_frames,
+               summary.heldout,
+               static_cast<long long>(summary.saturated_values),
+               seconds,
+               PeakMemoryMiB(),
+               args.out_dir.c_str());
+  return kExitOk;
+}
+
+}  // namespace lucent

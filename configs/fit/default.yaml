@@ -1,0 +1,18 @@
+# The default fit (what `lucent fit` does without --config), spelled out. Keys mirror the
+# Options structs (nodes/fit_config.h); absent keys keep their defaults; unknown keys are errors.
+variants: [iso_channel, iso_shared, seg4_shared, seg8_channel, seg8_shared, dipole_jensen]
+binning:
+  noise_threshold: 3          # samples must stand 3 noise floors above zero
+fitting:
+  max_terms: 3                # n of Eq. 1
+  outlier_sigmas: 5
+  isotropy_test: true         # skip anisotropic fits where the samples show no direction
+  merge_identical_channels: true
+texture:
+  min_noise_multiple: 10      # Eq. 6 uses medium intensities only
+  max_saturation_fraction: 0.5
+  min_radius_px: 2
+pipeline:
+  frames_in_flight: 8
+  threads: 0                  # all cores
+  commit_every: 64

@@ -1,0 +1,675 @@
+#include "graph/fit_run.h"
+
+#include <tbb/enumerable_thread_specific.h>
+#include <tbb/flow_graph.h>
+#include <tbb/global_control.h>
+
+#include <chrono>
+#include <cmath>
+#include <filesystem>
+#include <limits>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <optional>
+#include <sstream>
+
+#include "model/error_metric.h"
+#include "model/texture.h"
+#include "nodes/fit_variants.h"
+#include "nodes/noise_floor.h"
+#include "nodes/sample_binning.h"
+#include "nodes/selection.h"
+#include "nodes/spot_detector.h"
+#include "storage/errors.h"
+#include "storage/exr_io.h"
+
+namespace lucent {
+namespace {
+
+namespace flow = tbb::flow;
+using Clock = std::chrono::steady_clock;
+
+// The fit stage's counters, kept in the run file's progress record so a resumed run reports the
+// whole run.
+const std::vector<std::string> kCounterNames = {"fit_points",
+                                                "fit_points_without_samples",
+                                                "fit_fits",
+                                                "fit_fits_failed",
+                                                "fit_channel_fits_merged",
+                                                "fit_anisotropic_fits_skipped",
+                                                "fit_profiles_reduced_order"};
+
+std::vector<int64_t> CounterValues(const FitStageCounters& c) {
+  return {c.points,
+          c.points_without_samples,
+          c.fits,
+          c.fits_failed,
+          c.channel_fits_merged,
+          c.anisotropic_fits_skipped,
+          c.profiles_reduced_order};
+}
+
+FitStageCounters CountersFrom(const RunFile& run) {
+  FitStageCounters c;
+  int64_t* fields[] = {&c.points,
+                       &c.points_without_samples,
+                       &c.fits,
+                       &c.fits_failed,
+                       &c.channel_fits_merged,
+                       &c.anisotropic_fits_skipped,
+                       &c.profiles_reduced_order};
+  for (size_t i = 0; i < kCounterNames.size(); ++i) *fields[i] = run.GetCounter(kCounterNames[i]);
+  return c;
+}
+
+void StoreCounters(const FitStageCounters& c, RunFile* run) {
+  const std::vector<int64_t> values = CounterValues(c);
+  for (size_t i = 0; i < kCounterNames.size(); ++i) run->SetCounter(kCounterNames[i], values[i]);
+}
+
+FrameStatus ToFrameStatus(SpotStatus status) {
+  switch (status) {
+    case SpotStatus::kFound:
+      return FrameStatus::kSpot;
+    case SpotStatus::kNoSpot:
+      return FrameStatus::kNoSpot;
+    case SpotStatus::kTwoSpots:
+      return FrameStatus::kMultipleSpots;
+    case SpotStatus::kSaturatedBlobTooLarge:
+      return FrameStatus::kSaturatedBlob;
+    case SpotStatus::kTooManyBadPixels:
+      return FrameStatus::kBadData;
+  }
+  return FrameStatus::kBadData;
+}
+
+// The frame's name as the manifest lists it, relative to the sweep directory.
+std::string FrameName(const std::string& sweep_dir, const std::string& path) {
+  std::error_code ec;
+  const std::filesystem::path rel = std::filesystem::relative(path, sweep_dir, ec);
+  std::string name = ec ? std::filesystem::path(path).filename().string() : rel.generic_string();
+  if (static_cast<int>(name.size()) > kMaxFrameNameBytes)
+    name = name.substr(name.size() - kMaxFrameNameBytes);
+  return name;
+}
+
+// The field every frame must share: size, data window origin and the manifest's channels.
+struct Field {
+  int width = 0;
+  int height = 0;
+  int origin_x = 0;
+  int origin_y = 0;
+};
+
+// Decodes one frame and checks it against the field; nullopt with *status set when it is bad.
+std::optional<Frame> DecodeFrame(const std::string& path,
+                                 const std::vector<std::string>& channels,
+                                 const Field& field,
+                                 FrameStatus* status) {
+  try {
+    const ExrHeaderInfo header = ReadExrHeader(path);
+    if (header.width != field.width || header.height != field.height ||
+        header.origin_x != field.origin_x || header.origin_y != field.origin_y) {
+      *status = FrameStatus::kBadData;
+      return std::nullopt;
+    }
+    for (const std::string& c : channels) {
+      bool has = false;
+      for (const std::string& h : header.channels) has = has || h == c;
+      if (!has) {
+        *status = FrameStatus::kBadData;
+        return std::nullopt;
+      }
+    }
+    return ReadExrFrame(path, channels);
+  } catch (const DataError&) {
+    *status = FrameStatus::kUnreadable;
+    return std::nullopt;
+  }
+}
+
+// The pixel xo of a stored sample: its centre lies at spot + r (cos theta, sin theta) / pitch.
+int SamplePixel(double spot_x, double spot_y, double r_mm, double theta, double pitch, int width,
+                int height) {
+  const double r_px = r_mm / pitch;
+  const int x = static_cast<int>(std::lround(spot_x + r_px * std::cos(theta) - 0.5));
+  const int y = static_cast<int>(std::lround(spot_y + r_px * std::sin(theta) - 0.5));
+  if (x < 0 || y < 0 || x >= width || y >= height) return -1;
+  return y * width + x;
+}
+
+// A point's stored samples, its spot and every variant's result, read by one thread.
+struct StoredPoint {
+  int64_t seq = 0;
+  int point = 0;
+  double spot_x = 0.0;
+  double spot_y = 0.0;
+  PointSamples samples;
+  std::vector<PointResult> results;
+};
+
+// Runs `work` over every lit point with samples: the reads happen in one thread (the run file
+// is single-threaded), the work in parallel, at most `in_flight` points alive at once.
+void ForEachStoredPoint(const RunFile& run,
+                        const std::vector<int>& points,
+                        const std::vector<FrameRecord>& frames,
+                        const std::vector<int32_t>& selection,
+                        int in_flight,
+                        const std::atomic<bool>* stop,
+                        const std::function<void(const StoredPoint&)>& work) {
+  flow::graph g;
+  size_t next = 0;
+  const int variants = static_cast<int>(run.info().variants.size());
+  flow::input_node<std::shared_ptr<StoredPoint>> source(
+      g, [&](tbb::flow_control& fc) -> std::shared_ptr<StoredPoint> {
+        while (next < points.size()) {
+          if (stop && stop->load()) break;
+          const int p = points[next];
+          auto item = std::make_shared<StoredPoint>();
+          item->seq = static_cast<int64_t>(next++);
+          item->point = p;
+          const FrameRecord& f = frames[selection[p]];
+          item->spot_x = f.spot_x_px;
+          item->spot_y = f.spot_y_px;
+          item->samples = run.ReadPointSamples(p);
+          for (int v = 0; v < variants; ++v) item->results.push_back(run.ReadPointResult(v, p));
+          return item;
+        }
+        fc.stop();
+        return nullptr;
+      });
+  flow::limiter_node<std::shared_ptr<StoredPoint>> limiter(g, in_flight);
+  flow::function_node<std::shared_ptr<StoredPoint>, flow::continue_msg> worker(
+      g, flow::unlimited, [&](const std::shared_ptr<StoredPoint>& item) {
+        work(*item);
+        return flow::continue_msg();
+      });
+  flow::make_edge(source, limiter);
+  flow::make_edge(limiter, worker);
+  flow::make_edge(worker, limiter.decrementer());
+  source.activate();
+  g.wait_for_all();
+}
+
+// A reporter that forwards progress at most every 0.5 s (and always at the end of a stage).
+class Progress {
+ public:
+  explicit Progress(const std::function<void(const FitProgress&)>& sink) : sink_(sink) {}
+  void Report(const std::string& stage, int64_t done, int64_t total, bool force = false) {
+    if (!sink_) return;
+    const auto now = Clock::now();
+    if (!force && done < total && now - last_ < std::chrono::milliseconds(500)) return;
+    last_ = now;
+    sink_({stage, done, total});
+  }
+
+ private:
+  const std::function<void(const FitProgress&)>& sink_;
+  Clock::time_point last_{};
+};
+
+}  // namespace
+
+std::string SweepFingerprint(const std::string& sweep_dir, const SweepManifest& manifest) {
+  std::ostringstream out;
+  out.precision(17);
+  out << manifest.format << "\npixel_pitch_mm " << manifest.pixel_pitch_mm << "\nchannels";
+  for (const std::string& c : manifest.channels) out << " " << c;
+  out << "\nnoise_floor " << (manifest.noise_floor ? std::to_string(*manifest.noise_floor) : "-")
+      << "\nsaturation " << (manifest.saturation ? std::to_string(*manifest.saturation) : "-")
+      << "\nframes " << manifest.frames.size() << "\n";
+  for (const std::string& f : manifest.frames) {
+    std::error_code ec;
+    const auto size = std::filesystem::file_size(f, ec);
+    out << FrameName(sweep_dir, f) << " " << (ec ? -1 : static_cast<int64_t>(size)) << "\n";
+  }
+  return out.str();
+}
+
+std::ostream& operator<<(std::ostream& os, const FitRunSummary& s) {
+  os << "FitRunSummary{frames=" << s.frames << " (spot " << s.frames_spot << ", used "
+     << s.frames_used << ", superseded " << s.frames_superseded << ", outside "
+     << s.frames_outside << ", no spot " << s.frames_no_spot << ", multiple spots "
+     << s.frames_multiple_spots << ", saturated blob " << s.frames_saturated_blob
+     << ", unreadable " << s.frames_unreadable << ", bad data " << s.frames_bad_data
+     << "), points=" << s.points << "/" << s.pixels << ", samples=" << s.samples << ", "
+     << s.fitting << ", noise_floor=" << s.noise_floor
+     << (s.noise_floor_estimated ? " (estimated)" : "") << ", seconds=" << s.seconds
+     << (s.stopped ? ", stopped" : "") << "}";
+  return os;
+}
+
+FitRunSummary RunFit(const FitRunOptions& options) {
+  const auto start = Clock::now();
+  const FitConfig& config = options.config;
+  std::string why;
+  if (!config.Check(&why)) throw ConfigError("fit config: " + why);
+  const SweepManifest& manifest = options.manifest;
+  const std::vector<std::string>& paths = manifest.frames;
+  const std::string sweep_yaml = SweepManifestPath(options.sweep_dir);
+  if (paths.empty()) throw DataError(sweep_yaml + ": the frame list is empty");
+  std::unique_ptr<tbb::global_control> threads;
+  if (config.pipeline.threads > 0)
+    threads = std::make_unique<tbb::global_control>(tbb::global_control::max_allowed_parallelism,
+                                                    config.pipeline.threads);
+  const std::atomic<bool>* stop = options.stop;
+  auto stopped = [stop] { return stop && stop->load(); };
+  Progress progress(options.progress);
+
+  // 0. The field from the first frame: a sweep whose first frame is unusable is refused here,
+  // with the frame's own message, rather than every frame being skipped.
+  const ExrHeaderInfo header = ReadExrHeader(paths[0]);
+  for (const std::string& c : manifest.channels) {
+    bool has = false;
+    for (const std::string& h : header.channels) has = has || h == c;
+    if (!has) {
+      std::string list;
+      for (const std::string& h : header.channels) list += (list.empty() ? "" : ", ") + h;
+      throw DataError(paths[0] + ": missing channel '" + c + "' named in " + sweep_yaml +
+                      " (has " + list + ")");
+    }
+  }
+  const Field field{header.width, header.height, header.origin_x, header.origin_y};
+  const double saturation =
+      manifest.saturation ? *manifest.saturation : std::numeric_limits<double>::infinity();
+
+  FitRunSummary summary;
+  double noise_floor = manifest.noise_floor ? *manifest.noise_floor : 0.0;
+  if (!manifest.noise_floor) {
+    // The noise floor from the first frames, far from their spots: deterministic, so a resumed
+    // run finds the same value.
+    NoiseFloorOptions noise = config.noise;
+    noise.saturation = saturation;
+    NoiseFloorEstimator estimator(noise);
+    SpotDetectorOptions detect = config.detection;
+    detect.saturation = saturation;
+    const int n = std::min<int>(static_cast<int>(paths.size()), noise.max_frames);
+    for (int i = 0; i < n; ++i) {
+      FrameStatus status;
+      const std::optional<Frame> frame = DecodeFrame(paths[i], manifest.channels, field, &status);
+      if (!frame) continue;
+      const SpotDetection spot = DetectSpot(*frame, detect);
+      const double nan = std::numeric_limits<double>::quiet_NaN();
+      estimator.Add(*frame, spot.found() ? spot.x_px : nan, spot.found() ? spot.y_px : nan);
+    }
+    noise_floor = estimator.Estimate().noise_floor;
+    summary.noise_floor_estimated = true;
+  }
+  summary.noise_floor = noise_floor;
+
+  RunInfo info;
+  info.sweep_fingerprint = SweepFingerprint(options.sweep_dir, manifest);
+  info.config_fingerprint = config.CanonicalText();
+  info.width = field.width;
+  info.height = field.height;
+  info.channels = manifest.channels;
+  info.pixel_pitch_mm = manifest.pixel_pitch_mm;
+  info.noise_floor = noise_floor;
+  info.saturation = saturation;
+  info.variants = config.VariantSpecs();
+  info.counter_names = kCounterNames;
+  RunFileOptions file_options;
+  file_options.overwrite_foreign = options.overwrite_foreign;
+  RunFile run = options.resume ? RunFile::Resume(options.run_path, info)
+                               : RunFile::Create(options.run_path, info, file_options);
+  const int num_variants = static_cast<int>(info.variants.size());
+  const int channels = info.num_channels();
+  summary.variants = info.variants;
+  summary.pixels = info.num_points();
+  summary.frames = static_cast<int64_t>(paths.size());
+  const int in_flight = config.pipeline.frames_in_flight;
+  const int commit_every = config.pipeline.commit_every;
+
+  // 1. Detection, from the first frame the run file has not committed.
+  SpotDetectorOptions detect = config.detection;
+  detect.saturation = saturation;
+  detect.noise_floor = noise_floor;
+  const int64_t first_frame = run.NumFrames();
+  if (first_frame < summary.frames && !stopped()) {
+    flow::graph g;
+    int64_t next = first_frame;
+    flow::input_node<int64_t> source(g, [&](tbb::flow_control& fc) -> int64_t {
+      if (next >= summary.frames || stopped()) {
+        fc.stop();
+        return 0;
+      }
+      return next++;
+    });
+    flow::limiter_node<int64_t> limiter(g, in_flight);
+    flow::function_node<int64_t, FrameRecord> detector(g, flow::unlimited, [&](int64_t i) {
+      FrameRecord record;
+      record.index = static_cast<int32_t>(i);
+      record.name = FrameName(options.sweep_dir, paths[i]);
+      FrameStatus status = FrameStatus::kSpot;
+      const std::optional<Frame> frame = DecodeFrame(paths[i], manifest.channels, field, &status);
+      if (!frame) {
+        record.status = status;
+        return record;
+      }
+      const SpotDetection spot = DetectSpot(*frame, detect);
+      record.status = ToFrameStatus(spot.status);
+      if (spot.found()) {
+        record.spot_x_px = spot.x_px;
+        record.spot_y_px = spot.y_px;
+        record.quality = spot.quality;
+      }
+      return record;
+    });
+    flow::sequencer_node<FrameRecord> order(
+        g, [first_frame](const FrameRecord& r) { return static_cast<size_t>(r.index - first_frame); });
+    int64_t written = 0;
+    flow::function_node<FrameRecord, flow::continue_msg> writer(
+        g, flow::serial, [&](const FrameRecord& r) {
+          run.AppendFrame(r);
+          if (++written % (4 * commit_every) == 0) run.Commit();
+          progress.Report("detection", r.index + 1, summary.frames);
+          return flow::continue_msg();
+        });
+    flow::make_edge(source, limiter);
+    flow::make_edge(limiter, detector);
+    flow::make_edge(detector, order);
+    flow::make_edge(order, writer);
+    flow::make_edge(writer, limiter.decrementer());
+    source.activate();
+    g.wait_for_all();
+    run.Commit();
+    progress.Report("detection", run.NumFrames(), summary.frames, true);
+  }
+  const std::vector<FrameRecord> frames = run.ReadFrames();
+  for (const FrameRecord& f : frames) {
+    switch (f.status) {
+      case FrameStatus::kSpot:
+        ++summary.frames_spot;
+        break;
+      case FrameStatus::kNoSpot:
+        ++summary.frames_no_spot;
+        break;
+      case FrameStatus::kMultipleSpots:
+        ++summary.frames_multiple_spots;
+        break;
+      case FrameStatus::kSaturatedBlob:
+        ++summary.frames_saturated_blob;
+        break;
+      case FrameStatus::kUnreadable:
+        ++summary.frames_unreadable;
+        break;
+      case FrameStatus::kBadData:
+        ++summary.frames_bad_data;
+        break;
+    }
+  }
+  if (static_cast<int64_t>(frames.size()) < summary.frames) {
+    summary.stopped = true;
+    summary.seconds = std::chrono::duration<double>(Clock::now() - start).count();
+    return summary;
+  }
+  if (summary.frames_spot == 0)
+    throw DataError(options.sweep_dir + ": no frame shows a laser spot (" +
+                    std::to_string(summary.frames) + " frames: " +
+                    std::to_string(summary.frames_no_spot) + " without a spot, " +
+                    std::to_string(summary.frames_unreadable) + " unreadable, " +
+                    std::to_string(summary.frames_bad_data + summary.frames_multiple_spots +
+                                   summary.frames_saturated_blob) +
+                    " otherwise unusable)");
+
+  // 2. Selection: offered in frame order, so the winners do not depend on decode order.
+  SelectionTable table(field.width, field.height);
+  for (const FrameRecord& f : frames) {
+    if (f.status != FrameStatus::kSpot) continue;
+    const SelectionUpdate u = table.Offer(f.index, f.spot_x_px, f.spot_y_px);
+    if (u.outcome == SelectionOutcome::kOutside) ++summary.frames_outside;
+  }
+  std::vector<int32_t> selection(table.frame().size());
+  for (size_t p = 0; p < selection.size(); ++p)
+    selection[p] = static_cast<int32_t>(table.frame()[p]);
+  if (run.HasSelection()) {
+    if (run.ReadSelection() != selection)
+      throw DataError(options.run_path + ": its selection differs from the sweep's frames");
+  } else {
+    run.WriteSelection(selection);
+    run.Commit();
+  }
+  std::vector<int> lit;
+  for (size_t p = 0; p < selection.size(); ++p)
+    if (selection[p] >= 0) lit.push_back(static_cast<int>(p));
+  summary.points = static_cast<int64_t>(lit.size());
+  summary.frames_used = summary.points;
+  summary.frames_superseded = summary.frames_spot - summary.frames_used - summary.frames_outside;
+
+  // 3. Fitting: the lit points the run file does not hold yet.
+  std::vector<int> todo;
+  for (int p : lit) {
+    bool done = run.HasSamples(p);
+    for (int v = 0; v < num_variants && done; ++v)
+      done = run.GetPointStatus(v, p) != PointStatus::kNotDone;
+    if (!done) todo.push_back(p);
+  }
+  SampleBinningOptions binning = config.binning;
+  binning.pixel_pitch_mm = manifest.pixel_pitch_mm;
+  binning.noise_floor = noise_floor;
+  binning.saturation = saturation;
+  binning.num_segments = 1;
+  for (const VariantSpec& v : info.variants)
+    binning.num_segments = std::max(binning.num_segments, v.num_segments);
+  if (!binning.Check(&why)) throw ConfigError("fit config: binning: " + why);
+  FitStageCounters counters = CountersFrom(run);
+  if (!todo.empty() && !stopped()) {
+    struct Fitted {
+      size_t seq = 0;
+      int point = 0;
+      bool have_samples = false;
+      PointSamples samples;
+      std::vector<PointResult> results;
+      FitStageCounters counters;
+    };
+    flow::graph g;
+    size_t next = 0;
+    flow::input_node<size_t> source(g, [&](tbb::flow_control& fc) -> size_t {
+      if (next >= todo.size() || stopped()) {
+        fc.stop();
+        return 0;
+      }
+      return next++;
+    });
+    flow::limiter_node<size_t> limiter(g, in_flight);
+    flow::function_node<size_t, std::shared_ptr<Fitted>> fitter(
+        g, flow::unlimited, [&](size_t seq) {
+          auto out = std::make_shared<Fitted>();
+          out->seq = seq;
+          out->point = todo[seq];
+          const int x = out->point % field.width, y = out->point / field.width;
+          const FrameRecord& f = frames[selection[out->point]];
+          FrameStatus status;
+          const std::optional<Frame> frame =
+              DecodeFrame(paths[f.index], manifest.channels, field, &status);
+          if (frame) {
+            BinnedSamples binned = BinSamples(*frame, f.spot_x_px, f.spot_y_px, x, y, binning);
+            out->samples = std::move(binned.samples);
+          } else {
+            out->samples.num_channels = channels;
+          }
+          RunFile::RoundToStored(&out->samples);
+          out->results = FitVariants(out->samples, info.variants, config.fitting, &out->counters);
+          return out;
+        });
+    flow::sequencer_node<std::shared_ptr<Fitted>> order(
+        g, [](const std::shared_ptr<Fitted>& f) { return f->seq; });
+    int64_t written = 0;
+    flow::function_node<std::shared_ptr<Fitted>, flow::continue_msg> writer(
+        g, flow::serial, [&](const std::shared_ptr<Fitted>& f) {
+          if (!run.HasSamples(f->point)) run.WritePointSamples(f->point, f->samples);
+          for (int v = 0; v < num_variants; ++v)
+            if (run.GetPointStatus(v, f->point) == PointStatus::kNotDone)
+              run.WritePointResult(v, f->point, f->results[v]);
+          counters.Add(f->counters);
+          if (++written % commit_every == 0) {
+            StoreCounters(counters, &run);
+            run.Commit();
+          }
+          progress.Report("fitting",
+                          static_cast<int64_t>(lit.size() - todo.size()) + written,
+                          static_cast<int64_t>(lit.size()));
+          return flow::continue_msg();
+        });
+    flow::make_edge(source, limiter);
+    flow::make_edge(limiter, fitter);
+    flow::make_edge(fitter, order);
+    flow::make_edge(order, writer);
+    flow::make_edge(writer, limiter.decrementer());
+    source.activate();
+    g.wait_for_all();
+    StoreCounters(counters, &run);
+    run.Commit();
+    progress.Report("fitting",
+                    static_cast<int64_t>(lit.size() - todo.size()) + written,
+                    static_cast<int64_t>(lit.size()),
+                    true);
+    if (written < static_cast<int64_t>(todo.size())) {
+      summary.stopped = true;
+      summary.seconds = std::chrono::duration<double>(Clock::now() - start).count();
+      return summary;
+    }
+  }
+  summary.fitting = counters;
+  summary.samples = 0;
+  for (int p : lit) summary.samples += run.GetSampleRange(p).count;
+
+  // 4. Texture per variant (Eq. 6): exact sums, so per-thread estimators merge in any order.
+  TextureOptions texture_options;
+  texture_options.min_value = config.texture.min_noise_multiple * noise_floor;
+  texture_options.max_value = std::isfinite(saturation)
+                                  ? config.texture.max_saturation_fraction * saturation
+                                  : std::numeric_limits<double>::max();
+  const double pitch = manifest.pixel_pitch_mm;
+  const double min_radius_mm = config.texture.min_radius_px * pitch;
+  auto make_estimators = [&] {
+    std::vector<TextureEstimator> e;
+    for (int v = 0; v < num_variants; ++v)
+      e.emplace_back(field.width, field.height, channels, texture_options);
+    return e;
+  };
+  tbb::enumerable_thread_specific<std::vector<TextureEstimator>> partial(make_estimators);
+  ForEachStoredPoint(run, lit, frames, selection, in_flight, stop, [&](const StoredPoint& p) {
+    std::vector<TextureEstimator>& est = partial.local();
+    const PointSamples& s = p.samples;
+    for (int i = 0; i < s.size(); ++i) {
+      if (s.r_mm[i] < min_radius_mm) continue;
+      const int xo = SamplePixel(p.spot_x, p.spot_y, s.r_mm[i], s.theta[i], pitch, field.width,
+                                 field.height);
+      if (xo < 0) continue;
+      for (int v = 0; v < num_variants; ++v)
+        for (int ch = 0; ch < channels; ++ch) {
+          const double rd = EvalVariant(info.variants[v], p.results[v], ch, s.r_mm[i], s.theta[i]);
+          if (std::isfinite(rd) && rd > 0.0) est[v].Add(xo, ch, s.value[i * channels + ch], rd);
+        }
+    }
+  });
+  if (stopped()) {
+    summary.stopped = true;
+    summary.seconds = std::chrono::duration<double>(Clock::now() - start).count();
+    return summary;
+  }
+  std::vector<TextureEstimator> merged = make_estimators();
+  for (const std::vector<TextureEstimator>& local : partial)
+    for (int v = 0; v < num_variants; ++v) merged[v].Merge(local[v]);
+  std::vector<TextureMap> textures;
+  for (int v = 0; v < num_variants; ++v) textures.push_back(merged[v].Finalize());
+  progress.Report("texture", summary.points, summary.points, true);
+
+  // 5. Error: logE(xi) per variant and channel with the variant's own texture.
+  std::vector<std::vector<double>> log_error(
+      static_cast<size_t>(num_variants) * channels,
+      std::vector<double>(field.width * field.height, std::numeric_limits<double>::quiet_NaN()));
+  // Terms per profile of each variant and point (0 for dipoles and points without a fit).
+  std::vector<std::vector<double>> mean_terms(num_variants,
+                                              std::vector<double>(field.width * field.height, 0.0));
+  ForEachStoredPoint(run, lit, frames, selection, in_flight, stop, [&](const StoredPoint& p) {
+    const PointSamples& s = p.samples;
+    std::vector<double> predicted(s.size()), measured(s.size());
+    for (int v = 0; v < num_variants; ++v) {
+      if (p.results[v].status != PointStatus::kFitted &&
+          p.results[v].status != PointStatus::kInterpolated)
+        continue;
+      if (info.variants[v].kind == VariantKind::kExponential) {
+        double terms = 0.0;
+        for (const ExpProfile& prof : p.results[v].model.profiles) terms += prof.num_terms();
+        mean_terms[v][p.point] = terms / std::max<size_t>(1, p.results[v].model.profiles.size());
+      }
+      for (int ch = 0; ch < channels; ++ch) {
+        for (int i = 0; i < s.size(); ++i) {
+          const int xo = SamplePixel(p.spot_x, p.spot_y, s.r_mm[i], s.theta[i], pitch,
+                                     field.width, field.height);
+          const double rho = xo >= 0 ? textures[v].rho[xo * channels + ch] : 1.0;
+          predicted[i] =
+              rho * EvalVariant(info.variants[v], p.results[v], ch, s.r_mm[i], s.theta[i]);
+          measured[i] = s.value[i * channels + ch];
+        }
+        log_error[v * channels + ch][p.point] =
+            ComputeLogError(predicted.data(), measured.data(), s.size()).log_error;
+      }
+    }
+  });
+  if (stopped()) {
+    summary.stopped = true;
+    summary.seconds = std::chrono::duration<double>(Clock::now() - start).count();
+    return summary;
+  }
+
+  // The Table-1 summary.
+  for (int v = 0; v < num_variants; ++v) {
+    VariantSummary vs;
+    const std::vector<PointStatus> statuses = run.ReadPointStatuses(v);
+    for (int p : lit) {
+      switch (statuses[p]) {
+        case PointStatus::kFitted:
+          ++vs.num_fitted;
+          break;
+        case PointStatus::kFailed:
+          ++vs.num_failed;
+          break;
+        case PointStatus::kInterpolated:
+          ++vs.num_interpolated;
+          break;
+        case PointStatus::kNoSamples:
+          ++vs.num_no_samples;
+          break;
+        case PointStatus::kNotDone:
+          break;
+      }
+    }
+    for (int ch = 0; ch < channels; ++ch) {
+      LogErrorSummary mean;
+      for (int p : lit) mean.Add(log_error[v * channels + ch][p]);
+      vs.mean_log_error.push_back(mean.mean());
+    }
+    double terms = 0.0;
+    for (int p : lit) terms += mean_terms[v][p];
+    vs.mean_num_terms = vs.num_fitted + vs.num_interpolated > 0
+                            ? terms / static_cast<double>(vs.num_fitted + vs.num_interpolated)
+                            : 0.0;
+    summary.variant_summary.push_back(vs);
+  }
+  if (!run.HasTexture()) {
+    // The run file holds the texture of the variant with the lowest mean error (the default of
+    // `lucent render`).
+    int best = 0;
+    double best_error = std::numeric_limits<double>::infinity();
+    for (int v = 0; v < num_variants; ++v) {
+      double e = 0.0;
+      for (double x : summary.variant_summary[v].mean_log_error) e += x;
+      if (e < best_error) {
+        best_error = e;
+        best = v;
+      }
+    }
+    run.WriteTexture(textures[best]);
+  }
+  if (!run.HasSummary()) run.WriteSummary(summary.variant_summary);
+  run.Commit();
+  progress.Report("error", summary.points, summary.points, true);
+  summary.seconds = std::chrono::duration<double>(Clock::now() - start).count();
+  return summary;
+}
+
+}  // namespace lucent
