@@ -532,6 +532,38 @@ FitRunSummary RunFit(const FitRunOptions& options) {
     }
   }
   summary.fitting = counters;
+
+  // 3b. Failed fits are filtered out and take the parameters of the nearest fitted point of the
+  // same variant (within max_interpolation_px; ties to the lower index), recorded as
+  // interpolated. Deterministic, so a resumed run interpolates the same.
+  constexpr int kMaxInterpolationPx = 3;
+  for (int v = 0; v < num_variants; ++v) {
+    const std::vector<PointStatus> statuses = run.ReadPointStatuses(v);
+    int64_t updated = 0;
+    for (int p : lit) {
+      if (statuses[p] != PointStatus::kFailed) continue;
+      const int px = p % field.width, py = p / field.width;
+      int best = -1, best_d2 = std::numeric_limits<int>::max();
+      for (int dy = -kMaxInterpolationPx; dy <= kMaxInterpolationPx; ++dy)
+        for (int dx = -kMaxInterpolationPx; dx <= kMaxInterpolationPx; ++dx) {
+          const int x = px + dx, y = py + dy;
+          if (x < 0 || y < 0 || x >= field.width || y >= field.height) continue;
+          const int q = y * field.width + x, d2 = dx * dx + dy * dy;
+          if (statuses[q] != PointStatus::kFitted) continue;
+          if (d2 < best_d2 || (d2 == best_d2 && q < best)) {
+            best = q;
+            best_d2 = d2;
+          }
+        }
+      if (best < 0) continue;
+      PointResult r = run.ReadPointResult(v, best);
+      r.status = PointStatus::kInterpolated;
+      r.log_error.clear();
+      run.UpdatePointResult(v, p, r);
+      if (++updated % commit_every == 0) run.Commit();
+    }
+    if (updated > 0) run.Commit();
+  }
   summary.samples = 0;
   for (int p : lit) summary.samples += run.GetSampleRange(p).count;
 
@@ -614,6 +646,22 @@ FitRunSummary RunFit(const FitRunOptions& options) {
     summary.stopped = true;
     summary.seconds = std::chrono::duration<double>(Clock::now() - start).count();
     return summary;
+  }
+  // logE(xi) into every point's record; all of it is recomputed on resume until the summary is
+  // written, so these updates need no done marks of their own.
+  if (!run.HasSummary()) {
+    int64_t updated = 0;
+    for (int v = 0; v < num_variants; ++v)
+      for (int p : lit) {
+        const PointStatus status = run.GetPointStatus(v, p);
+        if (status != PointStatus::kFitted && status != PointStatus::kInterpolated) continue;
+        PointResult r = run.ReadPointResult(v, p);
+        r.log_error.assign(channels, std::numeric_limits<double>::quiet_NaN());
+        for (int ch = 0; ch < channels; ++ch) r.log_error[ch] = log_error[v * channels + ch][p];
+        run.UpdatePointResult(v, p, r);
+        if (++updated % (4 * commit_every) == 0) run.Commit();
+      }
+    run.Commit();
   }
 
   // The Table-1 summary.

@@ -1477,6 +1477,22 @@ int RunFile::VariantIndex(const std::string& name) const {
 }
 
 void RunFile::WritePointResult(int variant, int point, const PointResult& r) {
+  impl_->RequirePoint(point);
+  if (impl_->V(variant).status[point] != PointStatus::kNotDone)
+    throw std::logic_error(impl_->path + ": variant '" + impl_->info.variants[variant].name +
+                           "', point " + std::to_string(point) + ": already recorded");
+  WritePointRecord(variant, point, r, /*state_first=*/false);
+}
+
+void RunFile::UpdatePointResult(int variant, int point, const PointResult& r) {
+  impl_->RequirePoint(point);
+  if (impl_->V(variant).status[point] == PointStatus::kNotDone)
+    throw std::logic_error(impl_->path + ": variant '" + impl_->info.variants[variant].name +
+                           "', point " + std::to_string(point) + ": nothing recorded to update");
+  WritePointRecord(variant, point, r, /*state_first=*/true);
+}
+
+void RunFile::WritePointRecord(int variant, int point, const PointResult& r, bool state_first) {
   Impl& m = *impl_;
   m.RequireWritable();
   m.RequirePoint(point);
@@ -1486,7 +1502,6 @@ void RunFile::WritePointResult(int variant, int point, const PointResult& r) {
   const std::string who = m.path + ": variant '" + spec.name + "', point " + std::to_string(point);
   if (r.status == PointStatus::kNotDone)
     throw std::invalid_argument(who + ": cannot record status not_done");
-  if (v.status[point] != PointStatus::kNotDone) throw std::logic_error(who + ": already recorded");
   if (!r.log_error.empty() && static_cast<int>(r.log_error.size()) != C)
     throw std::invalid_argument(who + ": log_error needs one value per channel");
   std::vector<unsigned char> rec(v.size, 0);
@@ -1543,6 +1558,23 @@ void RunFile::WritePointResult(int variant, int point, const PointResult& r) {
       Put<double>(p, v.log_scale + 8 * ch, d.log_scale);
     }
   }
+  // A new record: parameters first, then the state that makes them count. An update: the state
+  // first, marked with the coming commit, so that a kill before Commit() rolls the point back to
+  // not done rather than leaving new parameters under an old committed state.
+  std::vector<unsigned char> st(H5Tget_size(m.state_type.get()), 0);
+  Put<int8_t>(st.data(), m.sto.status, static_cast<int8_t>(r.status));
+  Put<int64_t>(st.data(), m.sto.commit, m.seq + 1);
+  auto write_state = [&] {
+    RowsIo(true,
+           v.state.get(),
+           m.state_type.get(),
+           static_cast<hsize_t>(point),
+           1,
+           st.data(),
+           m.path,
+           "variant state");
+  };
+  if (state_first) write_state();
   RowsIo(true,
          v.params.get(),
          v.params_type.get(),
@@ -1551,17 +1583,7 @@ void RunFile::WritePointResult(int variant, int point, const PointResult& r) {
          rec.data(),
          m.path,
          "variant params");
-  std::vector<unsigned char> st(H5Tget_size(m.state_type.get()), 0);
-  Put<int8_t>(st.data(), m.sto.status, static_cast<int8_t>(r.status));
-  Put<int64_t>(st.data(), m.sto.commit, m.seq + 1);
-  RowsIo(true,
-         v.state.get(),
-         m.state_type.get(),
-         static_cast<hsize_t>(point),
-         1,
-         st.data(),
-         m.path,
-         "variant state");
+  if (!state_first) write_state();
   m.variants[variant].status[point] = r.status;
 }
 

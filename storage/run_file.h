@@ -277,6 +277,11 @@ class RunFile {
   // Records one point's result; each (variant, point) once (std::logic_error otherwise); the
   // result's shape must match the variant (std::invalid_argument otherwise).
   void WritePointResult(int variant, int point, const PointResult& result);
+  // Replaces what a (variant, point) holds: a failed fit's interpolated parameters, or the
+  // logE filled in once the texture is known (std::logic_error when nothing is recorded). Safe
+  // against kills: until the next Commit() the point counts as not done, so a resumed run redoes
+  // it (every stage is deterministic, so it ends the same).
+  void UpdatePointResult(int variant, int point, const PointResult& result);
   // kNotDone when nothing is recorded.
   PointStatus GetPointStatus(int variant, int point) const;
   // Statuses of every point of a variant (one read).
@@ -306,6 +311,7 @@ class RunFile {
 
  private:
   explicit RunFile(std::unique_ptr<Impl> impl);
+  void WritePointRecord(int variant, int point, const PointResult& result, bool state_first);
   std::unique_ptr<Impl> impl_;
 };
 

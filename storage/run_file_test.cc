@@ -278,6 +278,38 @@ TEST(RunFile, ResumeKeepsCommittedWorkAndDropsTheRest) {
   EXPECT_EQ(run.ReadPointSamples(4).value, expected.value);
 }
 
+TEST(RunFile, UpdatesKeepWhenCommittedAndRollBackWhenNot) {
+  const std::string path = TempPath("update");
+  const RunInfo info = SmallInfo();
+  PointResult failed{PointStatus::kFailed, {}, {}, {}};
+  PointResult interpolated = MakeIsoResult(9);
+  interpolated.status = PointStatus::kInterpolated;
+  {
+    RunFile run = RunFile::Create(path, info);
+    run.WritePointSamples(2, MakeSamples(2, 50));
+    run.WritePointResult(0, 2, failed);
+    run.WritePointSamples(3, MakeSamples(3, 50));
+    run.WritePointResult(0, 3, MakeIsoResult(3));
+    run.Commit();
+    // Nothing recorded yet: an update is a logic error, as a second write is.
+    EXPECT_THROW(run.UpdatePointResult(0, 4, interpolated), std::logic_error);
+    EXPECT_THROW(run.WritePointResult(0, 2, interpolated), std::logic_error);
+    run.UpdatePointResult(0, 2, interpolated);
+    run.Commit();
+    EXPECT_EQ(run.ReadPointResult(0, 2), interpolated);
+    // An update that is never committed: the point must come back as not done, not with the
+    // new parameters under the old state, nor with the old ones.
+    PointResult with_error = MakeIsoResult(3);
+    with_error.log_error = {0.5, 0.5, 0.5};
+    run.UpdatePointResult(0, 3, with_error);
+  }
+  RunFile run = RunFile::Resume(path, info);
+  EXPECT_EQ(run.GetPointStatus(0, 2), PointStatus::kInterpolated);
+  EXPECT_EQ(run.ReadPointResult(0, 2), interpolated);
+  EXPECT_EQ(run.GetPointStatus(0, 3), PointStatus::kNotDone);
+  EXPECT_TRUE(run.HasSamples(3));
+}
+
 TEST(RunFile, RefusesMissingForeignAndCorruptFiles) {
   const RunInfo info = SmallInfo();
   auto resume_error = [&](const std::string& path, const RunInfo& with) -> std::string {
