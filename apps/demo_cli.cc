@@ -12,21 +12,20 @@ Command RegisterDemo(CLI::App* app) {
   auto args = std::make_shared<DemoArgs>();
   args->out_dir = "demo-out";
   CLI::App* sub = app->add_subcommand(
-      "demo", "The main job on a built-in default: synthetic data, fit, error table");
+      "demo", "The main job on a built-in default: synth, fit, held-out error table");
   sub->add_option("--out", args->out_dir, "Directory that receives everything the demo writes")
       ->type_name("DIR")
       ->capture_default_str();
+  sub->add_option("--scene", args->scene_path, "Scene file; without one the built-in default")
+      ->type_name("SCENE.yaml");
   sub->add_option("--seed", args->seed, "Seed of the synthetic data (same seed, same result)")
       ->type_name("N")
-      ->capture_default_str();
-  sub->add_option("--points", args->points, "Lit points along each side of the built-in patch")
-      ->type_name("N")
-      ->capture_default_str();
+      ->check(CLI::NonNegativeNumber);
   sub->add_option("--threads", args->threads, "Worker threads; 0 uses every core")
       ->type_name("N")
       ->capture_default_str();
   return {sub,
-          "lucent demo [--out DIR] [--seed N] [--points N] [--threads N]",
+          "lucent demo [--out DIR] [--scene SCENE.yaml] [--seed N] [--threads N]",
           CheckThenRun<DemoArgs>("demo", args, RunDemo)};
 }
 

@@ -1,8 +1,12 @@
 #pragma once
 
-// `lucent demo`: the main job (synth with the built-in scene, fit, report) on an embedded
-// default, so that a fresh checkout shows what Lucent does with one command.
+// `lucent demo`: the main job on the built-in default, so that a fresh checkout shows what Lucent
+// does with one command: `lucent synth` of the default scene (configs/scenes/default.yaml, a
+// marble patch with veins) into DIR/sweep, `lucent fit` of it into DIR/run.h5 with the default
+// variants, then the honest check: every variant predicts the sweep's held-out spots and is scored
+// against their noise-free truth (SPEC.md §4). Tables on stdout, DIR/demo_table.json.
 
+#include <cstdint>
 #include <string>
 
 namespace lucent {
@@ -11,21 +15,17 @@ namespace lucent {
 struct DemoArgs {
   // Directory that receives everything the demo writes; the CLI passes `demo-out` by default.
   std::string out_dir;
-  // Seed of the synthetic data: the same seed gives the same data and the same fit.
-  int seed = 1;
+  // Scene file; empty uses the built-in default scene.
+  std::string scene_path;
+  // Seed of the synthetic data; negative keeps the scene's. Same seed, same result.
+  int64_t seed = -1;
   // Worker threads; 0 lets the library pick (every core).
   int threads = 0;
-  // Lit points along each side of the built-in patch (the default patch is 12 x 12).
-  int points = 12;
 
   // Explains in `why` and returns false when an option cannot work.
   bool Check(std::string* why) const {
     if (out_dir.empty()) {
       *why = "--out: must not be empty";
-      return false;
-    }
-    if (points < 1 || points > 64) {
-      *why = "--points: must be in 1..64, got " + std::to_string(points);
       return false;
     }
     if (threads < 0) {

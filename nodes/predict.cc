@@ -3,8 +3,12 @@
 #include "model/exp_profile.h"
 #include "nodes/fit_variants.h"
 #include "storage/errors.h"
+#include "storage/exr_io.h"
+#include "storage/spots_csv.h"
 
 #include <cmath>
+#include <cstdio>
+#include <filesystem>
 #include <limits>
 
 namespace lucent {
@@ -118,6 +122,57 @@ Frame PredictSpot(const FittedField& field, double x_px, double y_px) {
       }
     }
   return frame;
+}
+
+std::ostream& operator<<(std::ostream& os, const HeldOutSummary& s) {
+  os << "HeldOutSummary{log_rms=" << s.log_rms << ", channels";
+  for (double e : s.channel_log_rms) os << " " << e;
+  return os << ", frames=" << s.frames << ", scored=" << s.num_scored
+            << ", bad=" << s.num_bad_prediction << "}";
+}
+
+HeldOutSummary EvaluateHeldOut(const FittedField& field,
+                               const std::string& sweep_dir,
+                               const HeldOutOptions& options) {
+  const std::filesystem::path truth = std::filesystem::path(sweep_dir) / "truth";
+  const std::vector<SpotRow> spots = ReadSpotsCsv((truth / "heldout.csv").string());
+  const int channels = static_cast<int>(field.channels.size());
+  std::vector<double> sum(channels + 1, 0.0);
+  std::vector<int64_t> count(channels + 1, 0);
+  HeldOutSummary out;
+  for (const SpotRow& spot : spots) {
+    char name[16];
+    std::snprintf(name, sizeof name, "%04d.exr", spot.id);
+    const std::string path = (truth / "heldout" / name).string();
+    const Frame true_frame = ReadExrFrame(path, field.channels);
+    if (true_frame.width != field.width || true_frame.height != field.height)
+      throw DataError(path + ": " + std::to_string(true_frame.width) + "x" +
+                      std::to_string(true_frame.height) + " frame, the run's field is " +
+                      std::to_string(field.width) + "x" + std::to_string(field.height));
+    const Frame predicted = PredictSpot(field, spot.x_px, spot.y_px);
+    const HeldOutError e = ComputeHeldOutError(predicted.pixels.data(),
+                                               true_frame.pixels.data(),
+                                               field.width,
+                                               field.height,
+                                               channels,
+                                               spot.x_px,
+                                               spot.y_px,
+                                               options);
+    for (int ch = 0; ch <= channels; ++ch) {
+      const HeldOutChannelError& c = ch < channels ? e.channel[ch] : e.overall;
+      if (c.num_scored == 0) continue;
+      sum[ch] += c.log_rms * c.log_rms * static_cast<double>(c.num_scored);
+      count[ch] += c.num_scored;
+    }
+    out.num_bad_prediction += e.overall.num_bad_prediction;
+    ++out.frames;
+  }
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  for (int ch = 0; ch < channels; ++ch)
+    out.channel_log_rms.push_back(count[ch] ? std::sqrt(sum[ch] / count[ch]) : nan);
+  out.log_rms = count[channels] ? std::sqrt(sum[channels] / count[channels]) : nan;
+  out.num_scored = count[channels];
+  return out;
 }
 
 }  // namespace lucent

@@ -8,10 +8,13 @@
 // of lit point j evaluated at the distance and direction from the actual spot to xo's centre.
 // Values are in the sweep's frame units, since the models are fitted to frame values.
 
+#include "model/error_metric.h"
 #include "model/texture.h"
 #include "storage/frame.h"
 #include "storage/run_file.h"
 
+#include <limits>
+#include <ostream>
 #include <string>
 #include <vector>
 
@@ -41,5 +44,27 @@ FittedField LoadFittedField(const RunFile& run, const std::string& variant);
 // The predicted frame for a spot at (x_px, y_px) (SPEC.md §1 pixel units). DataError when no
 // lit point lies within one pixel of the spot's surrounding pixel centres.
 Frame PredictSpot(const FittedField& field, double x_px, double y_px);
+
+// The held-out error (SPEC.md §4) of a variant over a synthetic sweep's held-out frames
+// (truth/heldout.csv and truth/heldout/NNNN.exr), pooled over every scored pixel of every frame
+// and channel, and per channel.
+struct HeldOutSummary {
+  // sqrt(mean (ln predicted/true)^2) over all scored (pixel, channel) pairs of all frames.
+  double log_rms = std::numeric_limits<double>::quiet_NaN();
+  // The same per channel.
+  std::vector<double> channel_log_rms;
+  // Frames and (pixel, channel) pairs scored, and pairs whose prediction was <= 0.
+  int frames = 0;
+  int64_t num_scored = 0;
+  int64_t num_bad_prediction = 0;
+};
+
+std::ostream& operator<<(std::ostream& os, const HeldOutSummary& summary);
+
+// Predicts every held-out spot of `sweep_dir` and scores it against its true frame. DataError
+// when the sweep has no truth/heldout.csv or a frame is missing or of another size.
+HeldOutSummary EvaluateHeldOut(const FittedField& field,
+                               const std::string& sweep_dir,
+                               const HeldOutOptions& options);
 
 }  // namespace lucent

@@ -95,7 +95,7 @@ INSTANTIATE_TEST_SUITE_P(
         HelpCase{"report", {"RUN.h5", "--out"}},
         HelpCase{"export", {"RUN.h5", "WHAT", "spots", "params", "texture", "--out"}},
         HelpCase{"bench", {"--out", "--threads"}},
-        HelpCase{"demo", {"--out", "--seed", "--points", "--threads"}}),
+        HelpCase{"demo", {"--out", "--scene", "--seed", "--threads"}}),
     [](const ::testing::TestParamInfo<HelpCase>& info) { return info.param.command; });
 
 // A sub-command that is not built yet, with valid arguments, and the issue that builds it.
