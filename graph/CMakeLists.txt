@@ -3,3 +3,6 @@
 lucent_add_library(lucent_graph
   SRCS fit_run.cc
   DEPS lucent_nodes TBB::tbb)
+
+lucent_add_benchmark(fit_pipeline_benchmark SRCS fit_pipeline_benchmark.cc
+  DEPS lucent_graph lucent_synth lucent_nodes_fixtures)

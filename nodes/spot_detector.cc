@@ -122,11 +122,26 @@ int RefineCentre(const cv::Mat& image,
   while (it < options.max_iterations) {
     ++it;
     const int px = static_cast<int>(std::floor(cx)), py = static_cast<int>(std::floor(cy));
+    // Near the frame's edge the window is cut symmetrically about the centre (to the pixels whose
+    // centres lie closer to it than the edge does): a window cut on one side only pulls the
+    // centroid away from the edge, by up to a pixel (measured before this rule).
+    const double hx = std::max(0.5, std::min(cx, image.cols - cx));
+    const double hy = std::max(0.5, std::min(cy, image.rows - cy));
+    int x0 = std::max(0, px - radius), x1 = std::min(image.cols - 1, px + radius);
+    int y0 = std::max(0, py - radius), y1 = std::min(image.rows - 1, py + radius);
+    if (hx < radius + 0.5) {
+      x0 = std::max(x0, static_cast<int>(std::ceil(cx - hx - 0.5)));
+      x1 = std::min(x1, static_cast<int>(std::floor(cx + hx - 0.5)));
+    }
+    if (hy < radius + 0.5) {
+      y0 = std::max(y0, static_cast<int>(std::ceil(cy - hy - 0.5)));
+      y1 = std::min(y1, static_cast<int>(std::floor(cy + hy - 0.5)));
+    }
     double sw = 0.0, sx = 0.0, sy = 0.0;
-    for (int y = std::max(0, py - radius); y <= std::min(image.rows - 1, py + radius); ++y) {
+    for (int y = y0; y <= y1; ++y) {
       const float* row = image.ptr<float>(y);
       const double dy = y + 0.5 - cy;
-      for (int x = std::max(0, px - radius); x <= std::min(image.cols - 1, px + radius); ++x) {
+      for (int x = x0; x <= x1; ++x) {
         const double dx = x + 0.5 - cx;
         const double w = std::exp(-(dx * dx + dy * dy) * inv_two_s2) * (row[x] - background);
         sw += w;

@@ -293,6 +293,30 @@ TEST(SpotDetector, SpotAtTheFrameEdgeDoesNotCrash) {
   EXPECT_FALSE(inside.clipped_by_edge) << inside;
 }
 
+TEST(SpotDetector, SpotsNearTheFrameEdgeAreNotPulledInwards) {
+  // Spots 0.5..2 px from an edge: the window is cut symmetrically there, so the glow that the
+  // frame cuts off on one side does not drag the centre inwards (it did, by up to a pixel).
+  const SpotSceneOptions scene = MarbleScene();
+  std::mt19937 rng(17);
+  std::uniform_real_distribution<double> near(0.5, 2.0), along(10.0, 38.0);
+  double sum2 = 0.0;
+  constexpr int kSpots = 40;
+  for (int i = 0; i < kSpots; ++i) {
+    const double d = near(rng), a = along(rng);
+    double x = a, y = a;
+    switch (i % 4) {
+      case 0: x = d; break;
+      case 1: x = scene.width - d; break;
+      case 2: y = d; break;
+      default: y = scene.height - d; break;
+    }
+    const SpotDetection det = DetectSpot(RenderSpotFrame(scene, x, y, i), {});
+    ASSERT_TRUE(det.found()) << det;
+    sum2 += std::pow(det.x_px - x, 2) + std::pow(det.y_px - y, 2);
+  }
+  EXPECT_LT(std::sqrt(sum2 / kSpots), /*max_rms_px=*/0.1);
+}
+
 TEST(SpotDetector, TinyFrames) {
   SpotSceneOptions scene = MarbleScene();
   scene.width = scene.height = 3;
