@@ -20,4 +20,4 @@ file(READ ${_default_scene} LUCENT_DEFAULT_SCENE)
 configure_file(default_scene.h.in ${CMAKE_CURRENT_BINARY_DIR}/generated/apps/default_scene.h @ONLY)
 target_compile_definitions(lucent PRIVATE LUCENT_VERSION="${PROJECT_VERSION}")
 target_link_libraries(lucent PRIVATE lucent_graph lucent_synth lucent_model CLI11::CLI11 TBB::tbb
-  nlohmann_json::nlohmann_json)
+  nlohmann_json::nlohmann_json OpenCV::imgcodecs)

@@ -3,8 +3,13 @@
 #include "apps/demo_command.h"
 
 #include <nlohmann/json.hpp>
+#include <opencv2/core.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
 
+#include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -16,9 +21,76 @@
 #include "apps/synth_command.h"
 #include "nodes/predict.h"
 #include "storage/errors.h"
+#include "storage/exr_io.h"
 #include "storage/run_file.h"
+#include "storage/spots_csv.h"
 
 namespace lucent {
+namespace {
+
+// A log-scaled 8-bit picture of a frame (its first three channels, or one as grey): values from
+// `low` to `high` over 0..255, enlarged `zoom` times with square pixels.
+cv::Mat LogPicture(const Frame& f, double low, double high, int zoom) {
+  cv::Mat out(f.height, f.width, CV_8UC3);
+  const double a = std::log(low), b = std::log(high);
+  for (int y = 0; y < f.height; ++y)
+    for (int x = 0; x < f.width; ++x)
+      for (int c = 0; c < 3; ++c) {
+        const int ch = std::min(c, f.num_channels() - 1);
+        const double v = std::max<double>(f.at(x, y, ch), low);
+        const double t = std::clamp((std::log(v) - a) / (b - a), 0.0, 1.0);
+        out.at<cv::Vec3b>(y, x)[2 - c] = static_cast<uint8_t>(std::lround(255 * t));  // BGR
+      }
+  cv::Mat big;
+  cv::resize(out, big, {}, zoom, zoom, cv::INTER_NEAREST);
+  return big;
+}
+
+// The first held-out spot: its noise-free truth, the best variant's prediction and |ln ratio|
+// (0 to 0.3, false colour), side by side, so a reader sees what was fitted and how well.
+void WritePicture(const FittedField& field,
+                  const std::string& sweep,
+                  double noise_floor,
+                  const std::string& path) {
+  const std::vector<SpotRow> spots = ReadSpotsCsv(sweep + "/truth/heldout.csv");
+  char name[16];
+  std::snprintf(name, sizeof name, "%04d.exr", spots[0].id);
+  const Frame truth = ReadExrFrame(sweep + "/truth/heldout/" + name, field.channels);
+  const Frame predicted = PredictSpot(field, spots[0].x_px, spots[0].y_px);
+  float high = 0.0f;
+  for (float v : truth.pixels) high = std::max(high, v);
+  const double low = std::max(3.0 * noise_floor, 1e-4 * high);
+  const int zoom = std::max(1, 256 / std::max(field.width, field.height));
+  cv::Mat ratio(field.height, field.width, CV_8UC1);
+  for (int y = 0; y < field.height; ++y)
+    for (int x = 0; x < field.width; ++x) {
+      double e = 0.0;
+      int n = 0;
+      for (int ch = 0; ch < truth.num_channels(); ++ch) {
+        const double t = truth.at(x, y, ch), p = predicted.at(x, y, ch);
+        if (t > low && p > 0.0) {
+          e += std::abs(std::log(p / t));
+          ++n;
+        }
+      }
+      ratio.at<uint8_t>(y, x) =
+          static_cast<uint8_t>(std::lround(255 * std::clamp(n ? e / n / 0.3 : 1.0, 0.0, 1.0)));
+    }
+  cv::Mat ratio_colour, ratio_big;
+  cv::applyColorMap(ratio, ratio_colour, cv::COLORMAP_INFERNO);
+  cv::resize(ratio_colour, ratio_big, {}, zoom, zoom, cv::INTER_NEAREST);
+  const cv::Mat gap(ratio_big.rows, 8, CV_8UC3, cv::Scalar(255, 255, 255));
+  cv::Mat row;
+  cv::hconcat(std::vector<cv::Mat>{LogPicture(truth, low, high, zoom),
+                                   gap,
+                                   LogPicture(predicted, low, high, zoom),
+                                   gap,
+                                   ratio_big},
+              row);
+  if (!cv::imwrite(path, row)) throw DataError(path + ": cannot be written");
+}
+
+}  // namespace
 
 int RunDemo(const DemoArgs& args) {
   const auto start = std::chrono::steady_clock::now();
@@ -78,6 +150,11 @@ int RunDemo(const DemoArgs& args) {
     }
     std::printf("\n");
     std::fflush(stdout);
+    const std::string picture = (std::filesystem::path(args.out_dir) / "demo.png").string();
+    WritePicture(LoadFittedField(run, ""), sweep, info.noise_floor, picture);
+    std::printf("Picture: %s (held-out spot: truth | prediction of %s | |ln ratio| 0..0.3)\n",
+                picture.c_str(),
+                BestVariant(run).c_str());
     const double seconds =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     const std::filesystem::path json_path =
