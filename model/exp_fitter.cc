@@ -70,8 +70,12 @@ Params PeelStart(const Eigen::ArrayXd& r,
         mean_residual += residual;
       }
     }
-    Eigen::Map<Eigen::ArrayXd> log_residual(zs.data(), zs.size());
-    log_residual = log_residual.log();  // vectorised
+    // Vectorised log into an Eigen array, not in place through a Map: a std::vector is only
+    // 16-byte aligned, and Eigen takes the head of an unaligned buffer with the scalar std::log,
+    // whose last bit can differ from its own packet log, so the start (and the fit) would depend
+    // on where the allocator put the buffer (two identical runs differed; tests/fit_resume).
+    const Eigen::ArrayXd log_residual = Eigen::Map<const Eigen::ArrayXd>(zs.data(), zs.size()).log();
+    Eigen::Map<Eigen::ArrayXd>(zs.data(), zs.size()) = log_residual;
     const double slower = k + 1 < n ? d[k + 1] : 0.0;
     double alpha = 0.0, beta = 0.0;
     const bool line = FitLine(Eigen::Map<Eigen::ArrayXd>(rs.data(), rs.size()),

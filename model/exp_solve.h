@@ -96,8 +96,12 @@ class ExpSumCost {
       const double sigma = ch == 0 ? 0.0 : x[2 * n_ + ch - 1];
       if (log_objective)
         res = log_m_ + sigma - data_.target.col(ch);
-      else
-        res = (log_m_ + sigma).exp() - data_.target.col(ch);
+      else {
+        // exp into the aligned tmp_ first: the residual buffer of a channel > 0 starts at an
+        // unaligned address, and Eigen would take its head with the scalar exp (see PeelStart).
+        tmp_ = (log_m_ + sigma).exp();
+        res = tmp_ - data_.target.col(ch);
+      }
       if (data_.sqrt_weight.size() > 0) res *= data_.sqrt_weight;
     }
     if (jacobian == nullptr) return true;
