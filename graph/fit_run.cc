@@ -257,19 +257,36 @@ FitRunSummary RunFit(const FitRunOptions& options) {
   auto stopped = [stop] { return stop && stop->load(); };
   Progress progress(options.progress);
 
-  // 0. The field from the first frame: a sweep whose first frame is unusable is refused here,
-  // with the frame's own message, rather than every frame being skipped.
-  const ExrHeaderInfo header = ReadExrHeader(paths[0]);
-  for (const std::string& c : manifest.channels) {
-    bool has = false;
-    for (const std::string& h : header.channels) has = has || h == c;
-    if (!has) {
-      std::string list;
-      for (const std::string& h : header.channels) list += (list.empty() ? "" : ", ") + h;
-      throw DataError(paths[0] + ": missing channel '" + c + "' named in " + sweep_yaml +
-                      " (has " + list + ")");
+  // 0. The field from the first frame whose header reads and has the manifest's channels (a
+  // single bad frame is skipped, SPEC.md §5, even the first); a sweep where no frame does is
+  // refused here with the first frame's own message, rather than every frame being skipped.
+  ExrHeaderInfo header;
+  std::string first_problem;
+  for (const std::string& path : paths) {
+    try {
+      header = ReadExrHeader(path);
+    } catch (const DataError& e) {
+      if (first_problem.empty()) first_problem = e.what();
+      continue;
     }
+    std::string missing;
+    for (const std::string& c : manifest.channels) {
+      bool has = false;
+      for (const std::string& h : header.channels) has = has || h == c;
+      if (!has && missing.empty()) {
+        std::string list;
+        for (const std::string& h : header.channels) list += (list.empty() ? "" : ", ") + h;
+        missing = path + ": missing channel '" + c + "' named in " + sweep_yaml + " (has " +
+                  list + ")";
+      }
+    }
+    if (missing.empty()) {
+      first_problem.clear();
+      break;
+    }
+    if (first_problem.empty()) first_problem = missing;
   }
+  if (!first_problem.empty()) throw DataError(first_problem);
   const Field field{header.width, header.height, header.origin_x, header.origin_y};
   const double saturation =
       manifest.saturation ? *manifest.saturation : std::numeric_limits<double>::infinity();
@@ -300,7 +317,12 @@ FitRunSummary RunFit(const FitRunOptions& options) {
 
   RunInfo info;
   info.sweep_fingerprint = SweepFingerprint(options.sweep_dir, manifest);
-  info.config_fingerprint = config.CanonicalText();
+  // The config's identity without the settings that do not change the results (threads, the
+  // frames in flight), so that `--resume --threads N` continues a run started with other ones.
+  FitConfig identity = config;
+  identity.pipeline.threads = 0;
+  identity.pipeline.frames_in_flight = FitConfig{}.pipeline.frames_in_flight;
+  info.config_fingerprint = identity.CanonicalText();
   info.width = field.width;
   info.height = field.height;
   info.channels = manifest.channels;
@@ -358,11 +380,12 @@ FitRunSummary RunFit(const FitRunOptions& options) {
     });
     flow::sequencer_node<FrameRecord> order(
         g, [first_frame](const FrameRecord& r) { return static_cast<size_t>(r.index - first_frame); });
-    int64_t written = 0;
+    // Commits after every (4 commit_every)-th frame counted from frame 0, not from this
+    // invocation's first frame, so a resumed run commits where an uninterrupted one does.
     flow::function_node<FrameRecord, flow::continue_msg> writer(
         g, flow::serial, [&](const FrameRecord& r) {
           run.AppendFrame(r);
-          if (++written % (4 * commit_every) == 0) run.Commit();
+          if ((r.index + 1) % (4 * commit_every) == 0) run.Commit();
           progress.Report("detection", r.index + 1, summary.frames);
           return flow::continue_msg();
         });
@@ -373,7 +396,7 @@ FitRunSummary RunFit(const FitRunOptions& options) {
     flow::make_edge(writer, limiter.decrementer());
     source.activate();
     g.wait_for_all();
-    run.Commit();
+    if (run.NumFrames() != run.NumFramesDone()) run.Commit();
     progress.Report("detection", run.NumFrames(), summary.frames, true);
   }
   const std::vector<FrameRecord> frames = run.ReadFrames();
@@ -438,12 +461,20 @@ FitRunSummary RunFit(const FitRunOptions& options) {
   summary.frames_superseded = summary.frames_spot - summary.frames_used - summary.frames_outside;
 
   // 3. Fitting: the lit points the run file does not hold yet.
+  // todo_rank: a point's place among the lit points. Commits fall after every commit_every-th
+  // lit point counted from the first, not from this invocation's first, so that a resumed run
+  // commits where an uninterrupted one does (docs/run-file.md).
   std::vector<int> todo;
-  for (int p : lit) {
+  std::vector<int64_t> todo_rank;
+  for (size_t i = 0; i < lit.size(); ++i) {
+    const int p = lit[i];
     bool done = run.HasSamples(p);
     for (int v = 0; v < num_variants && done; ++v)
       done = run.GetPointStatus(v, p) != PointStatus::kNotDone;
-    if (!done) todo.push_back(p);
+    if (!done) {
+      todo.push_back(p);
+      todo_rank.push_back(static_cast<int64_t>(i));
+    }
   }
   SampleBinningOptions binning = config.binning;
   binning.pixel_pitch_mm = manifest.pixel_pitch_mm;
@@ -491,21 +522,48 @@ FitRunSummary RunFit(const FitRunOptions& options) {
           }
           RunFile::RoundToStored(&out->samples);
           out->results = FitVariants(out->samples, info.variants, config.fitting, &out->counters);
+          // A "converged" exponential fit with non-finite parameters or without a scale per
+          // channel (seen for Eq. 5 with 8 segments on a border point whose segment has no
+          // samples) would poison the texture and the errors: it is a failed fit, interpolated.
+          for (size_t v = 0; v < out->results.size(); ++v) {
+            PointResult& r = out->results[v];
+            if (r.status != PointStatus::kFitted ||
+                info.variants[v].kind != VariantKind::kExponential)
+              continue;
+            bool finite = !r.model.shared_falloff ||
+                          static_cast<int>(r.model.channel_scale.size()) == channels;
+            for (double s : r.model.channel_scale) finite = finite && std::isfinite(s);
+            for (const ExpProfile& prof : r.model.profiles)
+              for (int k = 0; k < prof.num_terms(); ++k)
+                finite = finite && std::isfinite(prof.c[k]) &&
+                         std::isfinite(prof.falloff_per_mm[k]);
+            if (!finite) {
+              r.status = PointStatus::kFailed;
+              ++out->counters.fits_failed;
+            }
+          }
           return out;
         });
     flow::sequencer_node<std::shared_ptr<Fitted>> order(
         g, [](const std::shared_ptr<Fitted>& f) { return f->seq; });
     int64_t written = 0;
+    bool uncommitted = false;
     flow::function_node<std::shared_ptr<Fitted>, flow::continue_msg> writer(
         g, flow::serial, [&](const std::shared_ptr<Fitted>& f) {
-          if (!run.HasSamples(f->point)) run.WritePointSamples(f->point, f->samples);
+          // A point whose samples are committed was counted in that commit: it is back only
+          // because a later update of one of its results was rolled back.
+          const bool first = !run.HasSamples(f->point);
+          if (first) run.WritePointSamples(f->point, f->samples);
           for (int v = 0; v < num_variants; ++v)
             if (run.GetPointStatus(v, f->point) == PointStatus::kNotDone)
               run.WritePointResult(v, f->point, f->results[v]);
-          counters.Add(f->counters);
-          if (++written % commit_every == 0) {
+          if (first) counters.Add(f->counters);
+          ++written;
+          uncommitted = true;
+          if ((todo_rank[f->seq] + 1) % commit_every == 0) {
             StoreCounters(counters, &run);
             run.Commit();
+            uncommitted = false;
           }
           progress.Report("fitting",
                           static_cast<int64_t>(lit.size() - todo.size()) + written,
@@ -519,8 +577,10 @@ FitRunSummary RunFit(const FitRunOptions& options) {
     flow::make_edge(writer, limiter.decrementer());
     source.activate();
     g.wait_for_all();
-    StoreCounters(counters, &run);
-    run.Commit();
+    if (uncommitted) {
+      StoreCounters(counters, &run);
+      run.Commit();
+    }
     progress.Report("fitting",
                     static_cast<int64_t>(lit.size() - todo.size()) + written,
                     static_cast<int64_t>(lit.size()),
@@ -566,6 +626,12 @@ FitRunSummary RunFit(const FitRunOptions& options) {
   }
   summary.samples = 0;
   for (int p : lit) summary.samples += run.GetSampleRange(p).count;
+  if (run.HasTexture() && run.HasSummary()) {
+    // A finished run, resumed again: nothing is left to do and nothing is written.
+    summary.variant_summary = run.ReadSummary();
+    summary.seconds = std::chrono::duration<double>(Clock::now() - start).count();
+    return summary;
+  }
 
   // 4. Texture per variant (Eq. 6): exact sums, so per-thread estimators merge in any order.
   TextureOptions texture_options;

@@ -9,3 +9,23 @@ add_dependencies(tests_cli lucent)
 
 lucent_add_test(demo SRCS demo_test.cc DEPS lucent_test_run nlohmann_json::nlohmann_json)
 add_dependencies(tests_demo lucent)
+
+lucent_add_test(fit_resume SRCS fit_resume_test.cc DEPS lucent_test_run lucent_synth lucent_nodes_fixtures)
+add_dependencies(tests_fit_resume lucent)
+
+lucent_add_test(fit_memory SRCS fit_memory_test.cc DEPS lucent_test_run lucent_synth lucent_nodes_fixtures)
+add_dependencies(tests_fit_memory lucent)
+
+# Sweeps of the test generator (synth/sweep_writer.h with nodes/test_frames.h glow) and twins.
+add_library(lucent_test_sweeps STATIC sweep_fixture.cc)
+target_include_directories(lucent_test_sweeps PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(lucent_test_sweeps PUBLIC lucent_synth lucent_nodes_fixtures)
+
+lucent_add_test(fit_pipeline SRCS fit_pipeline_test.cc
+  DEPS lucent_test_sweeps lucent_test_run lucent_graph)
+add_dependencies(tests_fit_pipeline lucent)
+set_tests_properties(tests/fit_pipeline PROPERTIES TIMEOUT 300)
+
+lucent_add_test(fit_bad_input SRCS fit_bad_input_test.cc DEPS lucent_test_sweeps lucent_test_run)
+add_dependencies(tests_fit_bad_input lucent)
+set_tests_properties(tests/fit_bad_input PROPERTIES TIMEOUT 300)

@@ -1,0 +1,263 @@
+// The bad input of SPEC.md §5 through the `lucent fit` binary. Single bad frames (truncated,
+// NaN/Inf pixels, another data window, no spot) are skipped and counted and the run succeeds;
+// everything else is refused with exit status 1 (the data) or 2 (the config) and one message
+// `lucent: error: fit: WHERE: WHAT` naming the file or key, and leaves no run file behind (or an
+// existing one byte-identical). None crashes or hangs (ctest's TIMEOUT guards the hang).
+
+#include "storage/exr_io.h"
+#include "storage/run_file.h"
+#include "tests/run_lucent.h"
+#include "tests/sweep_fixture.h"
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <limits>
+#include <string>
+#include <vector>
+
+namespace lucent {
+namespace {
+
+namespace fs = std::filesystem;
+using testing::ErrorLines;
+using ::testing::HasSubstr;
+using testing::ReadBytes;
+using testing::RunLucent;
+using testing::RunResult;
+
+constexpr char kConfig[] = "variants: [iso_shared]\n";
+constexpr int kExitBadData = 1;
+constexpr int kExitUsage = 2;
+
+// A manifest as a user writes it, for the tests that break it.
+constexpr char kManifest[] =
+    "format: lucent-sweep/1\n"
+    "pixel_pitch_mm: 0.1\n"
+    "channels: [R, G, B]\n"
+    "frames: frames/*.exr\n"
+    "noise_floor: 0.0002\n"
+    "saturation: 1000\n";
+
+class FitBadInputTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    root_ = testing::FreshTempDir(std::string("fit_bad_input_") +
+                                  ::testing::UnitTest::GetInstance()->current_test_info()->name());
+    config_ = (fs::path(root_) / "fit.yaml").string();
+    std::ofstream(config_) << kConfig;
+    run_ = (fs::path(root_) / "RUN.h5").string();
+  }
+  void TearDown() override { fs::remove_all(root_); }
+
+  // A 12 x 12 sweep of the test generator with one blank frame.
+  testing::TestSweep Sweep(const std::string& name = "sweep") {
+    testing::TestSweepOptions o = testing::SmallMarbleSweep(false);
+    o.scene.width = 12;
+    o.scene.height = 12;
+    o.plan.heldout = 1;
+    o.plan.blank_frames = 1;
+    return testing::WriteTestSweep((fs::path(root_) / name).string(), o);
+  }
+  RunResult Fit(const std::string& sweep, const std::vector<std::string>& extra = {}) {
+    std::vector<std::string> args = {"fit", sweep, "--out", run_, "--config", config_};
+    args.insert(args.end(), extra.begin(), extra.end());
+    return RunLucent(args);
+  }
+  // A refusal: the exit status, one message of the form "lucent: error: fit: ..." holding every
+  // `names`, and no run file or half-made one left (unless `run_before` says what was there).
+  void ExpectRefused(const RunResult& r,
+                     int exit_code,
+                     const std::vector<std::string>& names,
+                     const std::string* run_before = nullptr) {
+    EXPECT_EQ(r.exit_code, exit_code) << r;
+    const std::vector<std::string> errors = ErrorLines(r.err);
+    ASSERT_EQ(errors.size(), 1u) << r;
+    EXPECT_THAT(errors[0], ::testing::StartsWith("lucent: error: fit: ")) << r;
+    for (const std::string& n : names) EXPECT_THAT(errors[0], HasSubstr(n)) << r;
+    if (run_before) {
+      EXPECT_EQ(ReadBytes(run_), *run_before) << "the existing file at --out was changed";
+    } else {
+      EXPECT_FALSE(fs::exists(run_)) << "a refused run left " << run_;
+    }
+    EXPECT_FALSE(fs::exists(run_ + ".partial"));
+  }
+  // A run that skipped bad frames: it succeeds, and the summary line counts them.
+  void ExpectSkipped(const RunResult& r, const std::string& count) {
+    EXPECT_EQ(r.exit_code, 0) << r;
+    EXPECT_TRUE(ErrorLines(r.err).empty()) << r;
+    EXPECT_THAT(r.err, HasSubstr(count)) << r;
+    EXPECT_NO_THROW(RunFile::OpenReadOnly(run_));
+  }
+  // Status of frame `index` in `lucent export RUN spots`.
+  std::string ExportedStatus(int index) {
+    const std::string csv = (fs::path(root_) / "spots.csv").string();
+    const RunResult r = RunLucent({"export", run_, "spots", "--out", csv});
+    EXPECT_EQ(r.exit_code, 0) << r;
+    for (const std::vector<std::string>& row : testing::ReadCsv(csv))
+      if (row.size() == 4 && row[0] == std::to_string(index)) return row[3];
+    return "(not listed)";
+  }
+  // The index of a frame with a spot that no other frame repeats, away from frame 0.
+  static int SpotFrame(const testing::TestSweep& s) {
+    for (const SweepFrame& f : s.plan.frames)
+      if (f.index >= 5 && f.has_spot) return f.index;
+    return -1;
+  }
+  static void WriteText(const std::string& path, const std::string& text) {
+    std::ofstream(path, std::ios::binary | std::ios::trunc) << text;
+  }
+
+  std::string root_;
+  std::string config_;
+  std::string run_;
+};
+
+TEST_F(FitBadInputTest, ATruncatedFrameIsSkippedAndCounted) {
+  const testing::TestSweep s = Sweep();
+  const int k = SpotFrame(s);
+  const std::string frame = s.manifest.frames[k];
+  fs::resize_file(frame, fs::file_size(frame) / 2);
+  ExpectSkipped(Fit(s.dir), "1 unreadable");
+  EXPECT_EQ(ExportedStatus(k), "unreadable");
+}
+
+TEST_F(FitBadInputTest, ATruncatedFirstFrameIsSkippedAndCounted) {
+  const testing::TestSweep s = Sweep();
+  const std::string frame = s.manifest.frames[0];
+  fs::resize_file(frame, 100);
+  ExpectSkipped(Fit(s.dir), "1 unreadable");
+  EXPECT_EQ(ExportedStatus(0), "unreadable");
+}
+
+TEST_F(FitBadInputTest, AFrameWithNanAndInfPixelsIsSkippedAndCounted) {
+  const testing::TestSweep s = Sweep();
+  const int k = SpotFrame(s);
+  Frame f = ReadExrFrame(s.manifest.frames[k], s.manifest.channels);
+  for (size_t i = 0; i < f.pixels.size(); i += 7)
+    f.pixels[i] =
+        (i % 2) ? std::numeric_limits<float>::quiet_NaN() : std::numeric_limits<float>::infinity();
+  WriteExrFrame(s.manifest.frames[k], f);
+  ExpectSkipped(Fit(s.dir), "1 bad data");
+  EXPECT_EQ(ExportedStatus(k), "bad_data");
+}
+
+TEST_F(FitBadInputTest, AFrameWithAnotherDataWindowIsSkippedAndCounted) {
+  const testing::TestSweep s = Sweep();
+  const int k = SpotFrame(s);
+  Frame f = ReadExrFrame(s.manifest.frames[k], s.manifest.channels);
+  f.origin_x = 3;
+  f.origin_y = -2;
+  WriteExrFrame(s.manifest.frames[k], f);
+  ExpectSkipped(Fit(s.dir), "1 bad data");
+  EXPECT_EQ(ExportedStatus(k), "bad_data");
+}
+
+TEST_F(FitBadInputTest, AFrameWithoutASpotIsSkippedAndCounted) {
+  const testing::TestSweep s = Sweep();
+  int blank = -1;
+  for (const SweepFrame& f : s.plan.frames)
+    if (!f.has_spot) blank = f.index;
+  ASSERT_GE(blank, 0);
+  ExpectSkipped(Fit(s.dir), "1 no spot");
+  EXPECT_EQ(ExportedStatus(blank), "no_spot");
+}
+
+TEST_F(FitBadInputTest, AChannelMissingFromEveryFrameIsRefused) {
+  const testing::TestSweep s = Sweep();
+  for (const std::string& path : s.manifest.frames)
+    WriteExrFrame(path, ReadExrFrame(path, {"R", "G"}));
+  ExpectRefused(Fit(s.dir), kExitBadData, {"000000.exr", "'B'"});
+}
+
+TEST_F(FitBadInputTest, AnEmptyFrameListIsRefused) {
+  const testing::TestSweep s = Sweep();
+  std::string text = kManifest;
+  text.replace(text.find("frames/*.exr"), 12, "[]");
+  WriteText(SweepManifestPath(s.dir), text);
+  ExpectRefused(Fit(s.dir), kExitBadData, {"sweep.yaml", "frames"});
+}
+
+TEST_F(FitBadInputTest, AGlobThatMatchesNoFrameIsRefused) {
+  const testing::TestSweep s = Sweep();
+  std::string text = kManifest;
+  text.replace(text.find("frames/*.exr"), 12, "frames/*.tiff");
+  WriteText(SweepManifestPath(s.dir), text);
+  ExpectRefused(Fit(s.dir), kExitBadData, {"sweep.yaml", "frames", "matches no file"});
+}
+
+TEST_F(FitBadInputTest, AMissingManifestIsRefused) {
+  const testing::TestSweep s = Sweep();
+  fs::remove(SweepManifestPath(s.dir));
+  ExpectRefused(Fit(s.dir), kExitBadData, {"sweep.yaml"});
+}
+
+TEST_F(FitBadInputTest, AMalformedManifestIsRefused) {
+  const testing::TestSweep s = Sweep();
+  // Broken YAML, a mistyped value, an unknown key.
+  const std::vector<std::pair<std::string, std::string>> cases = {
+      {"channels: [R, G, B]\n", "channels: [R, G, B\n"},
+      {"pixel_pitch_mm: 0.1\n", "pixel_pitch_mm: a tenth\n"},
+      {"saturation: 1000\n", "saturation: 1000\ncolour: red\n"},
+  };
+  for (const auto& [from, to] : cases) {
+    std::string text = kManifest;
+    text.replace(text.find(from), from.size(), to);
+    WriteText(SweepManifestPath(s.dir), text);
+    SCOPED_TRACE(to);
+    std::vector<std::string> names = {"sweep.yaml"};
+    if (to.find("pixel_pitch_mm") != std::string::npos) names.push_back("pixel_pitch_mm");
+    if (to.find("colour") != std::string::npos) names.push_back("colour");
+    ExpectRefused(Fit(s.dir), kExitBadData, names);
+  }
+}
+
+TEST_F(FitBadInputTest, UnknownOrMistypedConfigKeysAreUsageErrors) {
+  const testing::TestSweep s = Sweep();
+  const std::vector<std::pair<std::string, std::string>> cases = {
+      {"variants: [iso_shared]\nfitting: {max_termz: 3}\n", "max_termz"},
+      {"variants: [iso_shared]\nfitting: {max_terms: three}\n", "max_terms"},
+      {"variantz: [iso_shared]\n", "variantz"},
+      {"variants: [iso_sharp]\n", "iso_sharp"},
+      {"variants: [iso_shared]\npipeline: {frames_in_flight: 0}\n", "frames_in_flight"},
+  };
+  for (const auto& [text, key] : cases) {
+    SCOPED_TRACE(text);
+    WriteText(config_, text);
+    ExpectRefused(Fit(s.dir), kExitUsage, {"fit.yaml", key});
+  }
+}
+
+TEST_F(FitBadInputTest, ResumeRefusesAFileThatIsNotARunFileAndLeavesItAlone) {
+  const testing::TestSweep s = Sweep();
+  const std::string text = "not a run file\n";
+  WriteText(run_, text);
+  ExpectRefused(Fit(s.dir, {"--resume"}), kExitBadData, {"RUN.h5"}, &text);
+
+  // A real run file cut short is not HDF5 any more.
+  fs::remove(run_);
+  ASSERT_EQ(Fit(s.dir).exit_code, 0);
+  fs::resize_file(run_, fs::file_size(run_) / 3);
+  const std::string truncated = ReadBytes(run_);
+  ExpectRefused(Fit(s.dir, {"--resume"}), kExitBadData, {"RUN.h5"}, &truncated);
+
+  // Nothing there at all.
+  fs::remove(run_);
+  ExpectRefused(Fit(s.dir, {"--resume"}), kExitBadData, {"RUN.h5"});
+}
+
+TEST_F(FitBadInputTest, OutRefusesToReplaceAForeignFileWithoutForce) {
+  const testing::TestSweep s = Sweep();
+  const std::string text = "precious notes\n";
+  WriteText(run_, text);
+  ExpectRefused(Fit(s.dir), kExitBadData, {"RUN.h5"}, &text);
+  const RunResult forced = Fit(s.dir, {"--force"});
+  EXPECT_EQ(forced.exit_code, 0) << forced;
+  EXPECT_NO_THROW(RunFile::OpenReadOnly(run_));
+}
+
+}  // namespace
+}  // namespace lucent
