@@ -46,22 +46,30 @@ cv::Mat LogPicture(const Frame& f, double low, double high, int zoom) {
   return big;
 }
 
-// The first held-out spot: its noise-free truth, the best variant's prediction and |ln ratio|
-// (0 to 0.3, false colour), side by side, so a reader sees what was fitted and how well.
+// A held-out spot: its noise-free truth, the best variant's prediction and |ln ratio| (0 to
+// 0.3, false colour; grey where the truth is below 3 noise floors), side by side, so a reader
+// sees what was fitted and how well.
 void WritePicture(const FittedField& field,
                   const std::string& sweep,
                   double noise_floor,
                   const std::string& path) {
+  // The held-out spot nearest the field's centre.
   const std::vector<SpotRow> spots = ReadSpotsCsv(sweep + "/truth/heldout.csv");
+  SpotRow spot = spots[0];
+  for (const SpotRow& s : spots)
+    if (std::hypot(s.x_px - 0.5 * field.width, s.y_px - 0.5 * field.height) <
+        std::hypot(spot.x_px - 0.5 * field.width, spot.y_px - 0.5 * field.height))
+      spot = s;
   char name[16];
-  std::snprintf(name, sizeof name, "%04d.exr", spots[0].id);
+  std::snprintf(name, sizeof name, "%04d.exr", spot.id);
   const Frame truth = ReadExrFrame(sweep + "/truth/heldout/" + name, field.channels);
-  const Frame predicted = PredictSpot(field, spots[0].x_px, spots[0].y_px);
+  const Frame predicted = PredictSpot(field, spot.x_px, spot.y_px);
   float high = 0.0f;
   for (float v : truth.pixels) high = std::max(high, v);
   const double low = std::max(3.0 * noise_floor, 1e-4 * high);
   const int zoom = std::max(1, 256 / std::max(field.width, field.height));
   cv::Mat ratio(field.height, field.width, CV_8UC1);
+  cv::Mat unscored(field.height, field.width, CV_8UC1, cv::Scalar(0));
   for (int y = 0; y < field.height; ++y)
     for (int x = 0; x < field.width; ++x) {
       double e = 0.0;
@@ -74,10 +82,12 @@ void WritePicture(const FittedField& field,
         }
       }
       ratio.at<uint8_t>(y, x) =
-          static_cast<uint8_t>(std::lround(255 * std::clamp(n ? e / n / 0.3 : 1.0, 0.0, 1.0)));
+          static_cast<uint8_t>(std::lround(255 * std::clamp(n ? e / n / 0.3 : 0.0, 0.0, 1.0)));
+      unscored.at<uint8_t>(y, x) = n == 0 ? 255 : 0;
     }
   cv::Mat ratio_colour, ratio_big;
   cv::applyColorMap(ratio, ratio_colour, cv::COLORMAP_INFERNO);
+  ratio_colour.setTo(cv::Scalar(96, 96, 96), unscored);  // grey: below 3 noise floors
   cv::resize(ratio_colour, ratio_big, {}, zoom, zoom, cv::INTER_NEAREST);
   const cv::Mat gap(ratio_big.rows, 8, CV_8UC3, cv::Scalar(255, 255, 255));
   cv::Mat row;

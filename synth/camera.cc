@@ -68,6 +68,8 @@ bool CameraOptions::Check(std::string* why) const {
   }
   if (!(std::isfinite(read_noise) && read_noise >= 0.0)) return fail("read_noise must be >= 0");
   if (!(std::isfinite(noise_floor) && noise_floor >= 0.0)) return fail("noise_floor must be >= 0");
+  if (!(std::isfinite(reflection_gain) && reflection_gain >= 0.0))
+    return fail("reflection_gain must be >= 0");
   if (!(std::isfinite(saturation) && saturation > noise_floor)) {
     return fail("saturation must be finite and above noise_floor");
   }
@@ -81,7 +83,8 @@ std::ostream& operator<<(std::ostream& os, const CameraOptions& o) {
   return os << "CameraOptions{exposure " << o.exposure << ", gain " << o.gain
             << ", photons_per_unit " << o.photons_per_unit << ", read_noise " << o.read_noise
             << ", noise_floor " << o.noise_floor << ", saturation " << o.saturation << ", "
-            << o.output << ", first_surface " << o.first_surface << ", noise_free " << o.noise_free
+            << o.output << ", first_surface " << o.first_surface << ", reflection_gain "
+            << o.reflection_gain << ", noise_free " << o.noise_free
             << "}";
 }
 

@@ -57,6 +57,11 @@ struct CameraOptions {
   ExrPixelType output = ExrPixelType::kFloat;
   // Adds the direct first-surface reflection of the laser spot.
   bool first_surface = true;
+  // Multiplies the first-surface reflection's energy (>= 0). 1 is a smooth dielectric seen in
+  // its mirror direction (Fresnel's reflectance, ~2 % for eta 1.3); a real rig's lit pixel is
+  // far brighter than the glow around it (a rough surface's specular lobe, the laser's power
+  // density), which is what locates the spot to a fraction of a pixel. Scenes set it so.
+  double reflection_gain = 1.0;
   // Turns every noise source off (shot and read noise), for the noise-free twin of a sweep;
   // clipping stays.
   bool noise_free = false;

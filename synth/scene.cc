@@ -47,6 +47,7 @@ CameraOptions ParseCameraOptions(const YamlMap& section) {
     }
   }
   section.Get("first_surface", &o.first_surface);
+  section.Get("reflection_gain", &o.reflection_gain);
   section.Get("noise_free", &o.noise_free);
   section.CheckAllUsed();
   std::string why;
@@ -111,6 +112,7 @@ SweepWriterOptions SceneWriterOptions(const SceneOptions& scene) {
   } else {
     const double cos_i = std::cos(scene.laser.incidence_deg * std::numbers::pi / 180.0);
     w.reflection_energy =
+        scene.camera.reflection_gain *
         SpotReflectionEnergy(FresnelDielectric(cos_i, scene.volume.eta), scene.laser.power, pitch);
   }
   return w;

@@ -8,6 +8,7 @@
 #include <tbb/task_arena.h>
 
 #include <algorithm>
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <vector>
@@ -20,16 +21,28 @@ constexpr double kPi = 3.14159265358979323846;
 // Paths per block: the unit of the deterministic partition and reduction.
 constexpr uint64_t kBlockPaths = 256;
 // Blocks per round: early stopping is checked after each round (a thread-independent count).
+// Fewer for large frames, so that the per-block frame buffers of a round stay under
+// kRoundBufferBytes.
 constexpr uint64_t kRoundBlocks = 64;
+constexpr size_t kRoundBufferBytes = size_t{16} << 20;
 // A free flight longer than this (mm) has left any sample for good.
 constexpr double kEscapeMm = 1e4;
 // How often (in real collisions) the field-of-view cut-off is tested.
 constexpr int kFovCheckEvery = 4;
+// Offset of the walk index for the random streams of the next-event transmittances.
+constexpr uint64_t kNeeStream = uint64_t{1} << 32;
+// Next-event estimates whose transmittance is bounded by less than this (deep vertices) are
+// tracked with probability bound / kNeeRouletteT and then weighted up: unbiased, and most deep
+// vertices skip the ratio tracking.
+constexpr double kNeeRouletteT = 0.02;
+// The most split levels (TransportOptions::split_levels).
+constexpr int kMaxSplitLevels = 12;
 
 // Counter-based random numbers: SplitMix64 over a state derived from (seed, path, walk), so a
 // path's stream does not depend on which thread runs it.
 class PathRng {
  public:
+  PathRng() : state_(0) {}
   PathRng(uint64_t seed, uint64_t path, uint64_t walk)
       : state_(Mix(Mix(seed) ^ Mix(path * 0xd1342543de82ef95ULL + walk))) {}
   // Uniform in [0, 1).
@@ -43,6 +56,13 @@ class PathRng {
   }
   // Uniform in (0, 1]: safe for -log.
   double NextOpen() { return 1.0 - Next(); }
+  // An independent stream for a split copy of the path; advances this one.
+  PathRng Fork() {
+    PathRng child = *this;
+    child.state_ = Mix(state_ ^ 0x5851f42d4c957f2dULL);
+    state_ += 0x9e3779b97f4a7c15ULL;
+    return child;
+  }
 
  private:
   static uint64_t Mix(uint64_t x) {
@@ -93,20 +113,25 @@ double SampleHg(double g, double u) {
   return std::clamp((1.0 + g * g - q * q) / (2.0 * g), -1.0, 1.0);
 }
 
-// One deposit of exitant weight into a pixel, for one walk (channel group).
-struct Deposit {
-  uint32_t pixel;
-  uint32_t group;
-  double weight;
-};
+// Henyey-Greenstein phase function times 4 pi, for the cosine mu between the directions of
+// travel before and after scattering.
+inline double HgTimes4Pi(double g, double mu) {
+  const double q = 1.0 + g * g - 2.0 * g * mu;
+  return (1.0 - g * g) / (q * std::sqrt(q));
+}
 
 // What one block of paths produced.
 struct BlockResult {
-  std::vector<Deposit> deposits;
+  // Sum of the block's contributions per pixel and channel group: frame[pixel * groups + group],
+  // in exit units (flux; next-event contributions carry a factor pi to share the scale).
+  std::vector<double> frame;
   uint64_t events = 0;
   uint64_t nulls = 0;
+  uint64_t transmittance_steps = 0;
   double specular = 0.0, reflected = 0.0, transmitted = 0.0, absorbed = 0.0, lost = 0.0;
   double in_frame = 0.0;
+  // Sum of what went into `frame` (the early-stopping signal).
+  double signal = 0.0;
 };
 
 // Everything a walk needs, fixed for one RenderSpot call.
@@ -122,6 +147,20 @@ struct WalkSetup {
   double fov_cx, fov_cy, fov_radius;
   double inv_pitch;
   int width, height;
+  int groups;
+  // Estimator.
+  bool next_event;
+  // Exit estimator: the largest sin^2 inside the material that leaves within the cone (sin^2 of
+  // the cone / eta^2), and 1 / sin^2 of the cone (pi over its projected solid angle).
+  double exit_sin2_max, exit_cone_scale;
+  // Next-event estimator: F(1) and pi (1 - F(1)) / (4 pi eta^2), the factor of a vertex's
+  // contribution besides w albedo p_HG * 4 pi and T (pi: the exit estimator's scale).
+  double f_normal, nee_scale;
+  // Per channel: the smallest sigma_t anywhere (the control of residual ratio tracking).
+  const double* min_sigma_t;
+  // Splitting: every split_mm of lateral distance from the spot, up to split_levels times.
+  double split_mm;
+  int split_levels;
   // Beam.
   double spot_x, spot_y;  // mm
   Vec3 beam_dir;          // travel direction (z < 0)
@@ -130,6 +169,40 @@ struct WalkSetup {
   bool diffuse;
 };
 
+// Transmittance along the vertical at (x, y) from z0 to z1 (z0 < z1 or z0 > z1) for channel
+// `channel`: residual ratio tracking with the control sigma_c (<= sigma_t everywhere) against
+// the majorant, exp(-sigma_c |z1 - z0|) times prod (1 - (sigma_t - sigma_c) / (majorant -
+// sigma_c)) over tentative collisions at rate majorant - sigma_c; unbiased. IndexT as in Walk.
+template <typename IndexT>
+double VerticalTransmittance(const Volume::Impl& vol,
+                             const IndexT* index,
+                             const Voxel* palette,
+                             int stride,
+                             double majorant,
+                             double sigma_c,
+                             double x,
+                             double y,
+                             double z0,
+                             double z1,
+                             PathRng& rng,
+                             uint64_t* steps) {
+  const double length = std::abs(z1 - z0);
+  double t = std::exp(-sigma_c * length);
+  const double residual = majorant - sigma_c;
+  if (!(residual > 0.0)) return t;
+  const double inv_residual = 1.0 / residual;
+  const double dir = z1 > z0 ? 1.0 : -1.0;
+  double s = 0.0;
+  while (true) {
+    s += FreeFlight(rng) * inv_residual;
+    if (s >= length) return t;
+    const Voxel& v = palette[vol.Entry(x, y, z0 + dir * s, index) * stride];
+    ++*steps;
+    t *= 1.0 - (v.sigma_t - sigma_c) * inv_residual;
+    if (t <= 0.0) return 0.0;
+  }
+}
+
 // Traces one walk of one channel (group) and adds what it produced to *out; IndexT is the type
 // of the volume's palette index (Volume::Impl::index8 or index).
 template <typename IndexT>
@@ -137,8 +210,10 @@ void Walk(const WalkSetup& s,
           const IndexT* index,
           int channel,
           uint32_t group,
-          PathRng& rng,
+          PathRng& path_rng,
+          PathRng& nee_rng,
           BlockResult* out) {
+  PathRng rng = path_rng;
   const Volume::Impl& vol = *s.volume;
   // Channel `channel` of palette entry p is palette[p * stride].
   const int stride = vol.channels;
@@ -147,6 +222,8 @@ void Walk(const WalkSetup& s,
   const double majorant = vol.max_sigma_t[channel];
   const double inv_majorant = 1.0 / majorant;
   const double sigma_tr = vol.min_sigma_tr[channel];
+  const double sigma_c = s.min_sigma_t[channel];
+  double* frame = out->frame.data();
 
   // Entry point on the surface.
   double x = s.spot_x, y = s.spot_y;
@@ -186,90 +263,215 @@ void Walk(const WalkSetup& s,
 
   const double thickness = s.thickness;
   int bounces = 0;
-  while (true) {
-    // Free flight to the next real collision or to a boundary.
-    double t;
-    bool collided = false;
-    // The voxel of the real collision (found by the tracking).
-    const Voxel* voxel = palette;
-    // Distance to the boundary along d (infinite when none).
-    const double t_boundary = d.z > 0.0                        ? -z / d.z
-                              : (thickness > 0.0 && d.z < 0.0) ? (-thickness - z) / d.z
-                                                               : HUGE_VAL;
-    if (homogeneous) {
-      t = FreeFlight(rng) * inv_majorant;
-      collided = t < t_boundary;
-    } else {
-      t = 0.0;
-      while (true) {
-        t += FreeFlight(rng) * inv_majorant;
-        if (t >= t_boundary) break;
-        if (t > kEscapeMm) {
-          // Only through a void (sigma_t = 0) that the clamped grid extends without end.
-          out->lost += w;
-          return;
-        }
-        voxel = &palette[vol.Entry(x + t * d.x, y + t * d.y, z + t * d.z, index) * stride];
-        if (rng.Next() * majorant < voxel->sigma_t) {
-          collided = true;
-          break;
-        }
-        ++out->nulls;
-      }
-    }
-    if (!collided) {
-      // Reached the top surface or the bottom of the slab: the Fresnel-transmitted part leaves.
-      x += t_boundary * d.x;
-      y += t_boundary * d.y;
-      const bool top = d.z > 0.0;
-      z = top ? 0.0 : -thickness;
-      const double f = FresnelDielectric(std::abs(d.z), inv_eta);
-      const double leaving = w * (1.0 - f);
-      if (top) {
-        out->reflected += leaving;
-        if (leaving > 0.0 && x >= 0.0 && y >= 0.0 && x < s.fov_x1 && y < s.fov_y1) {
-          const int c = std::min(static_cast<int>(x * s.inv_pitch), s.width - 1);
-          const int r = std::min(static_cast<int>(y * s.inv_pitch), s.height - 1);
-          out->deposits.push_back(Deposit{static_cast<uint32_t>(r * s.width + c), group, leaving});
-          out->in_frame += leaving;
-        }
+  // Splitting: the copies still to trace (depth first; their levels rise from bottom to top, so
+  // there are at most split_levels), and the current path's level and roulette threshold.
+  struct Pending {
+    double x, y, z;
+    Vec3 d;
+    double w;
+    int bounces, level;
+    PathRng rng;
+  };
+  std::array<Pending, kMaxSplitLevels> pending;
+  int num_pending = 0;
+  int level = 0;
+  double roulette = s.roulette;
+  // Traces the current path until it ends.
+  auto trace = [&] {
+    while (true) {
+      // Free flight to the next real collision or to a boundary.
+      double t;
+      bool collided = false;
+      // The voxel of the real collision (found by the tracking).
+      const Voxel* voxel = palette;
+      // Distance to the boundary along d (infinite when none).
+      const double t_boundary = d.z > 0.0                        ? -z / d.z
+                                : (thickness > 0.0 && d.z < 0.0) ? (-thickness - z) / d.z
+                                                                 : HUGE_VAL;
+      if (homogeneous) {
+        t = FreeFlight(rng) * inv_majorant;
+        collided = t < t_boundary;
       } else {
-        out->transmitted += leaving;
+        t = 0.0;
+        while (true) {
+          t += FreeFlight(rng) * inv_majorant;
+          if (t >= t_boundary) break;
+          if (t > kEscapeMm) {
+            // Only through a void (sigma_t = 0) that the clamped grid extends without end.
+            out->lost += w;
+            return;
+          }
+          voxel = &palette[vol.Entry(x + t * d.x, y + t * d.y, z + t * d.z, index) * stride];
+          if (rng.Next() * majorant < voxel->sigma_t) {
+            collided = true;
+            break;
+          }
+          ++out->nulls;
+        }
       }
-      w *= f;
-      d.z = -d.z;
-    } else {
-      x += t * d.x;
-      y += t * d.y;
-      z += t * d.z;
-      const Voxel& v = *voxel;
-      ++out->events;
-      out->absorbed += w * (1.0 - v.albedo);
-      w *= v.albedo;
-      d = Rotate(d, SampleHg(v.g, rng.Next()), rng);
-      if (++bounces >= s.max_bounces) {
-        out->lost += w;
-        return;
-      }
-      if (s.fov_cutoff > 0.0 && bounces % kFovCheckEvery == 0) {
-        // The chance that diffuse light at distance D from the centre of the field of view
-        // (half-diagonal a) still reaches it is about the ratio of diffusion Green's functions,
-        // (a / D) e^(-sigma_tr (D - a)) for D > a, with the smallest sigma_tr of the volume.
-        const double dx = x - s.fov_cx, dy = y - s.fov_cy;
-        const double dist = std::sqrt(dx * dx + dy * dy + z * z);
-        if (dist > s.fov_radius &&
-            w * s.fov_radius / dist * std::exp(-sigma_tr * (dist - s.fov_radius)) < s.fov_cutoff) {
+      if (!collided) {
+        // Reached the top surface or the bottom of the slab: the Fresnel-transmitted part leaves.
+        x += t_boundary * d.x;
+        y += t_boundary * d.y;
+        const bool top = d.z > 0.0;
+        z = top ? 0.0 : -thickness;
+        const double f = FresnelDielectric(std::abs(d.z), inv_eta);
+        const double leaving = w * (1.0 - f);
+        if (top) {
+          out->reflected += leaving;
+          if (leaving > 0.0 && x >= 0.0 && y >= 0.0 && x < s.fov_x1 && y < s.fov_y1) {
+            out->in_frame += leaving;
+            // Inside the exit cone: (eta sin_inside)^2 <= sin^2 of the cone.
+            if (!s.next_event && (1.0 - d.z * d.z) <= s.exit_sin2_max) {
+              const int c = std::min(static_cast<int>(x * s.inv_pitch), s.width - 1);
+              const int r = std::min(static_cast<int>(y * s.inv_pitch), s.height - 1);
+              const double value = leaving * s.exit_cone_scale;
+              frame[static_cast<size_t>(r * s.width + c) * s.groups + group] += value;
+              out->signal += value;
+            }
+          }
+        } else {
+          out->transmitted += leaving;
+        }
+        w *= f;
+        d.z = -d.z;
+      } else {
+        x += t * d.x;
+        y += t * d.y;
+        z += t * d.z;
+        const Voxel& v = *voxel;
+        ++out->events;
+        if (s.next_event && x >= 0.0 && y >= 0.0 && x < s.fov_x1 && y < s.fov_y1) {
+          // Next-event estimate of the radiance straight up (header comment).
+          const double ws = w * v.albedo;
+          double up, down = 0.0;
+          if (homogeneous) {
+            const double t_up = std::exp(majorant * z);
+            up = HgTimes4Pi(v.g, d.z) * t_up;
+            if (thickness > 0.0) {
+              const double t_slab = std::exp(-majorant * thickness);
+              const double t_down = std::exp(-majorant * (thickness + z));
+              // Every further pair of reflections (top, then bottom) multiplies by F^2 T_slab^2.
+              const double series = 1.0 / (1.0 - s.f_normal * s.f_normal * t_slab * t_slab);
+              up *= series;
+              down = HgTimes4Pi(v.g, -d.z) * t_down * s.f_normal * t_slab * series;
+            }
+          } else {
+            uint64_t steps = 0;
+            // Roulette on deep vertices (kNeeRouletteT), semi-infinite volumes only.
+            const double bound = std::exp(sigma_c * z);
+            double keep = 1.0;
+            if (thickness <= 0.0 && bound < kNeeRouletteT) {
+              keep = nee_rng.Next() * kNeeRouletteT < bound ? kNeeRouletteT / bound : 0.0;
+            }
+            up = keep > 0.0 ? keep * HgTimes4Pi(v.g, d.z) *
+                                  VerticalTransmittance(vol,
+                                                        index,
+                                                        palette,
+                                                        stride,
+                                                        majorant,
+                                                        sigma_c,
+                                                        x,
+                                                        y,
+                                                        z,
+                                                        0.0,
+                                                        nee_rng,
+                                                        &steps)
+                            : 0.0;
+            if (thickness > 0.0 && s.f_normal > 0.0) {
+              const double p_down = HgTimes4Pi(v.g, -d.z);
+              const double t_down = VerticalTransmittance(vol,
+                                                          index,
+                                                          palette,
+                                                          stride,
+                                                          majorant,
+                                                          sigma_c,
+                                                          x,
+                                                          y,
+                                                          z,
+                                                          -thickness,
+                                                          nee_rng,
+                                                          &steps);
+              if (t_down > 0.0) {
+                down = p_down * t_down * s.f_normal *
+                       VerticalTransmittance(vol,
+                                             index,
+                                             palette,
+                                             stride,
+                                             majorant,
+                                             sigma_c,
+                                             x,
+                                             y,
+                                             -thickness,
+                                             0.0,
+                                             nee_rng,
+                                             &steps);
+              }
+            }
+            out->transmittance_steps += steps;
+          }
+          const double value = ws * (up + down) * s.nee_scale;
+          if (value > 0.0) {
+            const int c = std::min(static_cast<int>(x * s.inv_pitch), s.width - 1);
+            const int r = std::min(static_cast<int>(y * s.inv_pitch), s.height - 1);
+            frame[static_cast<size_t>(r * s.width + c) * s.groups + group] += value;
+            out->signal += value;
+          }
+        }
+        out->absorbed += w * (1.0 - v.albedo);
+        w *= v.albedo;
+        d = Rotate(d, SampleHg(v.g, rng.Next()), rng);
+        if (++bounces >= s.max_bounces) {
           out->lost += w;
           return;
         }
+        if (s.fov_cutoff > 0.0 && bounces % kFovCheckEvery == 0) {
+          // The chance that diffuse light at distance D from the centre of the field of view
+          // (half-diagonal a) still reaches it is about the ratio of diffusion Green's functions,
+          // (a / D) e^(-sigma_tr (D - a)) for D > a, with the smallest sigma_tr of the volume.
+          const double dx = x - s.fov_cx, dy = y - s.fov_cy;
+          const double dist = std::sqrt(dx * dx + dy * dy + z * z);
+          if (dist > s.fov_radius &&
+              w * s.fov_radius / dist * std::exp(-sigma_tr * (dist - s.fov_radius)) <
+                  s.fov_cutoff) {
+            out->lost += w;
+            return;
+          }
+        }
+        if (level < s.split_levels) {
+          // Split in two (half the weight each) on first passing the next distance from the spot,
+          // so that the far pixels, which few paths reach, get more vertices.
+          const double dx = x - s.spot_x, dy = y - s.spot_y;
+          const double next = (level + 1) * s.split_mm;
+          if (dx * dx + dy * dy > next * next) {
+            ++level;
+            w *= 0.5;
+            roulette *= 0.5;
+            pending[num_pending++] = Pending{x, y, z, d, w, bounces, level, rng.Fork()};
+          }
+        }
+      }
+      if (w < roulette) {
+        if (w <= 0.0) return;
+        const double survive = w / roulette;
+        if (rng.Next() >= survive) return;
+        w = roulette;
       }
     }
-    if (w < s.roulette) {
-      if (w <= 0.0) return;
-      const double survive = w / s.roulette;
-      if (rng.Next() >= survive) return;
-      w = s.roulette;
-    }
+  };
+  trace();
+  while (num_pending > 0) {
+    const Pending& p = pending[--num_pending];
+    x = p.x;
+    y = p.y;
+    z = p.z;
+    d = p.d;
+    w = p.w;
+    bounces = p.bounces;
+    level = p.level;
+    rng = p.rng;
+    roulette = s.roulette * std::ldexp(1.0, -level);
+    trace();
   }
 }
 
@@ -326,11 +528,27 @@ LaserOptions ParseLaserOptions(const YamlMap& section) {
   return o;
 }
 
+std::string_view TransportEstimatorName(TransportEstimator estimator) {
+  return estimator == TransportEstimator::kExit ? "exit" : "next_event";
+}
+
 bool TransportOptions::Check(std::string* why) const {
   auto fail = [&](const std::string& what) {
     if (why) *why = what;
     return false;
   };
+  if (estimator != TransportEstimator::kExit && estimator != TransportEstimator::kNextEvent) {
+    return fail("estimator must be exit or next_event");
+  }
+  if (!(exit_cone_deg > 0.0 && exit_cone_deg <= 90.0)) {
+    return fail("exit_cone_deg must lie in (0, 90]");
+  }
+  if (!(split_distance_mm >= 0.0) || !std::isfinite(split_distance_mm)) {
+    return fail("split_distance_mm must be >= 0 (0 = no splitting)");
+  }
+  if (split_levels < 0 || split_levels > kMaxSplitLevels) {
+    return fail("split_levels must lie in [0, " + std::to_string(kMaxSplitLevels) + "]");
+  }
   if (paths < 1) return fail("paths must be >= 1");
   if (max_bounces < 1) return fail("max_bounces must be >= 1");
   if (!(roulette_weight > 0.0 && roulette_weight <= 1.0)) {
@@ -345,14 +563,39 @@ bool TransportOptions::Check(std::string* why) const {
 }
 
 std::ostream& operator<<(std::ostream& os, const TransportOptions& o) {
-  return os << "TransportOptions{paths " << o.paths << ", max_bounces " << o.max_bounces
-            << ", roulette " << o.roulette_weight << ", threads " << o.threads
-            << ", target_rel_noise " << o.target_rel_noise << ", fov_cutoff " << o.fov_cutoff_weight
-            << "}";
+  return os << "TransportOptions{" << TransportEstimatorName(o.estimator);
+  if (o.estimator == TransportEstimator::kExit) os << " (cone " << o.exit_cone_deg << " deg)";
+  if (o.split_distance_mm > 0.0) {
+    os << ", split every " << o.split_distance_mm << " mm x" << o.split_levels;
+  }
+  return os << ", paths " << o.paths << ", max_bounces " << o.max_bounces << ", roulette "
+            << o.roulette_weight << ", threads " << o.threads << ", target_rel_noise "
+            << o.target_rel_noise << ", fov_cutoff " << o.fov_cutoff_weight << "}";
 }
 
 TransportOptions ParseTransportOptions(const YamlMap& section) {
   TransportOptions o;
+  std::string estimator;
+  if (section.Get("estimator", &estimator)) {
+    if (estimator == "exit") {
+      o.estimator = TransportEstimator::kExit;
+    } else if (estimator == "next_event") {
+      o.estimator = TransportEstimator::kNextEvent;
+    } else {
+      section.Fail("estimator", "expected 'exit' or 'next_event', got '" + estimator + "'");
+    }
+  }
+  if (section.Get("exit_cone_deg", &o.exit_cone_deg) &&
+      !(o.exit_cone_deg > 0.0 && o.exit_cone_deg <= 90.0)) {
+    section.Fail("exit_cone_deg", "must lie in (0, 90]");
+  }
+  if (section.Get("split_distance_mm", &o.split_distance_mm) && !(o.split_distance_mm >= 0.0)) {
+    section.Fail("split_distance_mm", "must be >= 0 (0 = no splitting)");
+  }
+  if (section.Get("split_levels", &o.split_levels) &&
+      (o.split_levels < 0 || o.split_levels > kMaxSplitLevels)) {
+    section.Fail("split_levels", "must lie in [0, " + std::to_string(kMaxSplitLevels) + "]");
+  }
   if (section.Get("paths", &o.paths) && o.paths < 1) section.Fail("paths", "must be >= 1");
   if (section.Get("max_bounces", &o.max_bounces) && o.max_bounces < 1) {
     section.Fail("max_bounces", "must be >= 1");
@@ -382,11 +625,12 @@ std::ostream& operator<<(std::ostream& os, const SpotGeometry& g) {
 
 std::ostream& operator<<(std::ostream& os, const TransportStats& s) {
   return os << "TransportStats{" << s.paths << " paths, " << s.walks << " walks, "
-            << s.scattering_events << " events, " << s.null_collisions << " null, " << s.seconds
-            << " s; specular " << s.specular << ", reflected " << s.reflected << ", transmitted "
-            << s.transmitted << ", absorbed " << s.absorbed << ", lost " << s.lost << ", in frame "
-            << s.in_frame << " (rel noise " << s.rel_noise << ")"
-            << (s.stopped_early ? ", stopped early" : "") << "}";
+            << s.scattering_events << " events, " << s.null_collisions << " null, "
+            << s.transmittance_steps << " transmittance steps, " << s.seconds << " s; specular "
+            << s.specular << ", reflected " << s.reflected << ", transmitted " << s.transmitted
+            << ", absorbed " << s.absorbed << ", lost " << s.lost << ", in frame " << s.in_frame
+            << " (rel noise " << s.rel_noise << ")" << (s.stopped_early ? ", stopped early" : "")
+            << "}";
 }
 
 Frame RenderSpot(const Volume& volume,
@@ -434,6 +678,25 @@ Frame RenderSpot(const Volume& volume,
   s.inv_pitch = 1.0 / geometry.pixel_pitch_mm;
   s.width = geometry.width;
   s.height = geometry.height;
+  s.groups = groups;
+  s.next_event = options.estimator == TransportEstimator::kNextEvent;
+  const double sin_cone = std::sin(options.exit_cone_deg * kPi / 180.0);
+  s.exit_sin2_max = options.exit_cone_deg >= 90.0 ? 2.0 : sin_cone * sin_cone / (s.eta * s.eta);
+  s.exit_cone_scale = options.exit_cone_deg >= 90.0 ? 1.0 : 1.0 / (sin_cone * sin_cone);
+  s.f_normal = FresnelDielectric(1.0, 1.0 / s.eta);
+  s.nee_scale = (1.0 - s.f_normal) / (4.0 * s.eta * s.eta);
+  std::vector<double> min_sigma_t(channels, HUGE_VAL);
+  for (size_t e = 0; e < vol.palette.size(); ++e) {
+    const int c = static_cast<int>(e % channels);
+    min_sigma_t[c] = std::min(min_sigma_t[c], static_cast<double>(vol.palette[e].sigma_t));
+  }
+  for (int c = 0; c < channels; ++c) {
+    // Keep the control at or below every voxel (float rounding) and the majorant.
+    min_sigma_t[c] = std::max(0.0, std::min(min_sigma_t[c], vol.max_sigma_t[c]));
+  }
+  s.min_sigma_t = min_sigma_t.data();
+  s.split_mm = options.split_distance_mm;
+  s.split_levels = options.split_distance_mm > 0.0 ? options.split_levels : 0;
   s.spot_x = geometry.x_px * geometry.pixel_pitch_mm;
   s.spot_y = geometry.y_px * geometry.pixel_pitch_mm;
   const double theta = laser.incidence_deg * kPi / 180.0;
@@ -447,20 +710,23 @@ Frame RenderSpot(const Volume& volume,
   const size_t num_pixels = static_cast<size_t>(geometry.width) * geometry.height;
   std::vector<double> sums(num_pixels * groups, 0.0);
   TransportStats total;
-  std::vector<double> block_flux;  // in-frame flux per block, for the noise estimate
+  std::vector<double> block_flux;  // frame total per block, for the noise estimate
 
   const uint64_t num_blocks = (options.paths + kBlockPaths - 1) / kBlockPaths;
+  const size_t block_bytes = num_pixels * groups * sizeof(double);
+  const uint64_t round_blocks =
+      std::clamp<uint64_t>(kRoundBufferBytes / std::max<size_t>(block_bytes, 1), 1, kRoundBlocks);
   tbb::task_arena arena(options.threads > 0 ? options.threads : tbb::task_arena::automatic);
   uint64_t paths_done = 0;
-  // Reused from round to round, so that the deposit lists keep their memory.
-  std::vector<BlockResult> results(std::min(num_blocks, kRoundBlocks));
-  for (uint64_t round_start = 0; round_start < num_blocks; round_start += kRoundBlocks) {
-    const uint64_t round_end = std::min(num_blocks, round_start + kRoundBlocks);
+  // Reused from round to round, so that the frame buffers keep their memory.
+  std::vector<BlockResult> results(std::min(num_blocks, round_blocks));
+  for (uint64_t round_start = 0; round_start < num_blocks; round_start += round_blocks) {
+    const uint64_t round_end = std::min(num_blocks, round_start + round_blocks);
     for (BlockResult& r : results) {
-      std::vector<Deposit> keep = std::move(r.deposits);
-      keep.clear();
+      std::vector<double> keep = std::move(r.frame);
+      keep.assign(num_pixels * groups, 0.0);
       r = BlockResult{};
-      r.deposits = std::move(keep);
+      r.frame = std::move(keep);
     }
     arena.execute([&] {
       tbb::parallel_for(tbb::blocked_range<uint64_t>(round_start, round_end, 1),
@@ -471,13 +737,16 @@ Frame RenderSpot(const Volume& volume,
                             const uint64_t last = std::min(options.paths, first + kBlockPaths);
                             for (uint64_t p = first; p < last; ++p) {
                               for (int gi = 0; gi < groups; ++gi) {
+                                // The walk's stream is the same for both estimators; the
+                                // transmittance estimates draw from a stream of their own.
                                 PathRng rng(seed, p, static_cast<uint64_t>(gi));
+                                PathRng nee_rng(seed, p, static_cast<uint64_t>(gi) + kNeeStream);
                                 const int ch = group_channel[gi];
                                 const uint32_t group = static_cast<uint32_t>(gi);
                                 if (!vol.index8.empty()) {
-                                  Walk(s, vol.index8.data(), ch, group, rng, &out);
+                                  Walk(s, vol.index8.data(), ch, group, rng, nee_rng, &out);
                                 } else {
-                                  Walk(s, vol.index.data(), ch, group, rng, &out);
+                                  Walk(s, vol.index.data(), ch, group, rng, nee_rng, &out);
                                 }
                               }
                             }
@@ -487,19 +756,20 @@ Frame RenderSpot(const Volume& volume,
     // Deterministic reduction: blocks in index order.
     for (uint64_t b = round_start; b < round_end; ++b) {
       const BlockResult& r = results[b - round_start];
-      for (const Deposit& d : r.deposits) sums[d.pixel * groups + d.group] += d.weight;
+      for (size_t i = 0; i < sums.size(); ++i) sums[i] += r.frame[i];
       total.scattering_events += r.events;
       total.null_collisions += r.nulls;
+      total.transmittance_steps += r.transmittance_steps;
       total.specular += r.specular;
       total.reflected += r.reflected;
       total.transmitted += r.transmitted;
       total.absorbed += r.absorbed;
       total.lost += r.lost;
       total.in_frame += r.in_frame;
-      block_flux.push_back(r.in_frame);
+      block_flux.push_back(r.signal);
       paths_done += std::min(options.paths, (b + 1) * kBlockPaths) - b * kBlockPaths;
     }
-    // Relative standard error of the mean in-frame flux per block.
+    // Relative standard error of the mean frame total per block.
     const double n = static_cast<double>(block_flux.size());
     double mean = 0.0, var = 0.0;
     for (double f : block_flux) mean += f;

@@ -17,11 +17,34 @@
 // paths are summed in a fixed block order, so a frame is bit-identical for any thread count.
 //
 // The frame holds the subsurface light only (the camera model adds the first-surface reflection
-// of the spot, F(cos_i) * power, with FresnelDielectric below). Its units: pixel value =
-// power * (flux leaving the surface through the pixel) / (pixel area in mm^2 * pi), the radiance
-// of a Lambertian emitter with that exitance, seen by an orthographic camera looking straight
-// down. So pi * value / power is Rd averaged over the pixel in 1/mm^2, directly comparable with
-// model/dipole.h.
+// of the spot, F(cos_i) * power, with FresnelDielectric below). Two estimators fill it
+// (TransportOptions::estimator):
+//   - exit: each path deposits w (1 - F) in the pixel where it leaves the top surface. Pixel
+//     value = power * (flux leaving through the pixel) / (pixel area in mm^2 * pi): the radiance
+//     of a Lambertian emitter with that exitance, so pi * value / power is Rd averaged over the
+//     pixel in 1/mm^2, directly comparable with model/dipole.h. With exit_cone_deg < 90 only
+//     light leaving within that angle of the normal (in air) counts, scaled by the cone's
+//     projected solid angle pi sin^2: the mean radiance over the cone, which tends to the
+//     radiance straight up as the cone closes (a check of next_event, not for sweeps).
+//   - next_event (the default): the radiance that the orthographic camera looking straight down
+//     sees, per unit of beam power, averaged over the pixel. At every real scattering vertex v
+//     the walk adds, in the pixel directly above v,
+//       w albedo(v) p_HG(d . z) T(v -> surface along +z) (1 - F(1)) / eta^2 / pixel area,
+//     w the weight arriving at v, d its direction of travel, T the transmittance (closed form
+//     in a homogeneous volume, residual ratio tracking in a heterogeneous one), F(1) the
+//     Fresnel reflectance at normal exit and 1 / eta^2 the radiance change on refraction into
+//     the lower index (L / n^2 is invariant). On a finite slab the path down to the bottom,
+//     reflected there (F(1)) and up through the slab is added too (closed form with every
+//     further pair of reflections when homogeneous; heterogeneous slabs stop after the first,
+//     a relative error <= F(1)^2 = 3e-4 at eta 1.3). The walk itself goes on as before; its
+//     exits only feed the stats. Every vertex under the field contributes, not just the few
+//     paths that leave through a far pixel: transport_test measured 9x lower per-pixel variance
+//     1-3 mm from the spot for the same paths, at about twice the cost per event (ratio
+//     tracking) in heterogeneous volumes. Exitant light is not Lambertian, so this radiance
+//     differs from the exit estimator's pi-scaled exitance: 10 % below it within 1 mean free
+//     path of the spot, 3-4 % above it at 2-5 (albedo 0.99, eta 1.3; transport_test prints it).
+// Both are unbiased for their quantity; transport_test checks that they agree (next_event
+// against a narrow exit cone) on homogeneous and heterogeneous volumes.
 
 #include "storage/frame.h"
 #include "storage/yaml_config.h"
@@ -30,6 +53,7 @@
 #include <cstdint>
 #include <ostream>
 #include <string>
+#include <string_view>
 
 namespace lucent {
 
@@ -60,8 +84,27 @@ std::ostream& operator<<(std::ostream& os, const LaserOptions& options);
 // Reads a scene's `laser:` section (keys as the fields); ConfigError naming the key when bad.
 LaserOptions ParseLaserOptions(const YamlMap& section);
 
+// What the frame estimates (see the header comment).
+enum class TransportEstimator { kExit, kNextEvent };
+
+// "exit" or "next_event".
+std::string_view TransportEstimatorName(TransportEstimator estimator);
+
 // How the light transport is run.
 struct TransportOptions {
+  // How the frame is scored: next_event (the camera's radiance, low variance) or exit.
+  TransportEstimator estimator = TransportEstimator::kNextEvent;
+  // Exit estimator only: count the light leaving within this angle of the normal in air, in
+  // degrees, (0, 90]; 90 = all of it (the exitance).
+  double exit_cone_deg = 90.0;
+  // Splitting (0 = off): a path splits into two of half the weight each time it first gets
+  // another split_distance_mm further from the spot (laterally), at most split_levels times, so
+  // that the far pixels, which few paths reach, get more vertices. Unbiased, but the copies'
+  // vertices are correlated and cost a whole walk each: on a 16 x 16 px marble scene, 0.5 mm
+  // and 4 levels were 2.4x less efficient (variance x time) than plain paths, so no scene in
+  // configs/scenes/ uses it.
+  double split_distance_mm = 0.0;
+  int split_levels = 4;
   // Paths traced per frame (the most, when early stopping is on); >= 1.
   uint64_t paths = 200000;
   // A path is ended after this many real scattering events (its weight counted as lost).
@@ -70,8 +113,9 @@ struct TransportOptions {
   double roulette_weight = 0.1;
   // Worker threads; 0 = oneTBB's default. The result does not depend on it.
   int threads = 0;
-  // Stop early once the relative standard error of the flux into the field of view is below
-  // this (checked after each round of paths; 0 = never stop early).
+  // Stop early once the relative standard error of the frame's total (the in-frame flux, or
+  // the sum of the next-event contributions) is below this (checked after each round of paths;
+  // 0 = never stop early).
   double target_rel_noise = 0.0;
   // A path is ended when its weight times the chance that diffuse light reaches the field of
   // view from where it is, (a / D) exp(-sigma_tr (D - a)) at distance D from the centre of a
@@ -112,6 +156,8 @@ struct TransportStats {
   // Real scattering events and null (fictitious) collisions of delta tracking.
   uint64_t scattering_events = 0;
   uint64_t null_collisions = 0;
+  // Steps of the next-event estimator's ratio tracking (heterogeneous volumes only).
+  uint64_t transmittance_steps = 0;
   // Wall-clock seconds spent.
   double seconds = 0.0;
   // Reflected by the first surface (not in the frame), left through the top (anywhere, not only
@@ -124,7 +170,7 @@ struct TransportStats {
   double lost = 0.0;
   // Share of the flux that left through the top inside the frame.
   double in_frame = 0.0;
-  // Relative standard error of the in-frame flux, from the per-block sums.
+  // Relative standard error of the frame's total (see target_rel_noise), from per-block sums.
   double rel_noise = 0.0;
   // True when target_rel_noise ended the frame before all paths were traced.
   bool stopped_early = false;

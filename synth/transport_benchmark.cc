@@ -13,30 +13,48 @@
 //   inclusions   marble with 60 spheres of apple (0.2-0.6 mm), 0.1 mm voxels, 4 mm deep.
 //
 // Measured 2026-12-14 on the 2-core development machine while four other engineers were building
-// (load average 3-4), Release build, 8192 paths per frame:
+// (load average 3-4), Release build, 8192 paths per frame, with the exit estimator (before
+// next_event existed):
 //   scene        events/CPU-s   events/s wall, 2 threads         events/walk  nulls/event
 //   homogeneous  18-23 M        12-23 M                          243          0
 //   veins        10.5-13.5 M    7.6-11.7 M loaded, 23-25 M when  66           0.18
 //                               both cores were free
 //   inclusions   14-18 M        9-15 M                           241          0.02
-// With two free cores the wall rate is ~2x the CPU rate (the reduction is serial but tiny), so
-// the veins scene reaches the >= 20 M/s target only when the machine is not shared.
+// and with next_event (the default now; 03:02 UTC, load average 4-5, two runs each):
+//   homogeneous  11.3-15.2 M    12.0-15.1 M                      243          0
+//   veins        4.7-5.2 M      5.3-5.5 M                        66           0.18
+//   inclusions   9.7-11.8 M     10.2-22.6 M                      241          0.02
+// next_event costs per event: an exp and the phase function at every vertex under the field,
+// and in heterogeneous volumes residual ratio tracking up to the surface. That is cheap in
+// inclusions (marble and apple have nearly the same sigma_t, so the residual majorant is small)
+// and dear in veins (skin1's sigma_t is a third of marble's: ~1.5 tracking steps per mm of
+// depth, each a voxel lookup), which falls well short of the 20 M/s target; the variance per
+// pixel is ~9x lower for the same paths (transport_test), which more than pays for it.
+// With two free cores the wall rate is ~2x the CPU rate (the reduction is serial but tiny).
 // lookup/: dense copy 9 ns, ValueAccessor 85 ns, trilinear BoxSampler 87 ns (CPU per lookup).
-// perf record of veins, 2 threads: Walk 58 % (of that the voxel lookups ~15-20 %: the brick
-// table and, in mixed bricks, the byte index), Rotate (HG direction) 14 %, logf 9 %, page
-// faults and copies of the per-frame buffers ~7 %, the rest set-up outside the timed loop.
+// perf record of veins, 2 threads, exit estimator: Walk 58 % (of that the voxel lookups
+// ~15-20 %: the brick table and, in mixed bricks, the byte index), Rotate (HG direction) 14 %,
+// logf 9 %, page faults and copies of the per-frame buffers ~7 %, the rest set-up outside the
+// timed loop.
+//
+// scene_noise (LUCENT_SCENE=FILE, default configs/scenes/default.yaml): the Monte Carlo noise of
+// a scene's frames, see SceneNoise below. The default scene: 0.054 logE between two renders,
+// 0.87-0.89 CPU-s per frame.
 //
 // Counters: events_per_s (real scattering events per wall-clock second), events_per_cpu_s (per
 // CPU second of the whole process, all threads), nulls_per_event (the
 // fictitious collisions of delta tracking per real one), events_per_walk.
 
 #include "storage/vdb_volume.h"
+#include "synth/scene.h"
 #include "synth/transport.h"
 
 #include <benchmark/benchmark.h>
 #include <openvdb/openvdb.h>
 #include <openvdb/tools/Interpolation.h>
 
+#include <cmath>
+#include <cstdlib>
 #include <ctime>
 #include <filesystem>
 #include <string>
@@ -85,6 +103,76 @@ void Transport(benchmark::State& state, const std::string& scene, int threads) {
   state.counters["events_per_cpu_s"] = static_cast<double>(events) / cpu_s;
   state.counters["nulls_per_event"] = static_cast<double>(nulls) / static_cast<double>(events);
   state.counters["events_per_walk"] = static_cast<double>(events) / static_cast<double>(walks);
+}
+
+// The Monte Carlo noise of a scene file's frames (LUCENT_SCENE, else configs/scenes/default.yaml
+// under LUCENT_SOURCE_DIR or the working directory): the spot near the field's centre rendered
+// twice with different seeds, as `lucent synth` renders a frame (one thread, the scene's
+// transport options), without camera noise. log_e_two_renders = sqrt(mean ln^2(a / b)) over the
+// pixels (lit pixel excluded) where both exceed 3 noise floors (3 x the camera's read noise, or
+// its noise_floor when larger); the noise of one render is that / sqrt(2). shot_noise is the
+// camera's relative shot noise, 1 / sqrt(value * exposure * gain * photons_per_unit), averaged
+// over the same pixels. frame_cpu_s: CPU seconds per frame.
+void SceneNoise(benchmark::State& state) {
+  std::string path;
+  if (const char* scene = std::getenv("LUCENT_SCENE")) {
+    path = scene;
+  } else {
+    const char* root = std::getenv("LUCENT_SOURCE_DIR");
+    path = (std::filesystem::path(root ? root : ".") / "configs/scenes/default.yaml").string();
+  }
+  const SceneOptions scene = LoadScene(path);
+  const Volume volume = Volume::Build(scene.volume);
+  TransportOptions transport = scene.transport;
+  transport.threads = 1;
+  const int w = scene.sweep.width_px, h = scene.sweep.height_px;
+  const SpotGeometry geometry{w / 2 + 0.3, h / 2 + 0.3, w, h, scene.sweep.pixel_pitch_mm};
+  const double threshold = 3.0 * std::max(scene.camera.read_noise, scene.camera.noise_floor);
+  double sum_sq = 0.0, shot = 0.0, cpu_s = 0.0;
+  // The same per distance from the spot: rings of 0.5 mm.
+  constexpr int kRings = 5;
+  double ring_sq[kRings] = {}, ring_value[kRings] = {};
+  int ring_n[kRings] = {};
+  int pixels = 0, frames = 0;
+  const double a_channels = volume.num_channels();
+  uint64_t seed = 1;
+  for (auto _ : state) {
+    const std::clock_t start = std::clock();
+    const Frame a = RenderSpot(volume, scene.laser, transport, geometry, seed++, nullptr);
+    const Frame b = RenderSpot(volume, scene.laser, transport, geometry, seed++, nullptr);
+    cpu_s += static_cast<double>(std::clock() - start) / CLOCKS_PER_SEC;
+    frames += 2;
+    const int lit_x = static_cast<int>(geometry.x_px), lit_y = static_cast<int>(geometry.y_px);
+    for (int y = 0; y < h; ++y) {
+      for (int x = 0; x < w; ++x) {
+        if (x == lit_x && y == lit_y) continue;
+        for (int c = 0; c < a.num_channels(); ++c) {
+          const double va = a.at(x, y, c), vb = b.at(x, y, c);
+          if (!(va > threshold && vb > threshold)) continue;
+          sum_sq += std::log(va / vb) * std::log(va / vb);
+          shot += 1.0 / std::sqrt(va * scene.camera.exposure * scene.camera.gain *
+                                  scene.camera.photons_per_unit);
+          ++pixels;
+          const double r_mm = std::hypot(x + 0.5 - geometry.x_px, y + 0.5 - geometry.y_px) *
+                              geometry.pixel_pitch_mm;
+          const int ring = std::min(kRings - 1, static_cast<int>(r_mm / 0.5));
+          ring_sq[ring] += std::log(va / vb) * std::log(va / vb);
+          ring_value[ring] += va;
+          ++ring_n[ring];
+        }
+      }
+    }
+  }
+  state.counters["log_e_two_renders"] = std::sqrt(sum_sq / std::max(pixels, 1));
+  state.counters["shot_noise"] = shot / std::max(pixels, 1);
+  state.counters["pixel_share"] =
+      static_cast<double>(pixels) / (static_cast<double>(frames) / 2.0 * w * h * a_channels);
+  state.counters["frame_cpu_s"] = cpu_s / frames;
+  for (int i = 0; i < kRings; ++i) {
+    const std::string ring = "r" + std::to_string(i) + "_";  // r0_: 0-0.5 mm, ... r4_: >= 2 mm
+    state.counters[ring + "log_e"] = std::sqrt(ring_sq[i] / std::max(ring_n[i], 1));
+    state.counters[ring + "value"] = ring_value[i] / std::max(ring_n[i], 1);
+  }
 }
 
 // Pseudo-random points inside the veins grid (a cheap LCG; the lookups are what is timed).
@@ -158,6 +246,7 @@ BENCHMARK_CAPTURE(Transport, transport/inclusions/threads:2, "inclusions", 2)
 BENCHMARK_CAPTURE(Transport, transport/veins/threads:1, "veins", 1)
     ->Unit(benchmark::kMillisecond)->UseRealTime();
 // clang-format on
+BENCHMARK(SceneNoise)->Name("scene_noise")->Iterations(1)->Unit(benchmark::kSecond)->UseRealTime();
 BENCHMARK(LookupDense)->Name("lookup/dense");
 BENCHMARK(LookupVdbAccessor)->Name("lookup/vdb_accessor");
 BENCHMARK(LookupVdbBoxSampler)->Name("lookup/vdb_box_sampler");

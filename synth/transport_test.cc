@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <iostream>
 #include <numeric>
 #include <vector>
 
@@ -25,9 +26,14 @@ VolumeOptions UnitMedium(double albedo, double eta, double thickness_mm = 0.0) {
   return o;
 }
 
-// Unbiased settings: no field-of-view cut-off, no bounce limit in practice.
-TransportOptions Exact(uint64_t paths, int threads = 2) {
+// Unbiased settings: no field-of-view cut-off, no bounce limit in practice. The validation tests
+// below check the walk through the exit estimator (the exitance); next_event is checked against
+// it further down.
+TransportOptions Exact(uint64_t paths,
+                       int threads = 2,
+                       TransportEstimator estimator = TransportEstimator::kExit) {
   TransportOptions t;
+  t.estimator = estimator;
   t.paths = paths;
   t.fov_cutoff_weight = 0.0;
   t.max_bounces = 1000000;
@@ -245,6 +251,207 @@ TEST(Transport, IsReciprocalOnAHeterogeneousVolume) {
   EXPECT_NEAR(d.mean, 0.0, 4.0 * d.std_error) << "a->b " << ab << ", a->b - b->a " << d;
 }
 
+// Ring sums of a frame around (cx, cy) mm: rings of width `width` mm starting at r0 mm.
+std::vector<double> RingSums(
+    const Frame& f, double pitch, double cx, double cy, double r0, double width, int rings) {
+  std::vector<double> sum(rings, 0.0);
+  for (int y = 0; y < f.height; ++y) {
+    for (int x = 0; x < f.width; ++x) {
+      const double r = std::hypot((x + 0.5) * pitch - cx, (y + 0.5) * pitch - cy);
+      const int ring = static_cast<int>(std::floor((r - r0) / width));
+      if (ring >= 0 && ring < rings) sum[ring] += f.at(x, y);
+    }
+  }
+  return sum;
+}
+
+// The exit estimator counting only light that leaves within this cone of the normal measures the
+// mean radiance over the cone; for a narrow cone that is the radiance straight up, which
+// next_event measures. Exitant radiance falls off slowly with the angle (diffusion theory at eta
+// 1.3: ~3 % at 30 degrees in air), so a 20-degree cone reads at most ~1 % low: kConeBias.
+constexpr double kConeDeg = 20.0;
+constexpr double kConeBias = 0.01;
+
+struct RingComparison {
+  std::vector<Estimate> nee, cone, full;
+};
+
+RingComparison CompareRings(const Volume& volume,
+                            const LaserOptions& laser,
+                            const SpotGeometry& geometry,
+                            uint64_t nee_paths,
+                            uint64_t cone_paths,
+                            double r0,
+                            double width,
+                            int rings,
+                            int seeds) {
+  const double pitch = geometry.pixel_pitch_mm;
+  const double cx = geometry.x_px * pitch, cy = geometry.y_px * pitch;
+  std::vector<std::vector<double>> nee(rings), cone(rings), full(rings);
+  for (int seed = 1; seed <= seeds; ++seed) {
+    const Frame a = RenderSpot(volume,
+                               laser,
+                               Exact(nee_paths, 2, TransportEstimator::kNextEvent),
+                               geometry,
+                               seed,
+                               nullptr);
+    TransportOptions t = Exact(cone_paths);
+    t.exit_cone_deg = kConeDeg;
+    const Frame b = RenderSpot(volume, laser, t, geometry, 1000 + seed, nullptr);
+    const Frame c = RenderSpot(volume, laser, Exact(nee_paths), geometry, seed, nullptr);
+    const auto ra = RingSums(a, pitch, cx, cy, r0, width, rings);
+    const auto rb = RingSums(b, pitch, cx, cy, r0, width, rings);
+    const auto rc = RingSums(c, pitch, cx, cy, r0, width, rings);
+    for (int i = 0; i < rings; ++i) {
+      nee[i].push_back(ra[i]);
+      cone[i].push_back(rb[i]);
+      full[i].push_back(rc[i]);
+    }
+  }
+  RingComparison out;
+  for (int i = 0; i < rings; ++i) {
+    out.nee.push_back(MeanOf(nee[i]));
+    out.cone.push_back(MeanOf(cone[i]));
+    out.full.push_back(MeanOf(full[i]));
+  }
+  return out;
+}
+
+void ExpectRingsAgree(const RingComparison& c, double r0, double width) {
+  for (size_t i = 0; i < c.nee.size(); ++i) {
+    const Estimate& a = c.nee[i];
+    const Estimate& b = c.cone[i];
+    const double sigma = std::hypot(a.std_error, b.std_error);
+    std::cout << "ring at " << r0 + width * i << " mm: next_event " << a << ", exit cone " << b
+              << " (difference " << (a.mean - b.mean) / sigma << " sigma), next_event / whole "
+              << "exitance " << a.mean / c.full[i].mean << "\n";
+    EXPECT_NEAR(a.mean, b.mean, 4.0 * sigma + kConeBias * a.mean)
+        << "ring at " << r0 + width * i << " mm: next_event " << a << ", exit cone " << b
+        << ", whole exitance / pi " << c.full[i] << " (next_event / that "
+        << a.mean / c.full[i].mean << ")";
+  }
+}
+
+// next_event against a narrow exit cone on the radial profile of a homogeneous semi-infinite
+// medium (albedo 0.99, eta 1.3), ring by ring within 4 measured standard errors of the
+// difference (8 seeds) plus the cone's bias.
+TEST(NextEvent, AgreesWithANarrowExitConeOnAHomogeneousMedium) {
+  const Volume volume = Volume::Build(UnitMedium(0.99, 1.3));
+  const SpotGeometry geometry{24, 24, 48, 48, 0.25};
+  const RingComparison c = CompareRings(volume, Pencil(), geometry, 5000, 20000, 0.5, 1.0, 6, 8);
+  ExpectRingsAgree(c, 0.5, 1.0);
+}
+
+// The same on a veined (heterogeneous) volume, where next_event tracks ratios through the grid.
+TEST(NextEvent, AgreesWithANarrowExitConeOnAHeterogeneousVolume) {
+  VolumeOptions o;
+  o.generator = VolumeGenerator::kVeins;
+  o.medium.name.clear();
+  o.medium.sigma_s_per_mm = {3.0};
+  o.medium.sigma_a_per_mm = {0.03};
+  o.second_medium.name.clear();
+  o.second_medium.sigma_s_per_mm = {0.8};
+  o.second_medium.sigma_a_per_mm = {0.3};
+  o.veins.period_mm = 1.5;
+  o.veins.width = 0.35;
+  o.eta = 1.3;
+  o.voxel_mm = 0.05;
+  o.extent_mm = {6.0, 6.0, 3.0};
+  o.seed = 7;
+  const Volume volume = Volume::Build(o);
+  ASSERT_FALSE(volume.homogeneous()) << volume;
+  const SpotGeometry geometry{15, 15, 30, 30, 0.2};
+  const RingComparison c = CompareRings(volume, Pencil(), geometry, 5000, 20000, 0.2, 0.6, 4, 8);
+  ExpectRingsAgree(c, 0.2, 0.6);
+}
+
+// The same paths (seeds, counts) give next_event a much lower per-pixel variance than the exit
+// estimator away from the spot: compared as relative variance (variance / mean^2) per pixel over
+// 8 seeds, averaged over the pixels 1-3 mm from the spot of a marble-like medium.
+TEST(NextEvent, HasLowerPixelVarianceThanTheExitEstimator) {
+  VolumeOptions o = UnitMedium(0.99, 1.3);
+  o.medium.sigma_s_per_mm = {2.5};
+  o.medium.sigma_a_per_mm = {0.01};
+  const Volume volume = Volume::Build(o);
+  const SpotGeometry geometry{16, 16, 32, 32, 0.2};
+  const int seeds = 8;
+  const size_t n = 32 * 32;
+  std::vector<std::vector<double>> values[2];
+  for (int e = 0; e < 2; ++e) {
+    values[e].assign(n, {});
+    for (int seed = 1; seed <= seeds; ++seed) {
+      const Frame f = RenderSpot(
+          volume,
+          Pencil(),
+          Exact(4000, 2, e == 0 ? TransportEstimator::kExit : TransportEstimator::kNextEvent),
+          geometry,
+          seed,
+          nullptr);
+      for (size_t i = 0; i < n; ++i) values[e][i].push_back(f.pixels[i]);
+    }
+  }
+  double rel_var[2] = {0.0, 0.0};
+  int pixels = 0;
+  for (int y = 0; y < 32; ++y) {
+    for (int x = 0; x < 32; ++x) {
+      const double r = std::hypot((x + 0.5) * 0.2 - 3.2, (y + 0.5) * 0.2 - 3.2);
+      if (r < 1.0 || r > 3.0) continue;
+      ++pixels;
+      for (int e = 0; e < 2; ++e) {
+        const Estimate est = MeanOf(values[e][static_cast<size_t>(y) * 32 + x]);
+        const double var = est.std_error * est.std_error * seeds;
+        rel_var[e] += est.mean > 0.0 ? var / (est.mean * est.mean) : 1.0;
+      }
+    }
+  }
+  const double factor = rel_var[0] / rel_var[1];
+  std::cout << "per-pixel relative variance at 1-3 mm over " << pixels << " pixels: exit "
+            << rel_var[0] / pixels << ", next_event " << rel_var[1] / pixels << ", factor "
+            << factor << "\n";
+  EXPECT_GT(factor, /*min_variance_reduction=*/5.0);
+}
+
+// Splitting by distance from the spot (TransportOptions::split_distance_mm) leaves the frame's
+// expectation alone: ring by ring within 4 measured standard errors of the difference (8 seeds)
+// on the veined volume, and it lowers the far ring's standard error for the same paths.
+TEST(NextEvent, SplittingIsUnbiasedAndHelpsTheFarPixels) {
+  VolumeOptions o;
+  o.generator = VolumeGenerator::kVeins;
+  o.medium.name.clear();
+  o.medium.sigma_s_per_mm = {2.5};
+  o.medium.sigma_a_per_mm = {0.05};
+  o.second_medium.name.clear();
+  o.second_medium.sigma_s_per_mm = {1.0};
+  o.second_medium.sigma_a_per_mm = {0.3};
+  o.veins.period_mm = 1.0;
+  o.eta = 1.3;
+  o.voxel_mm = 0.05;
+  o.extent_mm = {3.2, 3.2, 2.0};
+  const Volume volume = Volume::Build(o);
+  const SpotGeometry geometry{8, 8, 16, 16, 0.2};
+  const int rings = 4, seeds = 8;
+  std::vector<std::vector<double>> plain(rings), split(rings);
+  for (int seed = 1; seed <= seeds; ++seed) {
+    TransportOptions t = Exact(3000, 2, TransportEstimator::kNextEvent);
+    const Frame a = RenderSpot(volume, Pencil(), t, geometry, seed, nullptr);
+    t.split_distance_mm = 0.4;
+    t.split_levels = 4;
+    const Frame b = RenderSpot(volume, Pencil(), t, geometry, 100 + seed, nullptr);
+    const auto ra = RingSums(a, 0.2, 1.6, 1.6, 0.0, 0.4, rings);
+    const auto rb = RingSums(b, 0.2, 1.6, 1.6, 0.0, 0.4, rings);
+    for (int i = 0; i < rings; ++i) {
+      plain[i].push_back(ra[i]);
+      split[i].push_back(rb[i]);
+    }
+  }
+  for (int i = 0; i < rings; ++i) {
+    const Estimate a = MeanOf(plain[i]), b = MeanOf(split[i]);
+    std::cout << "ring at " << 0.4 * i << " mm: plain " << a << ", split " << b << "\n";
+    EXPECT_NEAR(a.mean, b.mean, 4.0 * std::hypot(a.std_error, b.std_error)) << "ring " << i;
+  }
+  EXPECT_LT(MeanOf(split[rings - 1]).std_error, MeanOf(plain[rings - 1]).std_error);
+}
+
 // Determinism: the same frame, bit for bit, on 1 and on 2 threads (and another seed differs).
 TEST(Transport, FramesAreIdenticalForAnyThreadCount) {
   VolumeOptions o;
@@ -265,9 +472,18 @@ TEST(Transport, FramesAreIdenticalForAnyThreadCount) {
   ASSERT_EQ(one.channels, (std::vector<std::string>{"R", "G", "B"}));
   EXPECT_EQ(one.pixels, two.pixels);
   EXPECT_EQ(s1.scattering_events, s2.scattering_events);
+  // The default estimator, next_event, tracks transmittances through the veins.
+  EXPECT_GT(s1.transmittance_steps, 0u) << s1;
+  EXPECT_EQ(s1.transmittance_steps, s2.transmittance_steps);
   EXPECT_EQ(s1.walks, 3u * s1.paths) << s1;  // marble's channels differ: a walk each
   const Frame other = RenderSpot(volume, laser, t, geometry, 6, nullptr);
   EXPECT_NE(one.pixels, other.pixels);
+  // And with splitting.
+  t.split_distance_mm = 0.3;
+  t.threads = 1;
+  const Frame split_one = RenderSpot(volume, laser, t, geometry, 5, nullptr);
+  t.threads = 2;
+  EXPECT_EQ(split_one.pixels, RenderSpot(volume, laser, t, geometry, 5, nullptr).pixels);
 }
 
 // Channels with equal properties share one walk, so they come out identical.
@@ -325,6 +541,9 @@ TEST(TransportOptions, BadSectionsFailWithTheKey) {
     return ParseTransportOptions(section);
   };
   EXPECT_EQ(parse("transport: {paths: 500, threads: 2}").paths, 500u);
+  EXPECT_EQ(parse("transport: {}").estimator, TransportEstimator::kNextEvent);
+  EXPECT_EQ(parse("transport: {estimator: exit}").estimator, TransportEstimator::kExit);
+  EXPECT_EQ(parse("transport: {estimator: exit, exit_cone_deg: 30}").exit_cone_deg, 30.0);
   auto message = [&](const std::string& text) {
     try {
       parse(text);
@@ -337,6 +556,14 @@ TEST(TransportOptions, BadSectionsFailWithTheKey) {
   EXPECT_NE(message("transport: {roulette_weight: 0}").find("'transport.roulette_weight'"),
             std::string::npos);
   EXPECT_NE(message("transport: {paths: -3}").find("'transport.paths'"), std::string::npos);
+  EXPECT_NE(message("transport: {estimator: photon}").find("'transport.estimator'"),
+            std::string::npos);
+  EXPECT_NE(message("transport: {exit_cone_deg: 0}").find("'transport.exit_cone_deg'"),
+            std::string::npos);
+  EXPECT_NE(message("transport: {split_levels: 13}").find("'transport.split_levels'"),
+            std::string::npos);
+  EXPECT_NE(message("transport: {split_distance_mm: -1}").find("'transport.split_distance_mm'"),
+            std::string::npos);
   const YamlMap map = YamlMap::FromString("laser: {incidence_deg: 95}", "scene.yaml");
   YamlMap laser;
   map.Require("laser", &laser);
