@@ -18,9 +18,12 @@
 //   Fx(c)   = (erf((c + 1 - x_px) / (sqrt(2) sigma_px)) - erf((c - x_px) / (sqrt(2) sigma_px))) /
 //   2,
 // so the lit pixel is bright (and may saturate) as on a real rig; `energy` is the reflection's
-// sum over an unbounded frame. For RenderSpot's units (value = power * flux through the pixel /
-// (pi * pixel area)) a reflected fraction F (Fresnel at the incidence angle) of the beam power is
-// energy = F * power / (pi * pixel_pitch_mm^2): SpotReflectionEnergy below.
+// sum over an unbounded frame. In the units of RenderSpot's exit estimator (value = power * flux
+// through the pixel / (pi * pixel area), the radiance of a Lambertian emitter; the default
+// next-event estimator gives the radiance straight up, within -10 % .. +4 % of it, see
+// synth/transport.h) a reflected fraction F (Fresnel at the incidence angle) of the beam power is
+// energy = F * power / (pi * pixel_pitch_mm^2): SpotReflectionEnergy below (times the camera's
+// reflection_gain).
 //
 // Worked example: a spot at (10.5, 7.5) with sigma_px = 0.5 puts Fx(10) = erf(1/sqrt(2)) =
 // 0.6827 of the energy's x-share into column 10, so 0.466 of the energy into pixel (10, 7).
