@@ -13,10 +13,11 @@ volume:
   extent_mm: [3.2, 3.2, 3.0]
 laser:
   incidence_deg: 30
-  sigma_mm: 0.05
+  sigma_mm: 0.16      # 0.8 px: the reflection covers a few pixels
 transport:
   paths: 30000
 camera:
+  reflection_gain: 50  # the lit pixel rig-bright (synth/camera.h), so spots locate to ~0.02 px
   photons_per_unit: 2.0e5
   read_noise: 5.0e-5
   saturation: 60000

@@ -13,10 +13,11 @@ volume:
   veins: {angle_deg: 30, period_mm: 1.0, width: 0.35, turbulence: 0.5, noise_scale_mm: 1.0, stretch: 4}
 laser:
   incidence_deg: 0
-  sigma_mm: 0.03
+  sigma_mm: 0.08      # 0.8 px: the reflection covers a few pixels
 transport:
   paths: 40000
 camera:
+  reflection_gain: 50  # the lit pixel rig-bright (synth/camera.h), so spots locate to ~0.02 px
   photons_per_unit: 2.0e5
   read_noise: 5.0e-5
   saturation: 60000
