@@ -4,6 +4,7 @@
 #include <tbb/flow_graph.h>
 #include <tbb/global_control.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <filesystem>
@@ -102,6 +103,22 @@ struct Field {
   int origin_y = 0;
 };
 
+// The first of `channels` the header lacks, as "PATH: missing channel 'C' named in SWEEP_YAML
+// (has ...)"; empty when it has them all.
+std::string MissingChannel(const ExrHeaderInfo& header,
+                           const std::vector<std::string>& channels,
+                           const std::string& path,
+                           const std::string& sweep_yaml) {
+  for (const std::string& c : channels) {
+    if (std::find(header.channels.begin(), header.channels.end(), c) != header.channels.end())
+      continue;
+    std::string list;
+    for (const std::string& h : header.channels) list += (list.empty() ? "" : ", ") + h;
+    return path + ": missing channel '" + c + "' named in " + sweep_yaml + " (has " + list + ")";
+  }
+  return {};
+}
+
 // Decodes one frame and checks it against the field; nullopt with *status set when it is bad.
 std::optional<Frame> DecodeFrame(const std::string& path,
                                  const std::vector<std::string>& channels,
@@ -114,13 +131,9 @@ std::optional<Frame> DecodeFrame(const std::string& path,
       *status = FrameStatus::kBadData;
       return std::nullopt;
     }
-    for (const std::string& c : channels) {
-      bool has = false;
-      for (const std::string& h : header.channels) has = has || h == c;
-      if (!has) {
-        *status = FrameStatus::kBadData;
-        return std::nullopt;
-      }
+    if (!MissingChannel(header, channels, path, "").empty()) {
+      *status = FrameStatus::kBadData;
+      return std::nullopt;
     }
     return ReadExrFrame(path, channels);
   } catch (const DataError&) {
@@ -269,17 +282,7 @@ FitRunSummary RunFit(const FitRunOptions& options) {
       if (first_problem.empty()) first_problem = e.what();
       continue;
     }
-    std::string missing;
-    for (const std::string& c : manifest.channels) {
-      bool has = false;
-      for (const std::string& h : header.channels) has = has || h == c;
-      if (!has && missing.empty()) {
-        std::string list;
-        for (const std::string& h : header.channels) list += (list.empty() ? "" : ", ") + h;
-        missing = path + ": missing channel '" + c + "' named in " + sweep_yaml + " (has " +
-                  list + ")";
-      }
-    }
+    const std::string missing = MissingChannel(header, manifest.channels, path, sweep_yaml);
     if (missing.empty()) {
       first_problem.clear();
       break;
@@ -292,6 +295,12 @@ FitRunSummary RunFit(const FitRunOptions& options) {
       manifest.saturation ? *manifest.saturation : std::numeric_limits<double>::infinity();
 
   FitRunSummary summary;
+  // What a run that stops early returns: everything is committed and --resume continues.
+  auto stopped_run = [&summary, start] {
+    summary.stopped = true;
+    summary.seconds = std::chrono::duration<double>(Clock::now() - start).count();
+    return summary;
+  };
   double noise_floor = manifest.noise_floor ? *manifest.noise_floor : 0.0;
   if (!manifest.noise_floor) {
     // The noise floor from the first frames, far from their spots: deterministic, so a resumed
@@ -423,9 +432,7 @@ FitRunSummary RunFit(const FitRunOptions& options) {
     }
   }
   if (static_cast<int64_t>(frames.size()) < summary.frames) {
-    summary.stopped = true;
-    summary.seconds = std::chrono::duration<double>(Clock::now() - start).count();
-    return summary;
+    return stopped_run();
   }
   if (summary.frames_spot == 0)
     throw DataError(options.sweep_dir + ": no frame shows a laser spot (" +
@@ -586,9 +593,7 @@ FitRunSummary RunFit(const FitRunOptions& options) {
                     static_cast<int64_t>(lit.size()),
                     true);
     if (written < static_cast<int64_t>(todo.size())) {
-      summary.stopped = true;
-      summary.seconds = std::chrono::duration<double>(Clock::now() - start).count();
-      return summary;
+      return stopped_run();
     }
   }
   summary.fitting = counters;
@@ -664,9 +669,7 @@ FitRunSummary RunFit(const FitRunOptions& options) {
     }
   });
   if (stopped()) {
-    summary.stopped = true;
-    summary.seconds = std::chrono::duration<double>(Clock::now() - start).count();
-    return summary;
+    return stopped_run();
   }
   std::vector<TextureEstimator> merged = make_estimators();
   for (const std::vector<TextureEstimator>& local : partial)
@@ -685,6 +688,10 @@ FitRunSummary RunFit(const FitRunOptions& options) {
   ForEachStoredPoint(run, lit, frames, selection, in_flight, stop, [&](const StoredPoint& p) {
     const PointSamples& s = p.samples;
     std::vector<double> predicted(s.size()), measured(s.size());
+    std::vector<int> pixel(s.size());
+    for (int i = 0; i < s.size(); ++i)
+      pixel[i] =
+          SamplePixel(p.spot_x, p.spot_y, s.r_mm[i], s.theta[i], pitch, field.width, field.height);
     for (int v = 0; v < num_variants; ++v) {
       if (p.results[v].status != PointStatus::kFitted &&
           p.results[v].status != PointStatus::kInterpolated)
@@ -696,8 +703,7 @@ FitRunSummary RunFit(const FitRunOptions& options) {
       }
       for (int ch = 0; ch < channels; ++ch) {
         for (int i = 0; i < s.size(); ++i) {
-          const int xo = SamplePixel(p.spot_x, p.spot_y, s.r_mm[i], s.theta[i], pitch,
-                                     field.width, field.height);
+          const int xo = pixel[i];
           const double rho = xo >= 0 ? textures[v].rho[xo * channels + ch] : 1.0;
           predicted[i] =
               rho * EvalVariant(info.variants[v], p.results[v], ch, s.r_mm[i], s.theta[i]);
@@ -709,9 +715,7 @@ FitRunSummary RunFit(const FitRunOptions& options) {
     }
   });
   if (stopped()) {
-    summary.stopped = true;
-    summary.seconds = std::chrono::duration<double>(Clock::now() - start).count();
-    return summary;
+    return stopped_run();
   }
   // logE(xi) into every point's record; all of it is recomputed on resume until the summary is
   // written, so these updates need no done marks of their own.
