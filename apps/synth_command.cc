@@ -10,6 +10,7 @@
 #include <cstdio>
 #include <fstream>
 #include <sstream>
+#include <string>
 
 #include "apps/commands.h"
 #include "storage/errors.h"
@@ -84,14 +85,27 @@ int RunSynthCommand(const SynthArgs& args) {
                  tty ? (done >= total ? "\n" : "") : "\n");
     std::fflush(stderr);
   };
+  const int truth_images =
+      static_cast<int>(scene.truth.diffuse) + static_cast<int>(scene.truth.patterns.size());
+  std::string truth_note;
+  if (truth_images > 0) {
+    truth_note = ", then " + std::to_string(truth_images) + " truth image(s) (" +
+                 (scene.truth.diffuse ? std::string("diffuse") : std::string()) +
+                 (scene.truth.diffuse && !scene.truth.patterns.empty() ? " + " : "") +
+                 (scene.truth.patterns.empty()
+                      ? std::string()
+                      : std::to_string(scene.truth.patterns.size()) + " pattern(s)") +
+                 ") of " + std::to_string(scene.truth.paths) + " paths";
+  }
   std::fprintf(stderr,
-               "synth: %s: %s volume, %dx%d px at %.3g mm, %llu paths per frame\n",
+               "synth: %s: %s volume, %dx%d px at %.3g mm, %llu paths per frame%s\n",
                where.c_str(),
                std::string(VolumeGeneratorName(scene.volume.generator)).c_str(),
                scene.sweep.width_px,
                scene.sweep.height_px,
                scene.sweep.pixel_pitch_mm,
-               static_cast<unsigned long long>(scene.transport.paths));
+               static_cast<unsigned long long>(scene.transport.paths),
+               truth_note.c_str());
   auto previous_int = std::signal(SIGINT, OnSynthInterrupt);
   auto previous_term = std::signal(SIGTERM, OnSynthInterrupt);
   int status = kExitOk;

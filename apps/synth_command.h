@@ -2,8 +2,9 @@
 
 // `lucent synth [SCENE.yaml] --out DIR [--seed N]`: builds the scene's volume (OpenVDB),
 // simulates the laser sweep through it by Monte Carlo and writes the sweep directory of SPEC.md
-// §2 with its truth/ (synth/scene.h). Without a scene file it uses the built-in default
-// (configs/scenes/default.yaml, compiled in).
+// §2 with its truth/ (synth/scene.h), including the diffuse and pattern truth images that the
+// scene's `truth:` section asks for (synth/truth.h). Without a scene file it uses the built-in
+// default (configs/scenes/default.yaml, compiled in).
 
 #include <string>
 

@@ -2,6 +2,7 @@
 # and the Monte Carlo sweep simulation join it with `lucent synth`.
 lucent_add_library(lucent_synth
   SRCS profile_set.cc volume.cc transport.cc camera.cc sweep_plan.cc sweep_writer.cc scene.cc
+    truth.cc
   DEPS lucent_model lucent_storage)
 target_link_libraries(lucent_synth PRIVATE OpenVDB::openvdb TBB::tbb)
 
@@ -15,3 +16,4 @@ lucent_add_test(sweep_plan SRCS sweep_plan_test.cc DEPS lucent_synth)
 lucent_add_test(sweep_writer SRCS sweep_writer_test.cc DEPS lucent_synth)
 lucent_add_test(scene SRCS scene_test.cc DEPS lucent_synth)
 lucent_add_test(scene_configs SRCS scene_configs_test.cc DEPS lucent_synth)
+lucent_add_test(truth SRCS truth_test.cc DEPS lucent_synth lucent_storage)

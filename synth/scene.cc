@@ -20,12 +20,13 @@ bool SceneOptions::Check(std::string* why) const {
   if (!transport.Check(&reason)) return fail("transport");
   if (!camera.Check(&reason)) return fail("camera");
   if (!sweep.Check(&reason)) return fail("sweep");
+  if (!truth.Check(&reason)) return fail("truth");
   return true;
 }
 
 std::ostream& operator<<(std::ostream& os, const SceneOptions& s) {
   return os << "SceneOptions{seed " << s.seed << ", " << s.volume << ", " << s.laser << ", "
-            << s.transport << ", " << s.camera << ", " << s.sweep << "}";
+            << s.transport << ", " << s.camera << ", " << s.sweep << ", " << s.truth << "}";
 }
 
 CameraOptions ParseCameraOptions(const YamlMap& section) {
@@ -85,6 +86,7 @@ SceneOptions ParseScene(const YamlMap& scene) {
   if (scene.Get("transport", &section)) s.transport = ParseTransportOptions(section);
   if (scene.Get("camera", &section)) s.camera = ParseCameraOptions(section);
   if (scene.Get("sweep", &section)) s.sweep = ParseSweepOptions(section);
+  if (scene.Get("truth", &section)) s.truth = ParseTruthOptions(section);
   scene.CheckAllUsed();
   std::string why;
   if (!s.Check(&why)) throw ConfigError(scene.where() + ": " + why);
@@ -135,6 +137,10 @@ SweepWriteSummary SynthesizeSweep(const SceneOptions& scene,
                                   const std::string& out_dir,
                                   SweepWriterOptions writer,
                                   const SweepProgressFn& progress) {
+  std::vector<TruthPattern> patterns;
+  for (const std::string& entry : scene.truth.patterns) {
+    patterns.push_back(LoadTruthPattern(entry, scene.sweep.width_px, scene.sweep.height_px));
+  }
   const Volume volume = Volume::Build(scene.volume);
   const SweepPlan plan = PlanSweep(scene.sweep);
   const SweepWriterOptions derived = SceneWriterOptions(scene);
@@ -149,6 +155,19 @@ SweepWriteSummary SynthesizeSweep(const SceneOptions& scene,
     file << scene_text;
     file.close();
     if (!file) throw DataError(path + ": cannot write");
+    const SpotGeometry field{
+        0.0, 0.0, scene.sweep.width_px, scene.sweep.height_px, scene.sweep.pixel_pitch_mm};
+    WriteTruthImages(truth_dir,
+                     scene.truth,
+                     patterns,
+                     volume,
+                     scene.laser,
+                     scene.transport,
+                     scene.camera,
+                     field,
+                     writer.threads,
+                     scene.seed,
+                     writer.stop);
     if (add_truth) add_truth(truth_dir);
   };
   return WriteSweep(out_dir,

@@ -20,6 +20,10 @@
 //     noise_free: false
 //   sweep:                  # SweepOptions     (synth/sweep_plan.h)
 //     width_px: 32          # ... every field of SweepOptions by its name
+//   truth:                  # TruthOptions     (synth/truth.h): diffuse and pattern truth
+//     diffuse: true
+//     patterns: [edge]
+//     paths: 1000000
 //
 // Every section is optional (absent = the defaults). A scene is configuration: every problem is a
 // ConfigError (exit status 2) whose message names the file and the key, raised before any work:
@@ -33,6 +37,7 @@
 #include "synth/sweep_plan.h"
 #include "synth/sweep_writer.h"
 #include "synth/transport.h"
+#include "synth/truth.h"
 #include "synth/volume.h"
 
 #include <cstdint>
@@ -55,6 +60,8 @@ struct SceneOptions {
   CameraOptions camera;
   // Where the laser goes.
   SweepOptions sweep;
+  // Which truth images under extended light to render (none by default).
+  TruthOptions truth;
 
   // True when every section passes its own Check(); otherwise says which and why.
   bool Check(std::string* why) const;
@@ -89,9 +96,11 @@ SweepWriterOptions SceneWriterOptions(const SceneOptions& scene);
 RenderSpotFn SceneRenderer(const Volume& volume, const SceneOptions& scene);
 
 // What `lucent synth` runs once the scene is parsed: builds the volume, plans the sweep and writes
-// it into out_dir with WriteSweep, adding truth/volume.vdb (Volume::Save) and truth/scene.yaml
-// (scene_text, verbatim: pass the scene as used). `writer` supplies threads, overwrite, stop and
-// render_truth; its seed and reflection are replaced by SceneWriterOptions(scene). Throws as
+// it into out_dir with WriteSweep, adding truth/volume.vdb (Volume::Save), truth/scene.yaml
+// (scene_text, verbatim: pass the scene as used) and the truth images of scene.truth
+// (synth/truth.h, WriteTruthImages with writer.threads and writer.stop; the pattern files are
+// read first, before any work). `writer` supplies threads, overwrite, stop and render_truth; its
+// seed and reflection are replaced by SceneWriterOptions(scene). Throws as LoadTruthPattern,
 // Volume::Build and WriteSweep do.
 SweepWriteSummary SynthesizeSweep(const SceneOptions& scene,
                                   const std::string& scene_text,

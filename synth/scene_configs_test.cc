@@ -103,6 +103,7 @@ TEST_F(SceneConfigs, EverySceneSimulatesIntoAValidSweep) {
     scene.sweep.step_px = 1;
     scene.sweep.heldout = kHeldout;
     scene.transport.paths = kPaths;
+    scene.truth.paths = kPaths;
     // Long walks (marble absorbs little) only cost time here: the sweep's format is under test.
     scene.transport.max_bounces = kMaxBounces;
     std::string why;
@@ -134,6 +135,14 @@ TEST_F(SceneConfigs, EverySceneSimulatesIntoAValidSweep) {
     EXPECT_EQ(heldout_frames, kHeldout);
     EXPECT_TRUE(fs::exists(out / "truth" / "volume.vdb"));
     EXPECT_EQ(ReadText(out / "truth" / "scene.yaml"), ReadText(path));
+    // The truth images the scene asks for (synth/truth.h; default.yaml: the diffuse one).
+    EXPECT_EQ(fs::exists(out / "truth" / "diffuse.exr"), scene.truth.diffuse) << path;
+    if (path.stem() == "default") EXPECT_TRUE(scene.truth.diffuse);
+    if (scene.truth.diffuse) {
+      const Frame f = ReadExrFrame((out / "truth" / "diffuse.exr").string(), manifest.channels);
+      EXPECT_EQ(f.width, kFieldPx);
+      EXPECT_EQ(f.height, kFieldPx);
+    }
   }
 }
 

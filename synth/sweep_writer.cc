@@ -244,6 +244,10 @@ SweepWriteSummary WriteSweep(const std::string& out_dir,
   }
   WriteText(temp / "truth" / "heldout.csv", heldout);
   if (options.add_truth) options.add_truth((temp / "truth").string());
+  if (stopping()) {
+    summary.stopped = true;
+    return summary;  // the hook may render for a while (truth images): stop there too
+  }
   WriteSweepManifest(temp.string(), manifest);
 
   // Into place: an existing OUT is moved aside first and removed only once the new one is there.

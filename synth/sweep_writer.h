@@ -9,7 +9,9 @@
 //                                                      from it shows no spot)
 //   OUT/truth/heldout.csv           id,x_px,y_px
 //   OUT/truth/heldout/0000.exr ...  the noise-free frames of the held-out spots
-//   OUT/truth/...                   whatever the caller's truth hook adds (volumes, the scene)
+//   OUT/truth/...                   whatever the caller's truth hook adds (volumes, the scene;
+//                                   SynthesizeSweep's diffuse and pattern truth images,
+//                                   synth/truth.h)
 //
 // Each frame is render(x_px, y_px, frame_seed) (the exitant subsurface light of the laser at that
 // spot, e.g. RenderSpot of synth/transport.h) through ApplyCamera with the spot's first-surface
@@ -58,7 +60,8 @@ struct SweepWriterOptions {
   bool overwrite = false;
   // Renders the held-out truth frames when set (e.g. with more paths); `render` otherwise.
   RenderSpotFn render_truth;
-  // Called with the temporary truth/ folder before the rename, to add more ground truth.
+  // Called with the temporary truth/ folder before the rename, to add more ground truth; the
+  // stop flag is checked again after it, so a long hook can end early and leave nothing.
   std::function<void(const std::string& truth_dir)> add_truth;
   // When set and true, the writer stops as soon as it can, removes what it wrote and returns a
   // summary with stopped = true.

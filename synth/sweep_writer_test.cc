@@ -286,6 +286,21 @@ TEST_F(SweepWriterTest, StopFlagAndTruthHookAndProgress) {
   EXPECT_EQ(last_done, last_total);
   EXPECT_EQ(last_total, s.frames + s.heldout);
   EXPECT_EQ(Slurp(root_ / "s" / "truth" / "volume.txt"), "truth");
+
+  // A stop while the truth hook runs (the truth images are long) leaves nothing either.
+  w.add_truth = [&](const std::string& truth_dir) {
+    std::ofstream(fs::path(truth_dir) / "diffuse.txt") << "half done";
+    stop = true;
+  };
+  const SweepWriteSummary late = WriteSweep((root_ / "t").string(),
+                                            plan,
+                                            camera_,
+                                            SweepManifestFor(plan, camera_, {"R", "G", "B"}),
+                                            DipoleRenderer{},
+                                            w);
+  EXPECT_TRUE(late.stopped);
+  EXPECT_FALSE(fs::exists(root_ / "t"));
+  EXPECT_EQ(Entries(), std::vector<std::string>{"s"});  // no hidden temporary either
 }
 
 }  // namespace

@@ -11,6 +11,8 @@
 #include <array>
 #include <chrono>
 #include <cmath>
+#include <stdexcept>
+#include <string>
 #include <vector>
 
 namespace lucent {
@@ -167,6 +169,13 @@ struct WalkSetup {
   double cos_i;           // of the beam
   double sigma_mm, square_mm;
   bool diffuse;
+  // Area source (RenderIrradiance) instead of the spot: uniform over the field, or by the
+  // cumulative irradiance per pixel (cdf[i] = sum of pixels 0..i, cdf_total the last).
+  bool area = false;
+  const double* cdf = nullptr;
+  double cdf_total = 0.0;
+  // Area source: the beam on the pixel's centre instead of a uniform point in it.
+  bool pixel_centres = true;
 };
 
 // Transmittance along the vertical at (x, y) from z0 to z1 (z0 < z1 or z0 > z1) for channel
@@ -225,8 +234,26 @@ void Walk(const WalkSetup& s,
   const double sigma_c = s.min_sigma_t[channel];
   double* frame = out->frame.data();
 
-  // Entry point on the surface.
+  // Entry point on the surface: the spot's centre, or a point drawn over the field.
   double x = s.spot_x, y = s.spot_y;
+  if (s.area) {
+    // The pixel, by its share of the irradiance (uniformly without a map), then the point in it.
+    const int n = s.width * s.height;
+    const double u = rng.Next();
+    const int i =
+        s.cdf == nullptr
+            ? std::min(static_cast<int>(u * n), n - 1)
+            : std::min(
+                  static_cast<int>(std::upper_bound(s.cdf, s.cdf + n, u * s.cdf_total) - s.cdf),
+                  n - 1);
+    const double pitch = s.fov_x1 / s.width;
+    const double fx = s.pixel_centres ? 0.5 : rng.Next();
+    const double fy = s.pixel_centres ? 0.5 : rng.Next();
+    x = ((i % s.width) + fx) * pitch;
+    y = ((i / s.width) + fy) * pitch;
+  }
+  // Splitting measures the lateral distance from here.
+  const double origin_x = x, origin_y = y;
   Vec3 in = s.beam_dir;
   double cos_i = s.cos_i;
   if (s.square_mm > 0.0) {
@@ -441,7 +468,7 @@ void Walk(const WalkSetup& s,
         if (level < s.split_levels) {
           // Split in two (half the weight each) on first passing the next distance from the spot,
           // so that the far pixels, which few paths reach, get more vertices.
-          const double dx = x - s.spot_x, dy = y - s.spot_y;
+          const double dx = x - origin_x, dy = y - origin_y;
           const double next = (level + 1) * s.split_mm;
           if (dx * dx + dy * dy > next * next) {
             ++level;
@@ -633,12 +660,16 @@ std::ostream& operator<<(std::ostream& os, const TransportStats& s) {
             << "}";
 }
 
-Frame RenderSpot(const Volume& volume,
-                 const LaserOptions& laser,
-                 const TransportOptions& options,
-                 const SpotGeometry& geometry,
-                 uint64_t seed,
-                 TransportStats* stats) {
+namespace {
+
+// RenderSpot, or RenderIrradiance when source is not null.
+Frame Render(const Volume& volume,
+             const LaserOptions& laser,
+             const TransportOptions& options,
+             const SpotGeometry& geometry,
+             const IrradianceSource* source,
+             uint64_t seed,
+             TransportStats* stats) {
   const auto start = std::chrono::steady_clock::now();
   std::string why;
   if (!laser.Check(&why)) throw ConfigError("laser: " + why);
@@ -706,6 +737,39 @@ Frame RenderSpot(const Volume& volume,
   s.sigma_mm = laser.sigma_mm;
   s.square_mm = laser.square_px * geometry.pixel_pitch_mm;
   s.diffuse = laser.diffuse;
+  // Total power of the source in beam powers: the sum over pixels of the irradiance (beam powers
+  // per pixel area); 1 for a spot.
+  double power_scale = 1.0;
+  std::vector<double> cdf;
+  if (source != nullptr) {
+    s.area = true;
+    s.pixel_centres = source->pixel_centres;
+    const size_t n = static_cast<size_t>(geometry.width) * geometry.height;
+    if (source->per_pixel.empty()) {
+      power_scale = static_cast<double>(n);
+    } else {
+      if (source->per_pixel.size() != n) {
+        throw std::invalid_argument("RenderIrradiance: the irradiance has " +
+                                    std::to_string(source->per_pixel.size()) +
+                                    " pixels, the frame " + std::to_string(n));
+      }
+      cdf.resize(n);
+      double sum = 0.0;
+      for (size_t i = 0; i < n; ++i) {
+        const double e = source->per_pixel[i];
+        if (!(e >= 0.0) || !std::isfinite(e)) {
+          throw std::invalid_argument("RenderIrradiance: irradiance of pixel " + std::to_string(i) +
+                                      " is negative or not finite");
+        }
+        sum += e;
+        cdf[i] = sum;
+      }
+      if (!(sum > 0.0)) throw std::invalid_argument("RenderIrradiance: the irradiance is all 0");
+      s.cdf = cdf.data();
+      s.cdf_total = sum;
+      power_scale = sum;
+    }
+  }
 
   const size_t num_pixels = static_cast<size_t>(geometry.width) * geometry.height;
   std::vector<double> sums(num_pixels * groups, 0.0);
@@ -786,7 +850,8 @@ Frame RenderSpot(const Volume& volume,
 
   Frame frame = Frame::Zeros(geometry.width, geometry.height, volume.channel_names());
   const double pixel_area = geometry.pixel_pitch_mm * geometry.pixel_pitch_mm;
-  const double scale = laser.power / (static_cast<double>(paths_done) * pixel_area * kPi);
+  const double scale =
+      laser.power * power_scale / (static_cast<double>(paths_done) * pixel_area * kPi);
   for (size_t i = 0; i < num_pixels; ++i) {
     for (int c = 0; c < channels; ++c) {
       frame.pixels[i * channels + c] = static_cast<float>(sums[i * groups + group_of[c]] * scale);
@@ -806,6 +871,27 @@ Frame RenderSpot(const Volume& volume,
     *stats = total;
   }
   return frame;
+}
+
+}  // namespace
+
+Frame RenderSpot(const Volume& volume,
+                 const LaserOptions& laser,
+                 const TransportOptions& options,
+                 const SpotGeometry& geometry,
+                 uint64_t seed,
+                 TransportStats* stats) {
+  return Render(volume, laser, options, geometry, nullptr, seed, stats);
+}
+
+Frame RenderIrradiance(const Volume& volume,
+                       const LaserOptions& laser,
+                       const TransportOptions& options,
+                       const SpotGeometry& geometry,
+                       const IrradianceSource& source,
+                       uint64_t seed,
+                       TransportStats* stats) {
+  return Render(volume, laser, options, geometry, &source, seed, stats);
 }
 
 }  // namespace lucent

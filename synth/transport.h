@@ -54,6 +54,7 @@
 #include <ostream>
 #include <string>
 #include <string_view>
+#include <vector>
 
 namespace lucent {
 
@@ -191,5 +192,39 @@ Frame RenderSpot(const Volume& volume,
                  const SpotGeometry& geometry,
                  uint64_t seed,
                  TransportStats* stats);
+
+// Where the paths of RenderIrradiance start: an irradiance over the whole field instead of one
+// spot. The irradiance is monochrome (the same in every channel) and constant over each pixel.
+struct IrradianceSource {
+  // Irradiance per pixel, row-major (value of pixel (c, r) at [r * width + c]), in beam powers
+  // per pixel area (1 = one laser spot's power spread over each pixel); finite and >= 0, with a
+  // positive sum. Empty = 1 everywhere (uniform irradiance over the field).
+  std::vector<float> per_pixel;
+  // True: every path's beam is centred on the centre of its pixel (the frame is then the sum
+  // over pixels of irradiance times the spot frame at the pixel's centre, exactly); false: on a
+  // point uniform within the pixel (the continuous irradiance).
+  bool pixel_centres = true;
+};
+
+// Renders the subsurface light under an irradiance over the field (synth/truth.h's truth
+// images): every path draws a pixel with probability proportional to its irradiance (uniformly
+// when per_pixel is empty) and centres its beam on the pixel's centre (pixel_centres) or on a
+// point uniform within the pixel; then it gets the beam's profile offset (sigma_mm or
+// square_px), its direction and Fresnel transmission exactly as a laser spot's paths; the walk
+// and the estimator are RenderSpot's. The frame is scaled by power * sum(irradiance) /
+// (paths * pixel area * pi), so that its expectation is
+//   pixel_centres: sum over pixels p of E(p) * RenderSpot(spot at the centre of p)(xo),
+//   otherwise:     (1 / pitch^2) * integral over the field of E(x) * RenderSpot(spot at x)(xo) dx.
+// geometry.x_px and y_px are not used. Splitting, when on, is measured from each path's entry
+// point. Deterministic for (volume, options, source, seed) whatever options.threads. Throws
+// ConfigError when options fail Check() and std::invalid_argument when the source's size is not
+// width * height or its values are negative, non-finite or all 0.
+Frame RenderIrradiance(const Volume& volume,
+                       const LaserOptions& laser,
+                       const TransportOptions& options,
+                       const SpotGeometry& geometry,
+                       const IrradianceSource& source,
+                       uint64_t seed,
+                       TransportStats* stats);
 
 }  // namespace lucent

@@ -41,6 +41,9 @@
 // a scene's frames, see SceneNoise below. The default scene: 0.054 logE between two renders,
 // 0.87-0.89 CPU-s per frame.
 //
+// truth_noise (LUCENT_SCENE as scene_noise, LUCENT_TRUTH_PATHS, default the scene's truth.paths):
+// the Monte Carlo noise of the scene's diffuse truth image (synth/truth.h), see TruthNoise below.
+//
 // Counters: events_per_s (real scattering events per wall-clock second), events_per_cpu_s (per
 // CPU second of the whole process, all threads), nulls_per_event (the
 // fictitious collisions of delta tracking per real one), events_per_walk.
@@ -48,11 +51,13 @@
 #include "storage/vdb_volume.h"
 #include "synth/scene.h"
 #include "synth/transport.h"
+#include "synth/truth.h"
 
 #include <benchmark/benchmark.h>
 #include <openvdb/openvdb.h>
 #include <openvdb/tools/Interpolation.h>
 
+#include <chrono>
 #include <cmath>
 #include <cstdlib>
 #include <ctime>
@@ -105,6 +110,62 @@ void Transport(benchmark::State& state, const std::string& scene, int threads) {
   state.counters["events_per_walk"] = static_cast<double>(events) / static_cast<double>(walks);
 }
 
+// The scene file of scene_noise and truth_noise: LUCENT_SCENE, else configs/scenes/default.yaml
+// under LUCENT_SOURCE_DIR or the working directory.
+std::string BenchmarkScenePath() {
+  if (const char* scene = std::getenv("LUCENT_SCENE")) return scene;
+  const char* root = std::getenv("LUCENT_SOURCE_DIR");
+  return (std::filesystem::path(root ? root : ".") / "configs/scenes/default.yaml").string();
+}
+
+// The Monte Carlo noise of a scene's diffuse truth (synth/truth.h): rendered twice with
+// different seeds on 2 threads, as `lucent synth` does. log_e_two_renders = sqrt(mean ln^2(a /
+// b)) over every pixel and channel (the noise of one render is that / sqrt(2)); image_s: wall
+// seconds per image; paths: per image (LUCENT_TRUTH_PATHS, else the scene's truth.paths).
+void TruthNoise(benchmark::State& state) {
+  const SceneOptions scene = LoadScene(BenchmarkScenePath());
+  const Volume volume = Volume::Build(scene.volume);
+  uint64_t paths = scene.truth.paths;
+  if (const char* p = std::getenv("LUCENT_TRUTH_PATHS")) paths = std::strtoull(p, nullptr, 10);
+  const SpotGeometry field{
+      0.0, 0.0, scene.sweep.width_px, scene.sweep.height_px, scene.sweep.pixel_pitch_mm};
+  double sum_sq = 0.0, seconds = 0.0;
+  int values = 0, images = 0;
+  uint64_t seed = 1;
+  for (auto _ : state) {
+    const auto start = std::chrono::steady_clock::now();
+    const Frame a = RenderTruth(volume,
+                                scene.laser,
+                                scene.transport,
+                                scene.camera,
+                                field,
+                                IrradianceSource{},
+                                paths,
+                                2,
+                                seed++);
+    const Frame b = RenderTruth(volume,
+                                scene.laser,
+                                scene.transport,
+                                scene.camera,
+                                field,
+                                IrradianceSource{},
+                                paths,
+                                2,
+                                seed++);
+    seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    images += 2;
+    for (size_t i = 0; i < a.pixels.size(); ++i) {
+      if (!(a.pixels[i] > 0.0f && b.pixels[i] > 0.0f)) continue;
+      const double l = std::log(static_cast<double>(a.pixels[i]) / b.pixels[i]);
+      sum_sq += l * l;
+      ++values;
+    }
+  }
+  state.counters["log_e_two_renders"] = std::sqrt(sum_sq / std::max(values, 1));
+  state.counters["image_s"] = seconds / images;
+  state.counters["paths"] = static_cast<double>(paths);
+}
+
 // The Monte Carlo noise of a scene file's frames (LUCENT_SCENE, else configs/scenes/default.yaml
 // under LUCENT_SOURCE_DIR or the working directory): the spot near the field's centre rendered
 // twice with different seeds, as `lucent synth` renders a frame (one thread, the scene's
@@ -114,14 +175,7 @@ void Transport(benchmark::State& state, const std::string& scene, int threads) {
 // camera's relative shot noise, 1 / sqrt(value * exposure * gain * photons_per_unit), averaged
 // over the same pixels. frame_cpu_s: CPU seconds per frame.
 void SceneNoise(benchmark::State& state) {
-  std::string path;
-  if (const char* scene = std::getenv("LUCENT_SCENE")) {
-    path = scene;
-  } else {
-    const char* root = std::getenv("LUCENT_SOURCE_DIR");
-    path = (std::filesystem::path(root ? root : ".") / "configs/scenes/default.yaml").string();
-  }
-  const SceneOptions scene = LoadScene(path);
+  const SceneOptions scene = LoadScene(BenchmarkScenePath());
   const Volume volume = Volume::Build(scene.volume);
   TransportOptions transport = scene.transport;
   transport.threads = 1;
@@ -246,6 +300,7 @@ BENCHMARK_CAPTURE(Transport, transport/inclusions/threads:2, "inclusions", 2)
 BENCHMARK_CAPTURE(Transport, transport/veins/threads:1, "veins", 1)
     ->Unit(benchmark::kMillisecond)->UseRealTime();
 // clang-format on
+BENCHMARK(TruthNoise)->Name("truth_noise")->Iterations(1)->Unit(benchmark::kSecond)->UseRealTime();
 BENCHMARK(SceneNoise)->Name("scene_noise")->Iterations(1)->Unit(benchmark::kSecond)->UseRealTime();
 BENCHMARK(LookupDense)->Name("lookup/dense");
 BENCHMARK(LookupVdbAccessor)->Name("lookup/vdb_accessor");

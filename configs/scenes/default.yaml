@@ -42,3 +42,6 @@ sweep:
   pixel_pitch_mm: 0.25
   jitter_px: 0.05
   heldout: 4
+truth:
+  diffuse: true        # truth/diffuse.exr: the sum of the noise-free spot frames over every pixel
+  paths: 1000000
