@@ -2,15 +2,18 @@
 # (docs/architecture.md).
 add_executable(lucent
   main.cc
+  bench_cli.cc
+  bench_command.cc
   demo_cli.cc
   demo_command.cc
   fit_cli.cc
   fit_command.cc
   render_cli.cc
   render_command.cc
+  report_cli.cc
+  report_command.cc
   synth_cli.cc
-  synth_command.cc
-  unbuilt_commands.cc)
+  synth_command.cc)
 target_include_directories(lucent PRIVATE ${PROJECT_SOURCE_DIR} ${CMAKE_CURRENT_BINARY_DIR}/generated)
 
 # The built-in default scene, compiled in from its YAML file (re-generated when it changes).

@@ -63,18 +63,18 @@ std::function<int()> CheckThenRun(std::string name,
   };
 }
 
-// `lucent synth [SCENE.yaml] --out DIR [--seed N]` (not built yet: issue 3).
+// `lucent synth [SCENE.yaml] --out DIR [--seed N]`.
 Command RegisterSynth(CLI::App* app);
-// `lucent fit SWEEP --out RUN.h5 [--config FIT.yaml] [--resume]` (not built yet: issue 4).
+// `lucent fit SWEEP --out RUN.h5 [--config FIT.yaml] [--resume]`.
 Command RegisterFit(CLI::App* app);
 // `lucent render RUN.h5 (--spot X,Y | --spots LIST.csv | --diffuse | --pattern IRR.exr) --out
-// PATH [--variant NAME]` (not built yet: issue 5).
+// PATH [--variant NAME]`.
 Command RegisterRender(CLI::App* app);
-// `lucent report RUN.h5 --out DIR` (not built yet: issue 5).
+// `lucent report RUN.h5 --out DIR [--sweep SWEEP]`.
 Command RegisterReport(CLI::App* app);
-// `lucent export RUN.h5 spots|params|texture --out PATH` (not built yet: issue 4).
+// `lucent export RUN.h5 spots|params|texture --out PATH`.
 Command RegisterExport(CLI::App* app);
-// `lucent bench [--out DIR] [--threads N]` (not built yet: issue 6).
+// `lucent bench [--set smoke|standard] [--out DIR] [--threads N]`.
 Command RegisterBench(CLI::App* app);
 // `lucent demo [--out DIR] [--seed N] [--threads N]`: the main job on the built-in default.
 Command RegisterDemo(CLI::App* app);

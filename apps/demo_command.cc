@@ -1,4 +1,4 @@
-// `lucent demo`: synth -> fit -> held-out error, through the same code as the commands.
+// `lucent demo`: synth -> fit -> held-out error -> report, through the commands' own code.
 
 #include "apps/demo_command.h"
 
@@ -18,6 +18,7 @@
 
 #include "apps/commands.h"
 #include "apps/fit_command.h"
+#include "apps/report_command.h"
 #include "apps/synth_command.h"
 #include "nodes/predict.h"
 #include "storage/errors.h"
@@ -185,9 +186,15 @@ int RunDemo(const DemoArgs& args) {
       if (!out) throw DataError(tmp + ": cannot be written");
     }
     std::filesystem::rename(tmp, json_path);
+    // Last, the report a newcomer opens (its path is the last line on stdout).
+    ReportArgs report;
+    report.run_path = run_path;
+    report.out_dir = (std::filesystem::path(args.out_dir) / "report").string();
+    report.sweep_dir = sweep;
+    if (const int status = RunReportCommand(report); status != kExitOk) return status;
     std::fprintf(stderr,
-                 "demo: synth + fit + held-out check in %.1f s -> %s\n",
-                 seconds,
+                 "demo: synth + fit + held-out check + report in %.1f s -> %s\n",
+                 std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count(),
                  args.out_dir.c_str());
   } catch (const DataError& e) {
     PrintError("demo", e.what());

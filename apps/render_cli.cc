@@ -23,9 +23,13 @@ Command RegisterRender(CLI::App* app) {
                   args->spots_path,
                   "CSV id,x_px,y_px (as truth/heldout.csv); --out is a dir of NNNN.exr")
       ->type_name("LIST.csv");
-  sub->add_flag("--diffuse", args->diffuse, "Predict uniform illumination instead of a spot");
-  sub->add_option(
-         "--pattern", args->pattern_path, "Predict the response to an incident irradiance image")
+  sub->add_flag("--diffuse",
+                args->diffuse,
+                "Predict uniform unit irradiance (one beam power per pixel area) over the field");
+  sub->add_option("--pattern",
+                  args->pattern_path,
+                  "Predict the response to an incident irradiance image (the field's size; one "
+                  "channel, or the field's channels; in beam powers per pixel area)")
       ->type_name("IRR.exr");
   sub->add_option("--out", args->out_path, "Image to write, or directory with --spots")
       ->type_name("IMG.exr|DIR")
@@ -33,10 +37,19 @@ Command RegisterRender(CLI::App* app) {
   sub->add_option(
          "--variant", args->variant, "Model variant; default: the one with the lowest error")
       ->type_name("NAME");
+  sub->add_option("--cutoff",
+                  args->cutoff,
+                  "--diffuse/--pattern: skip pairs where a point's model fell below this fraction "
+                  "of its value at the smallest sampled distance (1 px); 0 keeps every pair")
+      ->type_name("FRACTION")
+      ->capture_default_str();
+  sub->add_option("--threads", args->threads, "--diffuse/--pattern: worker threads; 0 = every core")
+      ->type_name("N")
+      ->capture_default_str();
   sub->footer("Give exactly one of --spot, --spots, --diffuse, --pattern.");
   return {sub,
           "lucent render RUN.h5 (--spot X,Y | --spots LIST.csv | --diffuse | --pattern IRR.exr)\n"
-          "                --out IMG.exr|DIR [--variant NAME]",
+          "                --out IMG.exr|DIR [--variant NAME] [--cutoff FRACTION]",
           CheckThenRun<RenderArgs>("render", args, RunRenderCommand)};
 }
 
@@ -51,11 +64,32 @@ Command RegisterExport(CLI::App* app) {
          "WHAT", args->what, "spots (CSV frame,x_px,y_px,status), params or texture (EXR maps)")
       ->required()
       ->check(CLI::IsMember({"spots", "params", "texture"}));
-  sub->add_option("--out", args->out_path, "File to write (SPOTS.csv, or an .exr for the maps)")
+  sub->add_option("--out",
+                  args->out_path,
+                  "File to write: SPOTS.csv for spots, IMG.exr for texture, a directory for params")
       ->type_name("PATH")
       ->required();
+  sub->add_option("--variant",
+                  args->variant,
+                  "texture: whose texture (default: the variant with the lowest error); params: "
+                  "only this variant (default: every variant)")
+      ->type_name("NAME");
+  sub->footer(
+      "params writes DIR/VARIANT/*.exr, one value per lit pixel (float; 0 where a point has no\n"
+      "model), with the field's channels (R, G, B) or one channel Y where the variant shares\n"
+      "its fall-off:\n"
+      "  exponential variants, per segment l = 0..L-1 and term k = 1..K:\n"
+      "    c{k}_seg{l}.exr       scale c_k (frame units)\n"
+      "    d{k}_seg{l}.exr       fall-off d_k (1/mm)\n"
+      "    n_seg{l}.exr          number of terms n\n"
+      "    scale.exr             channel scale factors s_ch (shared fall-off only; R, G, B)\n"
+      "  dipole variants, per channel: sigma_s.exr, sigma_a.exr (1/mm), eta.exr, log_scale.exr\n"
+      "  every variant: status.exr (Y: 0 not done, 1 fitted, 2 failed, 3 interpolated,\n"
+      "    4 no samples), log_error.exr (logE per channel, NaN where not measured), rho.exr (the\n"
+      "    variant's texture).\n"
+      "texture writes one EXR with the field's channels.");
   return {sub,
-          "lucent export RUN.h5 spots|params|texture --out PATH",
+          "lucent export RUN.h5 spots|params|texture --out PATH [--variant NAME]",
           CheckThenRun<ExportArgs>("export", args, RunExportCommand)};
 }
 

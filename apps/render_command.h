@@ -2,7 +2,9 @@
 
 // `lucent render RUN.h5 --spot X,Y --out IMG.exr` and `--spots LIST.csv --out DIR`: the frame a
 // fitted model predicts for a laser spot (nodes/predict.h), in the sweep's frame units, size and
-// channels. `--diffuse` and `--pattern` belong to issue 5 and say so.
+// channels. `--diffuse` and `--pattern IRR.exr`: the response to uniform unit irradiance or to an
+// irradiance image (nodes/render.h), with a relative cut-off (`--cutoff`).
+// `lucent export RUN.h5 spots|params|texture`: the run file's contents as CSV and EXR maps.
 
 #include <string>
 
@@ -26,10 +28,23 @@ struct RenderArgs {
   std::string out_path;
   // Model variant; empty picks the one with the lowest error.
   std::string variant;
+  // --diffuse/--pattern: skip pairs where the model fell below this fraction of its value at the
+  // smallest sampled distance (RenderOptions::relative_cutoff); 0 keeps every pair.
+  double cutoff = 1e-4;
+  // --diffuse/--pattern: worker threads; 0 uses every core.
+  int threads = 0;
 
   // Explains in `why` and returns false when an option cannot work.
   bool Check(std::string* why) const {
     if (!CheckNotEmpty(run_path, "RUN.h5", why) || !CheckNotEmpty(out_path, "--out", why)) {
+      return false;
+    }
+    if (!(cutoff >= 0.0 && cutoff < 1.0)) {
+      *why = "--cutoff: must be in [0, 1), got " + std::to_string(cutoff);
+      return false;
+    }
+    if (threads < 0) {
+      *why = "--threads: must be 0 (every core) or more, got " + std::to_string(threads);
       return false;
     }
     const int lights = !spot_px.empty() + !spots_path.empty() + diffuse + !pattern_path.empty();
@@ -56,8 +71,11 @@ struct ExportArgs {
   std::string run_path;
   // What to export: spots (CSV), params or texture (EXR maps).
   std::string what;
-  // File to write.
+  // File to write (a directory for params).
   std::string out_path;
+  // texture: the variant whose texture to write; empty picks the one with the lowest error.
+  // params: only this variant; empty writes every variant.
+  std::string variant;
 
   // Explains in `why` and returns false when an option cannot work.
   bool Check(std::string* why) const {

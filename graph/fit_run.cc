@@ -768,21 +768,9 @@ FitRunSummary RunFit(const FitRunOptions& options) {
                             : 0.0;
     summary.variant_summary.push_back(vs);
   }
-  if (!run.HasTexture()) {
-    // The run file holds the texture of the variant with the lowest mean error (the default of
-    // `lucent render`).
-    int best = 0;
-    double best_error = std::numeric_limits<double>::infinity();
-    for (int v = 0; v < num_variants; ++v) {
-      double e = 0.0;
-      for (double x : summary.variant_summary[v].mean_log_error) e += x;
-      if (e < best_error) {
-        best_error = e;
-        best = v;
-      }
-    }
-    run.WriteTexture(textures[best]);
-  }
+  // Each variant's own texture (`lucent render --variant` uses the variant's texture).
+  for (int v = 0; v < num_variants; ++v)
+    if (!run.HasTexture(v)) run.WriteTexture(v, textures[v]);
   if (!run.HasSummary()) run.WriteSummary(summary.variant_summary);
   run.Commit();
   progress.Report("error", summary.points, summary.points, true);

@@ -30,3 +30,4 @@ lucent_add_test(nist_lanczos SRCS nist_lanczos_test.cc DEPS lucent_model_fixture
 lucent_add_test(texture SRCS texture_test.cc DEPS lucent_model)
 
 lucent_add_benchmark(fit_benchmark SRCS fit_benchmark.cc DEPS lucent_model_fixtures)
+lucent_add_benchmark(fit_stress_benchmark SRCS fit_stress_benchmark.cc DEPS lucent_model_fixtures)

@@ -6,11 +6,13 @@ lucent_add_library(lucent_nodes
     fit_variants.cc
     noise_floor.cc
     predict.cc
+    render.cc
+    report_figures.cc
     sample_binning.cc
     selection.cc
     spot_detector.cc
   DEPS lucent_storage)
-target_link_libraries(lucent_nodes PRIVATE OpenCV::imgproc)
+target_link_libraries(lucent_nodes PRIVATE OpenCV::imgproc TBB::tbb)
 
 # Synthetic spot frames with known truth for the tests of nodes/ and graph/; never in the product.
 lucent_add_library(lucent_nodes_fixtures
@@ -24,3 +26,6 @@ lucent_add_test(noise_floor SRCS noise_floor_test.cc DEPS lucent_nodes_fixtures)
 lucent_add_test(test_frames SRCS test_frames_test.cc DEPS lucent_nodes_fixtures)
 lucent_add_test(fit_variants SRCS fit_variants_test.cc DEPS lucent_nodes lucent_model_fixtures)
 lucent_add_test(fit_config SRCS fit_config_test.cc DEPS lucent_nodes)
+lucent_add_test(render SRCS render_test.cc DEPS lucent_nodes)
+lucent_add_test(report_figures SRCS report_figures_test.cc DEPS lucent_nodes)
+lucent_add_benchmark(render_benchmark SRCS render_benchmark.cc DEPS lucent_nodes)

@@ -54,8 +54,8 @@ FittedField LoadFittedField(const RunFile& run, const std::string& variant) {
     ++fitted;
   }
   if (fitted == 0) throw DataError(run.path() + ": variant '" + name + "' has no fitted point");
-  if (run.HasTexture()) {
-    field.texture = run.ReadTexture();
+  if (run.HasTexture(v)) {
+    field.texture = run.ReadTexture(v);
   } else {
     field.texture.width = info.width;
     field.texture.height = info.height;
@@ -66,23 +66,30 @@ FittedField LoadFittedField(const RunFile& run, const std::string& variant) {
   return field;
 }
 
-Frame PredictSpot(const FittedField& field, double x_px, double y_px) {
+bool HasModel(const PointResult& point) {
+  return point.status == PointStatus::kFitted || point.status == PointStatus::kInterpolated;
+}
+
+void PointResponse(const FittedField& field, int point, double dx_px, double dy_px, double* rd) {
+  const double r_mm = field.pixel_pitch_mm * std::sqrt(dx_px * dx_px + dy_px * dy_px);
+  const double theta = DirectionAngle(dx_px, dy_px);
+  const int channels = static_cast<int>(field.channels.size());
+  for (int ch = 0; ch < channels; ++ch)
+    rd[ch] = EvalVariant(field.variant, field.points[point], ch, r_mm, theta);
+}
+
+std::vector<SpotNeighbour> SpotNeighbours(const FittedField& field, double x_px, double y_px) {
   // The four pixel centres around the spot and their bilinear weights.
   const double fx = x_px - 0.5, fy = y_px - 0.5;
   const int x0 = static_cast<int>(std::floor(fx)), y0 = static_cast<int>(std::floor(fy));
   const double ax = fx - x0, ay = fy - y0;
-  struct Neighbour {
-    int point;
-    double weight;
-  };
-  std::vector<Neighbour> used;
+  std::vector<SpotNeighbour> used;
   double total = 0.0;
   for (int j = 0; j < 4; ++j) {
     const int x = x0 + (j & 1), y = y0 + (j >> 1);
     const double w = ((j & 1) ? ax : 1.0 - ax) * ((j >> 1) ? ay : 1.0 - ay);
     if (x < 0 || y < 0 || x >= field.width || y >= field.height || w <= 0.0) continue;
-    const PointResult& r = field.points[y * field.width + x];
-    if (r.status != PointStatus::kFitted && r.status != PointStatus::kInterpolated) continue;
+    if (!HasModel(field.points[y * field.width + x])) continue;
     used.push_back({y * field.width + x, w});
     total += w;
   }
@@ -93,12 +100,16 @@ Frame PredictSpot(const FittedField& field, double x_px, double y_px) {
       for (int dx = -1; dx <= 1 && used.empty(); ++dx) {
         const int x = cx + dx, y = cy + dy;
         if (x < 0 || y < 0 || x >= field.width || y >= field.height) continue;
-        const PointResult& r = field.points[y * field.width + x];
-        if (r.status == PointStatus::kFitted || r.status == PointStatus::kInterpolated)
-          used.push_back({y * field.width + x, 1.0});
+        if (HasModel(field.points[y * field.width + x])) used.push_back({y * field.width + x, 1.0});
       }
     total = 1.0;
   }
+  for (SpotNeighbour& n : used) n.weight /= total;
+  return used;
+}
+
+Frame PredictSpot(const FittedField& field, double x_px, double y_px) {
+  const std::vector<SpotNeighbour> used = SpotNeighbours(field, x_px, y_px);
   if (used.empty()) {
     char where[64];
     std::snprintf(where, sizeof where, "spot %.3f,%.3f", x_px, y_px);
@@ -110,15 +121,16 @@ Frame PredictSpot(const FittedField& field, double x_px, double y_px) {
   for (int y = 0; y < field.height; ++y)
     for (int x = 0; x < field.width; ++x) {
       const double dx = x + 0.5 - x_px, dy = y + 0.5 - y_px;
-      const double r_mm = field.pixel_pitch_mm * std::sqrt(dx * dx + dy * dy);
-      const double theta = DirectionAngle(dx, dy);
+      double sums[3] = {0.0, 0.0, 0.0};  // at most 3 channels (RunInfo::Check)
+      for (const SpotNeighbour& n : used) {
+        double rd[3];
+        PointResponse(field, n.point, dx, dy, rd);
+        for (int ch = 0; ch < channels; ++ch) sums[ch] += n.weight * rd[ch];
+      }
       for (int ch = 0; ch < channels; ++ch) {
-        double sum = 0.0;
-        for (const Neighbour& n : used)
-          sum += n.weight * EvalVariant(field.variant, field.points[n.point], ch, r_mm, theta);
         const double rho =
             field.texture.rho[(static_cast<size_t>(y) * field.width + x) * channels + ch];
-        frame.at(x, y, ch) = static_cast<float>(rho * sum / total);
+        frame.at(x, y, ch) = static_cast<float>(rho * sums[ch]);
       }
     }
   return frame;

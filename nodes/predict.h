@@ -29,17 +29,39 @@ struct FittedField {
   VariantSpec variant;
   // Per pixel (y * width + x): the point's result (kNotDone where no frame lit it).
   std::vector<PointResult> points;
-  // rho(xo) per pixel and channel (all 1 when the run file has no texture).
+  // rho(xo) per pixel and channel: the variant's own texture (all 1 when the run file holds none
+  // for it).
   TextureMap texture;
 };
+
+// Whether a point holds a model (fitted or interpolated).
+bool HasModel(const PointResult& point);
+
+// The model of lit point `point` without the texture: rd[ch] = Rd_ch(xi -> xo) for every channel,
+// where (dx_px, dy_px) = xo - spot in pixels (SPEC.md §1 axes); NaN when the point holds no
+// model. The one model evaluation that PredictSpot and the renders of nodes/render.h share.
+void PointResponse(const FittedField& field, int point, double dx_px, double dy_px, double* rd);
 
 // The variant with the lowest mean logE over channels in the run's summary (the first variant
 // when the run has no summary yet).
 std::string BestVariant(const RunFile& run);
 
-// Loads one variant (by name; "" = BestVariant). DataError naming the run file when it has no
-// such variant ("has: ...") or no fitted point.
+// Loads one variant (by name; "" = BestVariant) with its own texture. DataError naming the run
+// file when it has no such variant ("has: ...") or no fitted point.
 FittedField LoadFittedField(const RunFile& run, const std::string& variant);
+
+// A lit point whose model a spot uses, and its weight (the weights of a spot sum to 1).
+struct SpotNeighbour {
+  int point = -1;
+  double weight = 0.0;
+};
+
+// The lit points whose models a spot at (x_px, y_px) uses (the header comment): the fitted ones
+// among the four surrounding pixel centres with their renormalised bilinear weights; without
+// any, the first fitted point of the 3 x 3 pixels around the spot's pixel (raster order), with
+// weight 1; empty when there is none. A spot at a pixel centre uses that pixel's model alone
+// when it has one.
+std::vector<SpotNeighbour> SpotNeighbours(const FittedField& field, double x_px, double y_px);
 
 // The predicted frame for a spot at (x_px, y_px) (SPEC.md §1 pixel units). DataError when no
 // lit point lies within one pixel of the spot's surrounding pixel centres.

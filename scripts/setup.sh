@@ -22,6 +22,7 @@ readonly PACKAGES=(
   libspdlog-dev libfmt-dev
   # The tools.
   cmake g++ ninja-build make python3
+  python3-numpy python3-scipy python3-h5py  # scripts/scipy_fit.py, the baseline of scripts/bench.sh
 )
 
 install=${LUCENT_SKIP_INSTALL:+no}

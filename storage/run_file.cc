@@ -17,8 +17,11 @@ namespace {
 
 // Bits of the progress record's done_flags: write-once datasets that are complete.
 constexpr int64_t kDoneSelection = 1;
-constexpr int64_t kDoneTexture = 2;
 constexpr int64_t kDoneSummary = 4;
+// The texture of variant v is bit kDoneTextureBit + v (bit 2 was the single texture of
+// lucent-run/1); RunInfo::Check limits the variants to kMaxRunVariants so the bits fit.
+constexpr int kDoneTextureBit = 8;
+int64_t TextureFlag(int variant) { return int64_t{1} << (kDoneTextureBit + variant); }
 
 // Rows per chunk of the frames table (unfiltered, so a rewrite never changes committed bytes).
 constexpr hsize_t kFrameChunkRows = 256;
@@ -398,7 +401,8 @@ bool IsRunFile(const std::string& path) {
   if (id < 0) return false;
   Hid file(id, H5Fclose);
   try {
-    return ReadStringAttr(file.get(), "format", path) == kRunFileFormat;
+    // Any version of the format counts: a new run may replace an older run file.
+    return ReadStringAttr(file.get(), "format", path).rfind("lucent-run/", 0) == 0;
   } catch (const DataError&) {
     return false;
   }
@@ -451,6 +455,8 @@ bool RunInfo::Check(std::string* why) const {
   if (!(noise_floor >= 0.0) || !std::isfinite(noise_floor))
     return fail("noise_floor must be >= 0 and finite");
   if (!(saturation > noise_floor)) return fail("saturation must exceed the noise floor");
+  if (variants.size() > static_cast<size_t>(kMaxRunVariants))
+    return fail("at most " + std::to_string(kMaxRunVariants) + " variants");
   for (size_t i = 0; i < variants.size(); ++i) {
     const VariantSpec& v = variants[i];
     if (v.name.empty() || v.name.size() > kMaxRunNameBytes ||
@@ -638,11 +644,11 @@ struct RunFile::Impl {
     // Dipole: has_model, sigma_s, sigma_a, g, eta, log_scale, log_error, each [C].
     size_t has_model = 0, n = 0, c = 0, d = 0, scale = 0, sigma_s = 0, sigma_a = 0, g = 0, eta = 0,
            log_scale = 0, loge = 0;
-    Hid state, params;
+    Hid state, params, rho, count;
     std::vector<PointStatus> status;  // Per point, this session's view.
   };
   std::vector<Variant> variants;
-  Hid ds_frames, ds_selection, ds_rows, ds_index, ds_rho, ds_count, ds_summary, ds_progress;
+  Hid ds_frames, ds_selection, ds_rows, ds_index, ds_summary, ds_progress;
 
   // Bookkeeping: committed commit count and this session's state.
   int64_t seq = 0;
@@ -818,17 +824,6 @@ struct RunFile::Impl {
       CreateDataset(g.get(), "index", index_type.get(), {P()}, {P()}, dcpl2.get(), w);
     }
     {
-      Hid g = MustId(H5Gcreate2(f, "texture", H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT),
-                     H5Gclose,
-                     w,
-                     "cannot create group texture");
-      const double one = 1.0;
-      Hid dcpl = ContiguousDcpl(H5T_NATIVE_DOUBLE, &one);
-      CreateDataset(g.get(), "rho", H5T_NATIVE_DOUBLE, {H, W, Ch}, {H, W, Ch}, dcpl.get(), w);
-      Hid dcpl2 = ContiguousDcpl(-1, nullptr);
-      CreateDataset(g.get(), "count", H5T_NATIVE_INT32, {H, W, Ch}, {H, W, Ch}, dcpl2.get(), w);
-    }
-    {
       Hid g = MustId(H5Gcreate2(f, "variants", H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT),
                      H5Gclose,
                      w,
@@ -850,6 +845,14 @@ struct RunFile::Impl {
         CreateDataset(vg.get(), "state", state_type.get(), {P()}, {P()}, d1.get(), w);
         Hid d2 = UnfilteredDcpl(PointChunk(v.size), v.params_type.get(), nullptr);
         CreateDataset(vg.get(), "params", v.params_type.get(), {P()}, {P()}, d2.get(), w);
+        // The variant's own texture (Eq. 6 with its own models), contiguous like the selection.
+        const double one = 1.0;
+        Hid d3 = ContiguousDcpl(H5T_NATIVE_DOUBLE, &one);
+        CreateDataset(
+            vg.get(), "texture_rho", H5T_NATIVE_DOUBLE, {H, W, Ch}, {H, W, Ch}, d3.get(), w);
+        Hid d4 = ContiguousDcpl(-1, nullptr);
+        CreateDataset(
+            vg.get(), "texture_count", H5T_NATIVE_INT32, {H, W, Ch}, {H, W, Ch}, d4.get(), w);
       }
     }
     {
@@ -871,14 +874,14 @@ struct RunFile::Impl {
     ds_selection = OpenDataset(f, "selection", w);
     ds_rows = OpenDataset(f, "samples/rows", w);
     ds_index = OpenDataset(f, "samples/index", w);
-    ds_rho = OpenDataset(f, "texture/rho", w);
-    ds_count = OpenDataset(f, "texture/count", w);
     ds_summary = OpenDataset(f, "summary", w);
     ds_progress = OpenDataset(f, "progress", w);
     for (size_t i = 0; i < variants.size(); ++i) {
       const std::string g = "variants/" + info.variants[i].name;
       variants[i].state = OpenDataset(f, (g + "/state").c_str(), w);
       variants[i].params = OpenDataset(f, (g + "/params").c_str(), w);
+      variants[i].rho = OpenDataset(f, (g + "/texture_rho").c_str(), w);
+      variants[i].count = OpenDataset(f, (g + "/texture_count").c_str(), w);
     }
   }
 
@@ -887,13 +890,13 @@ struct RunFile::Impl {
     ds_selection.Reset();
     ds_rows.Reset();
     ds_index.Reset();
-    ds_rho.Reset();
-    ds_count.Reset();
     ds_summary.Reset();
     ds_progress.Reset();
     for (Variant& v : variants) {
       v.state.Reset();
       v.params.Reset();
+      v.rho.Reset();
+      v.count.Reset();
     }
   }
 
@@ -902,6 +905,9 @@ struct RunFile::Impl {
     const std::string& w = where();
     const hid_t f = file.get();
     const std::string format = ReadStringAttr(f, "format", w);
+    if (format != kRunFileFormat && format.rfind("lucent-run/", 0) == 0)
+      throw DataError(w + ": run file of another format version ('" + format + "', expected '" +
+                      kRunFileFormat + "'); fit the sweep again");
     if (format != kRunFileFormat)
       throw DataError(w + ": not a Lucent run file (format '" + format + "', expected '" +
                       kRunFileFormat + "')");
@@ -1659,29 +1665,46 @@ PointResult RunFile::ReadPointResult(int variant, int point) const {
 
 // ---- texture ----
 
-void RunFile::WriteTexture(const TextureMap& t) {
+void RunFile::WriteTexture(int variant, const TextureMap& t) {
   Impl& m = *impl_;
   m.RequireWritable();
+  if (variant < 0 || variant >= static_cast<int>(m.variants.size()))
+    throw std::invalid_argument(m.path + ": no variant " + std::to_string(variant));
+  const std::string& name = m.info.variants[variant].name;
   const size_t cells = m.P() * m.C();
   if (t.width != m.info.width || t.height != m.info.height || t.num_channels != m.C() ||
       t.rho.size() != cells || t.count.size() != cells)
-    throw std::invalid_argument(m.path + ": texture does not match the field");
-  if (m.done_flags & kDoneTexture) throw std::logic_error(m.path + ": texture already written");
+    throw std::invalid_argument(m.path + ": texture of " + name + " does not match the field");
+  if (m.done_flags & TextureFlag(variant))
+    throw std::logic_error(m.path + ": texture of " + name + " already written");
+  const Impl::Variant& v = m.variants[variant];
   WholeIo(true,
-          m.ds_rho.get(),
+          v.rho.get(),
           H5T_NATIVE_DOUBLE,
           const_cast<double*>(t.rho.data()),
           m.path,
-          "texture/rho");
+          "texture_rho");
   std::vector<int32_t> count(t.count.begin(), t.count.end());
-  WholeIo(true, m.ds_count.get(), H5T_NATIVE_INT32, count.data(), m.path, "texture/count");
-  m.done_flags |= kDoneTexture;
+  WholeIo(true, v.count.get(), H5T_NATIVE_INT32, count.data(), m.path, "texture_count");
+  m.done_flags |= TextureFlag(variant);
 }
 
-bool RunFile::HasTexture() const { return impl_->done_flags & kDoneTexture; }
-
-TextureMap RunFile::ReadTexture() const {
+bool RunFile::HasTexture(int variant) const {
   const Impl& m = *impl_;
+  if (variant < 0 || variant >= static_cast<int>(m.variants.size()))
+    throw std::invalid_argument(m.path + ": no variant " + std::to_string(variant));
+  return m.done_flags & TextureFlag(variant);
+}
+
+bool RunFile::HasTexture() const {
+  for (int v = 0; v < static_cast<int>(impl_->variants.size()); ++v)
+    if (!HasTexture(v)) return false;
+  return true;
+}
+
+TextureMap RunFile::ReadTexture(int variant) const {
+  const Impl& m = *impl_;
+  const bool has = HasTexture(variant);  // Checks the index.
   TextureMap t;
   t.width = m.info.width;
   t.height = m.info.height;
@@ -1689,14 +1712,21 @@ TextureMap RunFile::ReadTexture() const {
   const size_t cells = m.P() * m.C();
   t.rho.assign(cells, 1.0);
   t.count.assign(cells, 0);
-  if (HasTexture()) {
-    WholeIo(false, m.ds_rho.get(), H5T_NATIVE_DOUBLE, t.rho.data(), m.path, "texture/rho");
+  if (has) {
+    const Impl::Variant& v = m.variants[variant];
+    WholeIo(false, v.rho.get(), H5T_NATIVE_DOUBLE, t.rho.data(), m.path, "texture_rho");
     std::vector<int32_t> count(cells);
-    WholeIo(false, m.ds_count.get(), H5T_NATIVE_INT32, count.data(), m.path, "texture/count");
+    WholeIo(false, v.count.get(), H5T_NATIVE_INT32, count.data(), m.path, "texture_count");
     t.count.assign(count.begin(), count.end());
   }
   t.num_empty = static_cast<int>(std::count(t.count.begin(), t.count.end(), 0));
   return t;
+}
+
+std::vector<TextureMap> RunFile::ReadTextures() const {
+  std::vector<TextureMap> out;
+  for (int v = 0; v < static_cast<int>(impl_->variants.size()); ++v) out.push_back(ReadTexture(v));
+  return out;
 }
 
 // ---- counters and summary ----

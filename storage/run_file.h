@@ -2,7 +2,7 @@
 
 // The HDF5 run file of `lucent fit` (issue 4): the single source of truth of a run. It holds the
 // identity of the run (sweep and config fingerprints), the field, the frames table, the per-pixel
-// selection, the samples of every lit point, the fitted model of every variant, the texture, the
+// selection, the samples of every lit point, the fitted model and the texture of every variant, the
 // counters and the summary, plus what is done, so that an interrupted run can be resumed and ends
 // bit-identical to an uninterrupted one. The layout is documented in docs/run-file.md.
 //
@@ -37,11 +37,14 @@
 namespace lucent {
 
 // The format tag stored in the root attribute "format".
-inline constexpr const char* kRunFileFormat = "lucent-run/1";
+// lucent-run/2: one texture per variant (lucent-run/1 had one texture, the best variant's).
+inline constexpr const char* kRunFileFormat = "lucent-run/2";
 // The longest frame name the frames table stores (bytes).
 inline constexpr int kMaxFrameNameBytes = 127;
 // The longest variant or counter name (bytes).
 inline constexpr int kMaxRunNameBytes = 63;
+// The most variants a run file holds (each texture has a done bit in the progress record).
+inline constexpr int kMaxRunVariants = 48;
 
 // What a model variant fits; fixes the shape of its parameter records.
 enum class VariantKind : int8_t {
@@ -288,10 +291,17 @@ class RunFile {
   std::vector<PointStatus> ReadPointStatuses(int variant) const;
   PointResult ReadPointResult(int variant, int point) const;
 
-  // --- texture (Eq. 6), written once ---
-  void WriteTexture(const TextureMap& texture);
+  // --- textures (Eq. 6), one per variant (computed with that variant's models), each written
+  // once. A variant index out of range is std::invalid_argument; a second write of the same
+  // variant's texture std::logic_error; a map of another size std::invalid_argument. ---
+  void WriteTexture(int variant, const TextureMap& texture);
+  bool HasTexture(int variant) const;
+  // True when every variant's texture is written (true for a run without variants).
   bool HasTexture() const;
-  TextureMap ReadTexture() const;
+  // The variant's texture; all ones with zero counts while it is not written.
+  TextureMap ReadTexture(int variant) const;
+  // ReadTexture(v) for every variant, in the order of info().variants.
+  std::vector<TextureMap> ReadTextures() const;
 
   // --- counters (stored in each commit's progress record) and the summary ---
   // Sets a counter by name (std::invalid_argument for an unknown name); stored at Commit().

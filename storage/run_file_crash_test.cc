@@ -147,16 +147,17 @@ void RunWorkload(const std::string& path) {
     if ((p + 1) % kPointsPerCommit == 0) commit_if_dirty();
   }
   commit_if_dirty();
-  if (!run.HasTexture()) {
+  for (int v = 0; v < 2; ++v) {
+    if (run.HasTexture(v)) continue;
     TextureMap t;
     t.width = kWidth;
     t.height = kHeight;
     t.num_channels = 3;
     for (int i = 0; i < kPoints * 3; ++i) {
-      t.rho.push_back(1.0 + 1e-3 * i);
-      t.count.push_back(i % 5);
+      t.rho.push_back(1.0 + 1e-3 * i + 0.5 * v);
+      t.count.push_back((i + v) % 5);
     }
-    run.WriteTexture(t);
+    run.WriteTexture(v, t);
     run.Commit();
   }
   if (!run.HasSummary()) {
@@ -186,10 +187,12 @@ void ExpectSameContents(const std::string& a_path, const std::string& b_path) {
       ASSERT_EQ(a.ReadPointResult(v, p), b.ReadPointResult(v, p))
           << "variant " << v << " point " << p;
   }
-  const TextureMap ta = a.ReadTexture();
-  const TextureMap tb = b.ReadTexture();
-  EXPECT_EQ(ta.rho, tb.rho);
-  EXPECT_EQ(ta.count, tb.count);
+  for (int v = 0; v < 2; ++v) {
+    const TextureMap ta = a.ReadTexture(v);
+    const TextureMap tb = b.ReadTexture(v);
+    EXPECT_EQ(ta.rho, tb.rho) << "variant " << v;
+    EXPECT_EQ(ta.count, tb.count) << "variant " << v;
+  }
   for (const std::string& c : a.info().counter_names)
     EXPECT_EQ(a.GetCounter(c), b.GetCounter(c)) << c;
   EXPECT_EQ(a.ReadSummary(), b.ReadSummary());

@@ -4,12 +4,14 @@
 #include <gtest/gtest.h>
 #include <hdf5.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <iterator>
 #include <limits>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
@@ -95,16 +97,17 @@ PointResult MakeDipoleResult(int point) {
   return r;
 }
 
-TextureMap MakeTexture() {
+// A texture that differs per variant (rho and counts both depend on `variant`).
+TextureMap MakeTexture(int variant = 0) {
   TextureMap t;
   t.width = 5;
   t.height = 4;
   t.num_channels = 3;
   for (int i = 0; i < 60; ++i) {
-    t.rho.push_back(0.5 + 0.01 * i);
-    t.count.push_back(i % 7);
+    t.rho.push_back(0.5 + 0.01 * i + 0.25 * variant);
+    t.count.push_back((i + variant) % 7);
   }
-  t.num_empty = 9;
+  t.num_empty = static_cast<int>(std::count(t.count.begin(), t.count.end(), 0));
   return t;
 }
 
@@ -126,7 +129,7 @@ void WriteEverything(RunFile& run) {
   run.WritePointResult(1, 7, MakeSharedResult(7));
   run.WritePointResult(2, 7, MakeDipoleResult(7));
   run.WritePointResult(2, 12, PointResult{PointStatus::kFailed, {}, {}, {0.5, 0.6, 0.7}});
-  run.WriteTexture(MakeTexture());
+  for (int v = 0; v < 3; ++v) run.WriteTexture(v, MakeTexture(v));
   run.SetCounter("frames_read", 3);
   run.SetCounter("frames_no_spot", 1);
   run.WriteSummary({{1, 0, 0, 1, {0.03, 0.04, 0.05}, 2.0, 1.5},
@@ -205,10 +208,13 @@ TEST(RunFile, RoundTripsEverything) {
   EXPECT_EQ(std::count(statuses.begin(), statuses.end(), PointStatus::kNotDone), 18);
 
   ASSERT_TRUE(run.HasTexture());
-  const TextureMap texture = run.ReadTexture();
-  EXPECT_EQ(texture.rho, MakeTexture().rho);
-  EXPECT_EQ(texture.count, MakeTexture().count);
-  EXPECT_EQ(texture.num_empty, 9);
+  for (int v = 0; v < 3; ++v) {
+    ASSERT_TRUE(run.HasTexture(v));
+    const TextureMap texture = run.ReadTexture(v);
+    EXPECT_EQ(texture.rho, MakeTexture(v).rho) << "variant " << v;
+    EXPECT_EQ(texture.count, MakeTexture(v).count) << "variant " << v;
+    EXPECT_EQ(texture.num_empty, MakeTexture(v).num_empty) << "variant " << v;
+  }
 
   EXPECT_EQ(run.GetCounter("frames_read"), 3);
   EXPECT_EQ(run.GetCounter("frames_no_spot"), 1);
@@ -246,7 +252,7 @@ TEST(RunFile, ResumeKeepsCommittedWorkAndDropsTheRest) {
     run.WritePointResult(0, 4, MakeIsoResult(4));
     run.WritePointResult(2, 2, MakeDipoleResult(2));
     run.WriteSelection(std::vector<int32_t>(20, 1));
-    run.WriteTexture(MakeTexture());
+    run.WriteTexture(1, MakeTexture(1));
     run.SetCounter("frames_read", 7);
   }
   RunFile run = RunFile::Resume(path, info);
@@ -263,6 +269,8 @@ TEST(RunFile, ResumeKeepsCommittedWorkAndDropsTheRest) {
   EXPECT_EQ(run.GetPointStatus(2, 2), PointStatus::kNotDone);
   EXPECT_FALSE(run.HasSelection());
   EXPECT_FALSE(run.HasTexture());
+  EXPECT_FALSE(run.HasTexture(1));
+  EXPECT_EQ(run.ReadTexture(1).rho, std::vector<double>(60, 1.0));
   EXPECT_EQ(run.ReadPointResult(0, 2), MakeIsoResult(2));
 
   // Redoing the dropped work lands exactly where it was.
@@ -276,6 +284,43 @@ TEST(RunFile, ResumeKeepsCommittedWorkAndDropsTheRest) {
   PointSamples expected = MakeSamples(4, 70);
   RunFile::RoundToStored(&expected);
   EXPECT_EQ(run.ReadPointSamples(4).value, expected.value);
+}
+
+TEST(RunFile, KeepsOneTexturePerVariantAcrossResume) {
+  const std::string path = TempPath("textures");
+  const RunInfo info = SmallInfo();
+  {
+    RunFile run = RunFile::Create(path, info);
+    run.WriteTexture(0, MakeTexture(0));
+    EXPECT_THROW(run.WriteTexture(0, MakeTexture(0)), std::logic_error);
+    EXPECT_THROW(run.WriteTexture(3, MakeTexture(0)), std::invalid_argument);
+    EXPECT_THROW(run.HasTexture(-1), std::invalid_argument);
+    TextureMap small = MakeTexture(1);
+    small.width = 4;
+    EXPECT_THROW(run.WriteTexture(1, small), std::invalid_argument);
+    run.WriteTexture(1, MakeTexture(1));
+    run.Commit();
+    // Not committed: a kill here loses it.
+    run.WriteTexture(2, MakeTexture(5));
+  }
+  {
+    RunFile run = RunFile::Resume(path, info);
+    EXPECT_TRUE(run.HasTexture(0));
+    EXPECT_TRUE(run.HasTexture(1));
+    EXPECT_FALSE(run.HasTexture(2));
+    EXPECT_FALSE(run.HasTexture());
+    run.WriteTexture(2, MakeTexture(2));
+    run.Commit();
+  }
+  const RunFile run = RunFile::OpenReadOnly(path);
+  ASSERT_TRUE(run.HasTexture());
+  const std::vector<TextureMap> textures = run.ReadTextures();
+  ASSERT_EQ(textures.size(), 3u);
+  for (int v = 0; v < 3; ++v) {
+    EXPECT_EQ(textures[v].rho, MakeTexture(v).rho) << "variant " << v;
+    EXPECT_EQ(textures[v].count, MakeTexture(v).count) << "variant " << v;
+  }
+  EXPECT_NE(textures[0].rho, textures[1].rho);
 }
 
 TEST(RunFile, UpdatesKeepWhenCommittedAndRollBackWhenNot) {
@@ -346,6 +391,28 @@ TEST(RunFile, RefusesMissingForeignAndCorruptFiles) {
   RunFile::Create(foreign, info, force);  // The caller said so.
   EXPECT_EQ(RunFile::OpenReadOnly(foreign).commit_count(), 1);
 
+  // A run file of the older format (lucent-run/1 had one texture): named as such, and a new
+  // run may replace it.
+  const std::string older = TempPath("older");
+  { RunFile::Create(older, info).Commit(); }
+  {
+    hid_t f = H5Fopen(older.c_str(), H5F_ACC_RDWR, H5P_DEFAULT);
+    ASSERT_GE(f, 0);
+    hid_t a = H5Aopen(f, "format", H5P_DEFAULT);
+    hid_t t = H5Aget_type(a);
+    const char* v1 = "lucent-run/1";
+    EXPECT_GE(H5Awrite(a, t, &v1), 0);
+    H5Tclose(t);
+    H5Aclose(a);
+    H5Fclose(f);
+  }
+  EXPECT_THAT([&] { RunFile::OpenReadOnly(older); },
+              testing::ThrowsMessage<DataError>(HasSubstr(
+                  older + ": run file of another format version ('lucent-run/1', expected "
+                          "'lucent-run/2'); fit the sweep again")));
+  RunFile::Create(older, info);
+  EXPECT_EQ(RunFile::OpenReadOnly(older).commit_count(), 1);
+
   const std::string ours = TempPath("ours");
   { RunFile::Create(ours, info).Commit(); }
   RunInfo other_sweep = info;
@@ -391,6 +458,17 @@ TEST(RunFile, ChecksItsInputs) {
   RunInfo bad = SmallInfo();
   bad.variants.push_back(bad.variants.front());
   EXPECT_THROW(RunFile::Create(path, bad), ConfigError);
+  // Each variant's texture has a done bit: at most kMaxRunVariants variants.
+  RunInfo many = SmallInfo();
+  many.variants.clear();
+  for (int v = 0; v <= kMaxRunVariants; ++v)
+    many.variants.push_back(
+        {std::string("v") + std::to_string(v), VariantKind::kExponential, 1, false, 1});
+  std::string why;
+  EXPECT_FALSE(many.Check(&why));
+  EXPECT_THAT(why, HasSubstr("at most 48 variants"));
+  many.variants.pop_back();
+  EXPECT_TRUE(many.Check(&why)) << why;
   RunFileOptions bad_options;
   bad_options.deflate_level = 0;
   EXPECT_THROW(RunFile::Create(path, SmallInfo(), bad_options), ConfigError);

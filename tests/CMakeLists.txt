@@ -29,3 +29,19 @@ set_tests_properties(tests/fit_pipeline PROPERTIES TIMEOUT 300)
 lucent_add_test(fit_bad_input SRCS fit_bad_input_test.cc DEPS lucent_test_sweeps lucent_test_run)
 add_dependencies(tests_fit_bad_input lucent)
 set_tests_properties(tests/fit_bad_input PROPERTIES TIMEOUT 300)
+
+lucent_add_test(report SRCS report_test.cc
+  DEPS lucent_test_sweeps lucent_test_run nlohmann_json::nlohmann_json OpenCV::imgcodecs)
+add_dependencies(tests_report lucent)
+set_tests_properties(tests/report PROPERTIES TIMEOUT 300)
+
+lucent_add_test(render_cli SRCS render_cli_test.cc DEPS lucent_test_sweeps lucent_test_run)
+add_dependencies(tests_render_cli lucent)
+
+lucent_add_test(bench SRCS bench_test.cc DEPS lucent_test_run)
+add_dependencies(tests_bench lucent)
+set_tests_properties(tests/bench PROPERTIES TIMEOUT 300)
+
+lucent_add_test(adversarial SRCS adversarial_test.cc DEPS lucent_test_sweeps lucent_test_run)
+add_dependencies(tests_adversarial lucent)
+set_tests_properties(tests/adversarial PROPERTIES TIMEOUT 300)

@@ -99,49 +99,6 @@ INSTANTIATE_TEST_SUITE_P(
     [](const ::testing::TestParamInfo<HelpCase>& info) { return info.param.command; });
 
 // A sub-command that is not built yet, with valid arguments, and the issue that builds it.
-struct UnbuiltCase {
-  std::vector<std::string> args;
-  int issue = 0;
-};
-
-std::ostream& operator<<(std::ostream& os, const UnbuiltCase& c) {
-  for (const std::string& arg : c.args) os << arg << ' ';
-  return os << "(issue " << c.issue << ")";
-}
-
-class UnbuiltCommandTest : public ::testing::TestWithParam<UnbuiltCase> {};
-
-TEST_P(UnbuiltCommandTest, SaysNotBuiltYetAndExits2) {
-  const RunResult r = RunLucent(GetParam().args);
-  const std::string& command = GetParam().args.front();
-  EXPECT_EQ(r.exit_code, 2) << r;
-  EXPECT_EQ(r.out, "") << r;
-  EXPECT_EQ(r.err,
-            "lucent: error: " + command + ": not built yet (issue " +
-                std::to_string(GetParam().issue) + ")\n")
-      << r;
-}
-
-INSTANTIATE_TEST_SUITE_P(
-    ValidArguments,
-    UnbuiltCommandTest,
-    ::testing::Values(
-        UnbuiltCase{{"report", "run.h5", "--out", "report"}, 5},
-        UnbuiltCase{{"bench"}, 6},
-        UnbuiltCase{{"bench", "--threads", "2", "--out", "bench"}, 6}));
-
-// The parts of built commands that belong to later issues say so, naming the option.
-TEST(CliTest, UnbuiltPartsOfBuiltCommandsSayWhichIssue) {
-  RunResult r = RunLucent({"render", "run.h5", "--diffuse", "--out", "img.exr"});
-  EXPECT_EQ(r.exit_code, 2) << r;
-  EXPECT_EQ(r.err, "lucent: error: render: --diffuse: not built yet (issue 5)\n") << r;
-  r = RunLucent({"render", "run.h5", "--pattern", "irr.exr", "--out", "img.exr"});
-  EXPECT_EQ(r.err, "lucent: error: render: --pattern: not built yet (issue 5)\n") << r;
-  r = RunLucent({"export", "run.h5", "params", "--out", "p.exr"});
-  EXPECT_EQ(r.exit_code, 2) << r;
-  EXPECT_EQ(r.err, "lucent: error: export: params: not built yet (issue 5)\n") << r;
-}
-
 TEST(CliTest, NoSubCommandIsAUsageError) { ExpectUsageError(RunLucent({}), "lucent: error: "); }
 
 TEST(CliTest, UnknownSubCommandIsAUsageErrorThatNamesIt) {

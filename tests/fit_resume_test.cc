@@ -275,9 +275,11 @@ void ExpectSameRun(const fs::path& expected_path, const fs::path& actual_path, b
   }
   ASSERT_TRUE(a.HasTexture());
   ASSERT_TRUE(b.HasTexture());
-  const TextureMap ta = a.ReadTexture(), tb = b.ReadTexture();
-  EXPECT_TRUE(SameBits(ta.rho, tb.rho));
-  EXPECT_EQ(ta.count, tb.count);
+  for (int v = 0; v < static_cast<int>(a.info().variants.size()); ++v) {
+    const TextureMap ta = a.ReadTexture(v), tb = b.ReadTexture(v);
+    EXPECT_TRUE(SameBits(ta.rho, tb.rho)) << a.info().variants[v];
+    EXPECT_EQ(ta.count, tb.count) << a.info().variants[v];
+  }
   ASSERT_TRUE(a.HasSummary());
   ASSERT_TRUE(b.HasSummary());
   EXPECT_EQ(a.ReadSummary(), b.ReadSummary());

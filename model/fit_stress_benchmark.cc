@@ -1,0 +1,319 @@
+// Numerical stability at scale (issue 6): a million random profiles of the stress suite's
+// distributions (model/stress_profiles.h: 1..3 terms, scales 1e-8..1e8, fall-offs 0.05..50 /mm,
+// 3..5,000 samples, 0-20 % noise, outliers, nearly equal fall-offs) through FitProfile with each
+// solver back-end. Counts converged, reduced order and failed by reason; any NaN parameter,
+// non-finite cost, invalid profile or exception is a bug and is printed with the one call that
+// reproduces it (MakeStressProfile(seed, index) is a pure function). Worst-case and percentile
+// errors (logE against the generating profile, model/stress_profiles.h) over the converged fits,
+// and over the well-posed ones as model/exp_fitter_stress_test.cc defines them.
+//
+//   build/model/fit_stress_benchmark [--profiles N] [--first I] [--seed S] [--threads T]
+//                                    [--solver tiny_solver|ceres_problem|variable_projection|all]
+//                                    [--max-seconds S] [--trace 1]
+//   build/model/fit_stress_benchmark --show I [--seed S]   # one profile and its fits, printed
+//
+// It takes minutes (a benchmark, never a test); the figures are in docs/performance.md.
+
+#include "model/exp_fitter.h"
+#include "model/stress_profiles.h"
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <cstdint>
+#include <cstdio>
+#include <cstdlib>
+#include <exception>
+#include <map>
+#include <mutex>
+#include <sstream>
+#include <string>
+#include <thread>
+#include <vector>
+
+namespace lucent {
+namespace {
+
+// As model/exp_fitter_stress_test.cc: enough samples, and every generating term visible.
+constexpr int kMinWellPosedSamples = 30;
+constexpr double kVisibleShare = 0.2;
+constexpr int kMinVisibleSamples = 10;
+
+bool IsWellPosed(const StressProfile& p) {
+  if (static_cast<int>(p.r_mm.size()) < kMinWellPosedSamples) return false;
+  for (int k = 0; k < p.truth.num_terms(); ++k) {
+    int visible = 0;
+    for (double r : p.r_mm)
+      if (p.truth.c[k] * std::exp(-p.truth.falloff_per_mm[k] * r) >=
+          kVisibleShare * p.truth.Eval(r))
+        ++visible;
+    if (visible < kMinVisibleSamples) return false;
+  }
+  return true;
+}
+
+// What one solver did over the profiles.
+struct Tally {
+  int64_t profiles = 0;
+  int64_t converged = 0;
+  int64_t reduced_order = 0;
+  int64_t well_posed = 0;
+  int64_t well_posed_converged = 0;
+  std::map<FitFailure, int64_t> failures;
+  // Bugs: NaN/invalid results and exceptions, each with its index.
+  std::vector<std::pair<uint64_t, std::string>> bugs;
+  // logE against the truth of converged fits (all, and well-posed only).
+  std::vector<float> errors;
+  std::vector<float> well_posed_errors;
+  double worst_error = 0.0;
+  uint64_t worst_index = 0;
+  double worst_well_posed_error = 0.0;
+  uint64_t worst_well_posed_index = 0;
+  double seconds = 0.0;
+
+  void Add(const Tally& o) {
+    profiles += o.profiles;
+    converged += o.converged;
+    reduced_order += o.reduced_order;
+    well_posed += o.well_posed;
+    well_posed_converged += o.well_posed_converged;
+    for (const auto& [f, n] : o.failures) failures[f] += n;
+    bugs.insert(bugs.end(), o.bugs.begin(), o.bugs.end());
+    errors.insert(errors.end(), o.errors.begin(), o.errors.end());
+    well_posed_errors.insert(
+        well_posed_errors.end(), o.well_posed_errors.begin(), o.well_posed_errors.end());
+    if (o.worst_error > worst_error) {
+      worst_error = o.worst_error;
+      worst_index = o.worst_index;
+    }
+    if (o.worst_well_posed_error > worst_well_posed_error) {
+      worst_well_posed_error = o.worst_well_posed_error;
+      worst_well_posed_index = o.worst_well_posed_index;
+    }
+  }
+};
+
+void FitOne(uint64_t seed, uint64_t i, const ExpFitOptions& options, Tally* t) {
+  ++t->profiles;
+  try {
+    const StressProfile p = MakeStressProfile(seed, i);
+    const ProfileFit fit =
+        FitProfile(p.r_mm.data(), p.value.data(), static_cast<int>(p.r_mm.size()), options);
+    const bool well_posed = IsWellPosed(p);
+    t->well_posed += well_posed;
+    if (fit.report.converged) {
+      if (!fit.profile.IsValid() || !std::isfinite(fit.report.final_cost)) {
+        std::ostringstream what;
+        what << "converged with "
+             << (fit.profile.IsValid() ? "a non-finite cost" : "an invalid profile") << ": "
+             << fit.profile << " " << fit.report;
+        t->bugs.push_back({i, what.str()});
+        return;
+      }
+      ++t->converged;
+      if (fit.profile.num_terms() < options.max_terms) ++t->reduced_order;
+      const double e = LogErrorAgainstTruth(fit.profile, p);
+      if (!std::isfinite(e)) {
+        t->bugs.push_back({i, "non-finite error against the truth"});
+        return;
+      }
+      t->errors.push_back(static_cast<float>(e));
+      if (e > t->worst_error) {
+        t->worst_error = e;
+        t->worst_index = i;
+      }
+      if (well_posed) {
+        ++t->well_posed_converged;
+        t->well_posed_errors.push_back(static_cast<float>(e));
+        if (e > t->worst_well_posed_error) {
+          t->worst_well_posed_error = e;
+          t->worst_well_posed_index = i;
+        }
+      }
+    } else {
+      ++t->failures[fit.report.failure];
+      if (fit.profile.num_terms() != 0) t->bugs.push_back({i, "failed fit that still holds terms"});
+      if (fit.report.failure == FitFailure::kNone)
+        t->bugs.push_back({i, "failed fit without a reason"});
+    }
+  } catch (const std::exception& e) {
+    t->bugs.push_back({i, std::string("exception: ") + e.what()});
+  }
+}
+
+double Percentile(std::vector<float> v, double q) {
+  if (v.empty()) return std::nan("");
+  const size_t k = std::min(v.size() - 1, static_cast<size_t>(q * (v.size() - 1)));
+  std::nth_element(v.begin(), v.begin() + k, v.end());
+  return v[k];
+}
+
+// Fits profiles [first, first + profiles) on `threads` threads, stopping (at a chunk boundary)
+// once max_seconds have passed; with `trace` each index goes to stderr before its fit, so that a
+// message a back-end prints (Ceres' glog) can be tied to its profile.
+Tally RunSolver(FitSolver solver,
+                uint64_t seed,
+                int64_t first,
+                int64_t profiles,
+                int threads,
+                double max_seconds,
+                bool trace) {
+  ExpFitOptions options;
+  options.max_terms = 3;
+  options.solver = solver;
+  std::vector<Tally> parts(threads);
+  std::atomic<int64_t> next{first};
+  const int64_t last = first + profiles;
+  const auto start = std::chrono::steady_clock::now();
+  std::vector<std::thread> workers;
+  for (int w = 0; w < threads; ++w)
+    workers.emplace_back([&, w] {
+      for (;;) {
+        const int64_t begin = next.fetch_add(100);
+        if (begin >= last) return;
+        if (std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count() >
+            max_seconds)
+          return;
+        const int64_t end = std::min<int64_t>(last, begin + 100);
+        for (int64_t i = begin; i < end; ++i) {
+          if (trace) std::fprintf(stderr, "profile %lld\n", static_cast<long long>(i));
+          FitOne(seed, static_cast<uint64_t>(i), options, &parts[w]);
+        }
+      }
+    });
+  for (std::thread& w : workers) w.join();
+  Tally total;
+  for (const Tally& p : parts) total.Add(p);
+  total.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  return total;
+}
+
+void Print(FitSolver solver, uint64_t seed, const Tally& t) {
+  std::printf("\n%s: %lld profiles in %.1f s (%.0f fits/s)\n",
+              std::string(ToString(solver)).c_str(),
+              static_cast<long long>(t.profiles),
+              t.seconds,
+              t.profiles / std::max(1e-9, t.seconds));
+  std::printf("  converged      %10lld (%.3f %%), of which reduced order %lld\n",
+              static_cast<long long>(t.converged),
+              100.0 * t.converged / std::max<int64_t>(1, t.profiles),
+              static_cast<long long>(t.reduced_order));
+  for (const auto& [failure, n] : t.failures)
+    std::printf("  failed: %-22s %10lld\n",
+                std::string(ToString(failure)).c_str(),
+                static_cast<long long>(n));
+  std::printf("  well-posed     %10lld, converged %lld (%.3f %%)\n",
+              static_cast<long long>(t.well_posed),
+              static_cast<long long>(t.well_posed_converged),
+              100.0 * t.well_posed_converged / std::max<int64_t>(1, t.well_posed));
+  std::printf(
+      "  logE vs truth, converged:  median %.4f  p99 %.4f  p99.9 %.4f  worst %.4f "
+      "(MakeStressProfile(%llu, %llu))\n",
+      Percentile(t.errors, 0.5),
+      Percentile(t.errors, 0.99),
+      Percentile(t.errors, 0.999),
+      t.worst_error,
+      static_cast<unsigned long long>(seed),
+      static_cast<unsigned long long>(t.worst_index));
+  std::printf(
+      "  logE vs truth, well-posed: median %.4f  p99 %.4f  p99.9 %.4f  worst %.4f "
+      "(MakeStressProfile(%llu, %llu))\n",
+      Percentile(t.well_posed_errors, 0.5),
+      Percentile(t.well_posed_errors, 0.99),
+      Percentile(t.well_posed_errors, 0.999),
+      t.worst_well_posed_error,
+      static_cast<unsigned long long>(seed),
+      static_cast<unsigned long long>(t.worst_well_posed_index));
+  std::printf("  BUGS (NaN, invalid result, exception): %zu\n", t.bugs.size());
+  for (size_t k = 0; k < t.bugs.size() && k < 20; ++k)
+    std::printf("    MakeStressProfile(%llu, %llu): %s\n",
+                static_cast<unsigned long long>(seed),
+                static_cast<unsigned long long>(t.bugs[k].first),
+                t.bugs[k].second.c_str());
+  std::fflush(stdout);
+}
+
+}  // namespace
+}  // namespace lucent
+
+int main(int argc, char** argv) {
+  using namespace lucent;
+  int64_t profiles = 1000000;
+  int64_t first = 0;
+  uint64_t seed = 2026;
+  double max_seconds = 1e30;
+  int64_t show = -1;
+  bool trace = false;
+  std::string solver = "tiny_solver";
+  int threads = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  for (int a = 1; a + 1 < argc; a += 2) {
+    const std::string key = argv[a], value = argv[a + 1];
+    if (key == "--profiles")
+      profiles = std::atoll(value.c_str());
+    else if (key == "--first")
+      first = std::atoll(value.c_str());
+    else if (key == "--max-seconds")
+      max_seconds = std::atof(value.c_str());
+    else if (key == "--show")
+      show = std::atoll(value.c_str());
+    else if (key == "--trace")
+      trace = value == "1";
+    else if (key == "--seed")
+      seed = std::strtoull(value.c_str(), nullptr, 10);
+    else if (key == "--solver")
+      solver = value;
+    else if (key == "--threads")
+      threads = std::max(1, std::atoi(value.c_str()));
+    else {
+      std::fprintf(stderr, "fit_stress_benchmark: unknown option %s\n", key.c_str());
+      return 2;
+    }
+  }
+  if (show >= 0) {
+    const StressProfile p = MakeStressProfile(seed, static_cast<uint64_t>(show));
+    ExpFitOptions options;
+    options.max_terms = 3;
+    for (const auto& [name, s] :
+         {std::pair{"tiny_solver", FitSolver::kTinySolver},
+          std::pair{"ceres_problem", FitSolver::kCeresProblem},
+          std::pair{"variable_projection", FitSolver::kVariableProjection}}) {
+      options.solver = s;
+      const ProfileFit fit =
+          FitProfile(p.r_mm.data(), p.value.data(), static_cast<int>(p.r_mm.size()), options);
+      std::ostringstream out;
+      out << name << ": " << fit.profile << " " << fit.report << " logE vs truth "
+          << LogErrorAgainstTruth(fit.profile, p);
+      std::printf("%s\n", out.str().c_str());
+    }
+    std::ostringstream out;
+    out << p;
+    std::printf("MakeStressProfile(%llu, %lld) = %s\n",
+                static_cast<unsigned long long>(seed),
+                static_cast<long long>(show),
+                out.str().c_str());
+    return 0;
+  }
+  const std::pair<const char*, FitSolver> solvers[] = {
+      {"tiny_solver", FitSolver::kTinySolver},
+      {"ceres_problem", FitSolver::kCeresProblem},
+      {"variable_projection", FitSolver::kVariableProjection}};
+  std::printf("fit_stress_benchmark: %lld profiles of seed %llu, max_terms 3, %d threads\n",
+              static_cast<long long>(profiles),
+              static_cast<unsigned long long>(seed),
+              threads);
+  size_t bugs = 0;
+  bool known = false;
+  for (const auto& [name, s] : solvers) {
+    if (solver != "all" && solver != name) continue;
+    known = true;
+    const Tally t = RunSolver(s, seed, first, profiles, threads, max_seconds, trace);
+    Print(s, seed, t);
+    bugs += t.bugs.size();
+  }
+  if (!known) {
+    std::fprintf(stderr, "fit_stress_benchmark: unknown solver %s\n", solver.c_str());
+    return 2;
+  }
+  return bugs == 0 ? 0 : 1;
+}
