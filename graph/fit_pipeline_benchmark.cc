@@ -9,12 +9,14 @@
 //   4. spot detection accuracy against the plan's positions.
 // Not a test: timings vary with the machine's load; compare within one run.
 //
-//   build/graph/fit_pipeline_benchmark [DIR] [--frames-factor K]
+//   build/graph/fit_pipeline_benchmark [DIR] [--config FIT.yaml] [--reuse-sweep] [--fit-only] [--no-outliers]
+//                                      [--repeat-fraction F]
 
 #include <sys/resource.h>
 #include <tbb/parallel_for.h>
 
 #include <chrono>
+#include <ctime>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -24,6 +26,7 @@
 #include <vector>
 
 #include "graph/fit_run.h"
+#include "model/error_metric.h"
 #include "nodes/fit_variants.h"
 #include "nodes/sample_binning.h"
 #include "nodes/spot_detector.h"
@@ -50,6 +53,13 @@ double CpuSeconds() {
          1e-6 * u.ru_stime.tv_usec;
 }
 
+// CPU seconds of the calling thread: per-variant probes on a shared machine.
+double ThreadCpuSeconds() {
+  timespec ts{};
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return ts.tv_sec + 1e-9 * ts.tv_nsec;
+}
+
 double PeakMiB() {
   rusage u{};
   getrusage(RUSAGE_SELF, &u);
@@ -63,12 +73,18 @@ int main(int argc, char** argv) {
   double repeat_fraction = 0.17;  // 1024 + 174 = 1198 frames
   bool fit_only = false;           // --fit-only: stop after the per-variant timings
   bool no_outliers = false;        // --no-outliers: outlier rejection off (outlier_sigmas = 0)
+  std::string config_path;         // --config FIT.yaml: another fit config than the default
+  bool reuse_sweep = false;        // --reuse-sweep: keep the sweep an earlier run left in DIR
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     if (a == "--fit-only") {
       fit_only = true;
     } else if (a == "--no-outliers") {
       no_outliers = true;
+    } else if (a == "--reuse-sweep") {
+      reuse_sweep = true;
+    } else if (a == "--config" && i + 1 < argc) {
+      config_path = argv[++i];
     } else if (a == "--repeat-fraction" && i + 1 < argc) {
       repeat_fraction = std::atof(argv[++i]);
     } else {
@@ -103,13 +119,15 @@ int main(int argc, char** argv) {
   writer.reflection_sigma_px = 0.6;
   writer.reflection_energy = 1.0;  // the lit pixel about as bright as the glow next to it
   const auto t_write = Clock::now();
-  WriteSweep(dir,
-             plan,
-             camera,
-             SweepManifestFor(plan, camera, scene.channels),
-             [scene](double x, double y, uint64_t seed) { return RenderSpotFrame(scene, x, y, seed); },
-             writer);
-  std::printf("sweep: %zu frames of 32 x 32 px RGB HALF in %s (written in %.1f s)\n",
+  // The sweep is deterministic: --reuse-sweep keeps one that an earlier run wrote into DIR.
+  if (!reuse_sweep || !std::filesystem::exists(std::filesystem::path(dir) / "sweep.yaml"))
+    WriteSweep(dir,
+               plan,
+               camera,
+               SweepManifestFor(plan, camera, scene.channels),
+               [scene](double x, double y, uint64_t seed) { return RenderSpotFrame(scene, x, y, seed); },
+               writer);
+  std::printf("sweep: %zu frames of 32 x 32 px RGB HALF in %s (ready in %.1f s)\n",
               plan.frames.size(),
               dir.c_str(),
               Seconds(t_write));
@@ -125,7 +143,7 @@ int main(int argc, char** argv) {
   const double decode_s = Seconds(t);
 
   // 2. Fit only: the first 1024 frames light every pixel once; bin them beforehand.
-  FitConfig config;
+  FitConfig config = config_path.empty() ? FitConfig{} : LoadFitConfig(config_path);
   if (no_outliers) config.fitting.exp.outlier_sigmas = 0.0;
   SampleBinningOptions binning = config.binning;
   binning.pixel_pitch_mm = manifest.pixel_pitch_mm;
@@ -146,20 +164,44 @@ int main(int argc, char** argv) {
   }
   first_of_pixel.clear();
   const std::vector<VariantSpec> variants = config.VariantSpecs();
-  // Per variant on one thread, the first 64 points: where the fit time goes.
-  std::vector<double> variant_ms(variants.size(), 0.0);
+  // Per variant on one thread, 64 points spread over the field (every 16th: border and
+  // interior alike): where the fit time goes, and the mean logE (rho = 1, every valid sample,
+  // all channels) the fits reach, so that a faster fitter shows what it costs in accuracy.
+  constexpr int kProbePoints = 64;
+  auto probe = [&](int i) { return samples[static_cast<size_t>(i) * (samples.size() / kProbePoints)]; };
+  std::vector<double> variant_ms(variants.size(), 0.0), variant_log_error(variants.size(), 0.0);
   size_t rows = 0;
   for (size_t v = 0; v < variants.size(); ++v) {
-    const auto tv = Clock::now();
-    for (size_t i = 0; i < 64; ++i) FitVariants(samples[i], {variants[v]}, config.fitting, nullptr);
-    variant_ms[v] = 1e3 * Seconds(tv) / 64;
+    std::vector<PointResult> results(kProbePoints);
+    const double tv = ThreadCpuSeconds();
+    for (int i = 0; i < kProbePoints; ++i)
+      results[i] = FitVariants(probe(i), {variants[v]}, config.fitting, nullptr)[0];
+    variant_ms[v] = 1e3 * (ThreadCpuSeconds() - tv) / kProbePoints;
+    double sum = 0.0;
+    int count = 0;
+    for (int i = 0; i < kProbePoints; ++i) {
+      const PointSamples& s = probe(i);
+      for (int ch = 0; ch < s.num_channels; ++ch) {
+        std::vector<double> predicted(s.size()), measured(s.size());
+        for (int j = 0; j < s.size(); ++j) {
+          predicted[j] = EvalVariant(variants[v], results[i], ch, s.r_mm[j], s.theta[j]);
+          measured[j] = s.value[j * s.num_channels + ch];
+        }
+        const double e = ComputeLogError(predicted.data(), measured.data(), s.size()).log_error;
+        if (std::isfinite(e)) {
+          sum += e;
+          ++count;
+        }
+      }
+    }
+    variant_log_error[v] = count ? sum / count : NAN;
   }
-  for (size_t i = 0; i < 64; ++i) rows += samples[i].size();
+  for (int i = 0; i < kProbePoints; ++i) rows += probe(i).size();
   if (fit_only) {
     for (size_t v = 0; v < variants.size(); ++v)
-      std::printf("fit time per point, %s, 1 thread: %.2f ms\n", variants[v].name.c_str(),
-                  variant_ms[v]);
-    std::printf("samples per point: %.0f\n", rows / 64.0);
+      std::printf("fit CPU time per point, %s, 1 thread: %.2f ms, mean logE %.5f\n",
+                  variants[v].name.c_str(), variant_ms[v], variant_log_error[v]);
+    std::printf("samples per point: %.0f\n", rows / double(kProbePoints));
     return 0;
   }
   t = Clock::now();
@@ -206,10 +248,10 @@ int main(int argc, char** argv) {
   std::printf("| peak memory (whole program) | %.0f MiB |\n", PeakMiB());
   std::printf("| spot detection error | %.4f px RMS over %d frames |\n", std::sqrt(sum2 / n), n);
   std::printf("| superseded frames | %lld |\n", static_cast<long long>(summary.frames_superseded));
-  std::printf("| samples per point (first 64) | %.0f |\n", rows / 64.0);
+  std::printf("| samples per point (64 probe points) | %.0f |\n", rows / double(kProbePoints));
   for (size_t v = 0; v < variants.size(); ++v)
-    std::printf("| fit time per point, %s, 1 thread | %.2f ms |\n", variants[v].name.c_str(),
-                variant_ms[v]);
+    std::printf("| fit CPU time per point, %s, 1 thread | %.2f ms (mean logE %.5f) |\n",
+                variants[v].name.c_str(), variant_ms[v], variant_log_error[v]);
   for (size_t v = 0; v < summary.variants.size(); ++v)
     std::printf("| mean logE G, %s | %.4f |\n",
                 summary.variants[v].name.c_str(),
