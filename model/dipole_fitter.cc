@@ -39,11 +39,13 @@ void DipoleLogRds(DipoleModel model,
 }
 
 // Eq. 4 with the dipole: residual_i = log Rd(r_i) + k - log s_i.
+// Rows may be weighted (radial bins: residual times the square root of the bin's count).
 struct LogResidual {
   const std::vector<double>* r_mm;
   const std::vector<double>* log_value;
   DipoleModel model;
   double eta;
+  const std::vector<double>* sqrt_weight = nullptr;  // empty or null: every row weighs 1
 
   int NumResiduals() const { return static_cast<int>(r_mm->size()); }
 
@@ -53,9 +55,40 @@ struct LogResidual {
     const int n = NumResiduals();
     DipoleLogRds(model, exp(x[1]), exp(x[0]), eta, r_mm->data(), n, 1, residuals);
     for (int i = 0; i < n; ++i) residuals[i] += x[2] - (*log_value)[i];
+    if (sqrt_weight != nullptr && !sqrt_weight->empty())
+      for (int i = 0; i < n; ++i) residuals[i] *= (*sqrt_weight)[i];
     return true;
   }
 };
+
+// The samples averaged in `bins` bins of sqrt(r) (mean r, mean log value, weight = count), as
+// the exponential fitter's radial sample budget (model/exp_fitter.h SampleBudget).
+void RadialBinned(const std::vector<double>& r,
+                  const std::vector<double>& log_value,
+                  int bins,
+                  std::vector<double>* bin_r,
+                  std::vector<double>* bin_log_value,
+                  std::vector<double>* sqrt_weight) {
+  const auto [lo, hi] = std::minmax_element(r.begin(), r.end());
+  const double u_lo = std::sqrt(*lo);
+  const double span = std::sqrt(*hi) - u_lo;
+  std::vector<double> sum_r(bins, 0.0), sum_z(bins, 0.0);
+  std::vector<int> count(bins, 0);
+  for (size_t i = 0; i < r.size(); ++i) {
+    const int b = span > 0.0 ? std::clamp(static_cast<int>((std::sqrt(r[i]) - u_lo) / span * bins),
+                                          0, bins - 1)
+                             : 0;
+    sum_r[b] += r[i];
+    sum_z[b] += log_value[i];
+    ++count[b];
+  }
+  for (int b = 0; b < bins; ++b) {
+    if (count[b] == 0) continue;
+    bin_r->push_back(sum_r[b] / count[b]);
+    bin_log_value->push_back(sum_z[b] / count[b]);
+    sqrt_weight->push_back(std::sqrt(static_cast<double>(count[b])));
+  }
+}
 
 DipoleFit Failed(DipoleFit fit, FitFailure failure) {
   fit.report.converged = false;
@@ -127,6 +160,11 @@ bool DipoleFitOptions::Check(std::string* why) const {
     os << "init_line_search_steps must lie in [0, 100], got " << init_line_search_steps;
     return Fail(why, os.str());
   }
+  if (radial_bins != 0 && radial_bins < 2 * kNumParameters) {
+    os << "radial_bins must be 0 (every sample) or >= " << 2 * kNumParameters << ", got "
+       << radial_bins;
+    return Fail(why, os.str());
+  }
   if (init_max_samples < kNumParameters) {
     os << "init_max_samples must be >= " << kNumParameters << ", got " << init_max_samples;
     return Fail(why, os.str());
@@ -145,7 +183,8 @@ std::ostream& operator<<(std::ostream& os, const DipoleFitOptions& o) {
             << "]/mm, init_absorption_ratio=[" << o.init_min_absorption_ratio << ", "
             << o.init_max_absorption_ratio
             << "], init_line_search_steps=" << o.init_line_search_steps
-            << ", init_max_samples=" << o.init_max_samples << "}";
+            << ", init_max_samples=" << o.init_max_samples << ", radial_bins=" << o.radial_bins
+            << "}";
 }
 
 double DipoleFit::Eval(double r_mm) const {
@@ -306,7 +345,13 @@ DipoleFit FitDipole(const double* r_mm,
       std::log(best_ratio * start_sigma_t), std::log((1.0 - best_ratio) * start_sigma_t), k0);
 
   using AutoDiff = ceres::TinySolverAutoDiffFunction<LogResidual, Eigen::Dynamic, kNumParameters>;
-  const LogResidual functor{&r, &log_value, options.model, options.eta};
+  std::vector<double> bin_r, bin_log_value, sqrt_weight;
+  const bool binned = options.radial_bins > 0 && num_valid > options.radial_bins;
+  if (binned) RadialBinned(r, log_value, options.radial_bins, &bin_r, &bin_log_value, &sqrt_weight);
+  const LogResidual functor = binned
+                                  ? LogResidual{&bin_r, &bin_log_value, options.model, options.eta,
+                                                &sqrt_weight}
+                                  : LogResidual{&r, &log_value, options.model, options.eta};
   const AutoDiff function(functor);
   ceres::TinySolver<AutoDiff> solver;
   solver.options.max_num_iterations = options.max_iterations;
@@ -317,6 +362,13 @@ DipoleFit FitDipole(const double* r_mm,
 
   fit.report.iterations = summary.iterations;
   fit.report.final_cost = summary.final_cost;
+  if (binned && x.allFinite()) {  // Eq. 4 over the samples, not the bins
+    std::vector<double> residuals(num_valid);
+    LogResidual{&r, &log_value, options.model, options.eta}(x.data(), residuals.data());
+    double cost = 0.0;
+    for (double e : residuals) cost += 0.5 * e * e;
+    fit.report.final_cost = cost;
+  }
   const double sigma_a = std::exp(x[0]), sigma_s_prime = std::exp(x[1]);
   if (!x.allFinite() || !std::isfinite(summary.final_cost) || !std::isfinite(sigma_a) ||
       !std::isfinite(sigma_s_prime) || !(sigma_a > 0.0) || !(sigma_s_prime > 0.0)) {

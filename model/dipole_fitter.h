@@ -76,6 +76,10 @@ struct DipoleFitOptions {
   int init_line_search_steps = 12;
   // The start grid is scored on at most this many samples, evenly strided over the valid ones.
   int init_max_samples = 64;
+  // The solve sees the samples averaged in this many bins of sqrt(r), weighted by their counts
+  // (the exponential fitter's radial sample budget); 0 = every sample (the default here; the
+  // pipeline's FitStageOptions picks its own).
+  int radial_bins = 0;
 
   // True when every field is in range; otherwise says why.
   bool Check(std::string* why) const;

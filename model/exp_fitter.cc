@@ -8,6 +8,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <numbers>
 #include <sstream>
 
 namespace lucent {
@@ -321,14 +322,34 @@ Eigen::ArrayXd CombinedTarget(const SolveData& data, const std::vector<double>& 
   return z / data.channels();
 }
 
-// The rows of `data` picked by `rows` (sorted by distance), with samples at the same distance
-// merged into one row of
-// weight = count and their mean target: for an isotropic model, whose prediction depends on r
-// alone, sum_i (m(r) - z_i)^2 = w (m(r) - mean z)^2 + sum_i (z_i - mean z)^2, so the fit is
-// unchanged and only the constant, returned in *constant_cost, moves. Pixel grids repeat every
-// distance up to 8 times, so this cuts the rows several-fold.
+// The radial bins of a sample budget: equal widths in sqrt(r) over [r_lo, r_hi], so they are
+// finest next to the spot, where the fast terms live and the samples are fewest.
+struct RadialBins {
+  double u_lo = 0.0;
+  double inv_width = 0.0;  // 0: one bin per distinct distance (no binning)
+  int count = 0;
+
+  RadialBins() = default;
+  RadialBins(double r_lo, double r_hi, int bins) : count(bins) {
+    u_lo = std::sqrt(std::max(r_lo, 0.0));
+    const double span = std::sqrt(std::max(r_hi, 0.0)) - u_lo;
+    inv_width = span > 0.0 ? bins / span : 0.0;
+  }
+  bool active() const { return inv_width > 0.0; }
+  int Of(double r) const {
+    return std::clamp(static_cast<int>((std::sqrt(r) - u_lo) * inv_width), 0, count - 1);
+  }
+};
+
+// The rows of `data` picked by `rows` (sorted by distance), merged into weighted rows: samples
+// at the same distance always (for an isotropic model, whose prediction depends on r alone,
+// sum_i (m(r) - z_i)^2 = w (m(r) - mean z)^2 + sum_i (z_i - mean z)^2, so the fit is unchanged
+// and only the constant, returned in *constant_cost, moves; pixel grids repeat every distance
+// up to 8 times), and, with active `bins`, samples in the same radial bin (mean r, mean target:
+// an approximation that drops the profile's variation inside a bin, not a bias).
 SolveData GroupByDistance(const SolveData& data,
                           const std::vector<int>& rows,
+                          const RadialBins& bins,
                           double* constant_cost) {
   const int channels = data.channels();
   std::vector<double> r, w, target;
@@ -336,9 +357,17 @@ SolveData GroupByDistance(const SolveData& data,
   *constant_cost = 0.0;
   for (size_t begin = 0; begin < rows.size();) {
     size_t end = begin + 1;
-    while (end < rows.size() && data.r[rows[end]] == data.r[rows[begin]]) ++end;
+    const double r0 = data.r[rows[begin]];
+    if (bins.active()) {
+      const int bin = bins.Of(r0);
+      while (end < rows.size() && bins.Of(data.r[rows[end]]) == bin) ++end;
+    } else {
+      while (end < rows.size() && data.r[rows[end]] == r0) ++end;
+    }
     const double count = static_cast<double>(end - begin);
-    r.push_back(data.r[rows[begin]]);
+    double mean_r = 0.0;
+    for (size_t j = begin; j < end; ++j) mean_r += data.r[rows[j]];
+    r.push_back(bins.active() ? mean_r / count : r0);  // exact merge: r0 itself, bit for bit
     w.push_back(count);
     for (int ch = 0; ch < channels; ++ch) {
       double mean = 0.0;
@@ -361,6 +390,24 @@ SolveData GroupByDistance(const SolveData& data,
           target.data(), m, channels);
   grouped.sqrt_weight = Eigen::Map<Eigen::ArrayXd>(w.data(), m).sqrt();
   return grouped;
+}
+
+// Every k-th of the rows (sorted by distance), so that at most max_rows remain.
+std::vector<int> EvenlySpaced(const std::vector<int>& rows, int max_rows) {
+  if (static_cast<int>(rows.size()) <= max_rows) return rows;
+  std::vector<int> picked;
+  picked.reserve(max_rows);
+  const double step = static_cast<double>(rows.size()) / max_rows;
+  for (int j = 0; j < max_rows; ++j) picked.push_back(rows[static_cast<size_t>(j * step)]);
+  return picked;
+}
+
+// Half the sum of squared residuals of data at p (channels and row weights included).
+double CostAt(const SolveData& data, const Params& p) {
+  ExpSumCost cost(data, p.n);
+  Eigen::VectorXd res(cost.NumResiduals());
+  cost(p.x.data(), res.data(), nullptr);
+  return 0.5 * res.squaredNorm();
 }
 
 // Isotropic fit of all rows of data (any number of channels with shared fall-off).
@@ -390,8 +437,15 @@ CoreFit FitCore(const SolveData& all,
   std::sort(
       by_distance.begin(), by_distance.end(), [&](int a, int b) { return all.r[a] < all.r[b]; });
   std::vector<char> member(all.size());
+  // The sample budget (log objective only: the absolute one is for the NIST problems, whose
+  // every point counts). Bins span the distances of all rows, so that every solve of this fit
+  // sees the same bins.
+  const SampleBudget budget = log_objective ? options.sample_budget : SampleBudget::kAll;
+  const RadialBins bins = budget == SampleBudget::kRadialBins && all.size() > options.radial_bins
+                              ? RadialBins(all.r.minCoeff(), all.r.maxCoeff(), options.radial_bins)
+                              : RadialBins();
   // Solves on a set of rows (grouped by distance), from *p; adds the grouping constant back so
-  // that the reported cost is Eq. 4 over the individual samples.
+  // that the reported cost is Eq. 4 over the individual samples (exactly without bins).
   auto solve_rows =
       [&](const std::vector<int>& rows, Params* p, bool peel, double window_exponent = 2.0) {
         double constant_cost = 0.0;
@@ -405,7 +459,9 @@ CoreFit FitCore(const SolveData& all,
           for (int i : by_distance)
             if (member[i]) sorted_rows.push_back(i);
         }
-        const SolveData data = GroupByDistance(all, sorted_rows, &constant_cost);
+        if (budget == SampleBudget::kSubsample)
+          sorted_rows = EvenlySpaced(sorted_rows, options.max_samples);
+        const SolveData data = GroupByDistance(all, sorted_rows, bins, &constant_cost);
         const Eigen::ArrayXd peel_target =
             log_objective ? CombinedTarget(data, fit.log_scale)
                           : Eigen::ArrayXd(data.target.col(0).max(1e-300).log());
@@ -459,7 +515,10 @@ CoreFit FitCore(const SolveData& all,
   fit.inliers = rows;
   fit.report.num_outliers = all.size() - static_cast<int>(rows.size());
   fit.report.iterations = iterations;
-  fit.report.final_cost = out.cost;
+  // With a sample budget the solves saw bins or a subset: report Eq. 4 over the inliers.
+  fit.report.final_cost =
+      out.converged && budget != SampleBudget::kAll ? CostAt(Subset(all, rows), fit.params)
+                                                    : out.cost;
   fit.report.num_terms = out.converged ? fit.params.n : 0;
   fit.report.num_samples = static_cast<int>(fit.inliers.size());
   fit.report.converged = out.converged;
@@ -542,6 +601,76 @@ double AnisotropicCost(const SolveData& data,
   return cost;
 }
 
+// The rows of an anisotropic solve under a sample budget (data: one target column, unweighted).
+// kRadialBins: cells of 4 L direction wedges (edges at the segment centres and quarter-way
+// between, so the hat weights are linear inside a cell and its mean direction carries their
+// mean; 2 L wedges measured 2.6x the error against the truth of every sample on a strongly
+// anisotropic profile, 4 L 1.3x, 8 L 1.06x at 1.3x the time) times max(8, radial_bins / 4)
+// bins of sqrt(r); one row per non-empty cell with the
+// mean distance, direction and target, weighted by its count. kSubsample: a fixed
+// pseudo-random max_samples of them.
+SolveData BinDirections(const SolveData& data,
+                        const std::vector<double>& theta,
+                        const ExpFitOptions& options,
+                        std::vector<double>* cell_theta) {
+  const int size = data.size();
+  if (options.sample_budget == SampleBudget::kSubsample) {
+    // A fixed pseudo-random subset (a pixel grid's regular order aliases with any stride and
+    // leaves directions without samples), in storage order; deterministic.
+    std::vector<std::pair<uint64_t, int>> keyed(size);
+    for (int i = 0; i < size; ++i) {
+      uint64_t h = 0x9E3779B97F4A7C15ull * static_cast<uint64_t>(i + 1);
+      h ^= h >> 31;
+      keyed[i] = {h * 0xBF58476D1CE4E5B9ull, i};
+    }
+    const int keep = std::min(size, options.max_samples);
+    std::partial_sort(keyed.begin(), keyed.begin() + keep, keyed.end());
+    std::vector<int> rows(keep);
+    for (int j = 0; j < keep; ++j) rows[j] = keyed[j].second;
+    std::sort(rows.begin(), rows.end());
+    cell_theta->clear();
+    for (int i : rows) cell_theta->push_back(theta[i]);
+    return Subset(data, rows);
+  }
+  const int wedges = 4 * options.num_segments;
+  const int radial = std::max(8, options.radial_bins / 4);
+  if (size <= wedges * radial / 2) {
+    *cell_theta = theta;
+    return data;
+  }
+  const RadialBins bins(data.r.minCoeff(), data.r.maxCoeff(), radial);
+  const double wedge_width = 2.0 * std::numbers::pi / wedges;
+  const int cells = wedges * radial;
+  std::vector<double> sum_r(cells, 0.0), sum_theta(cells, 0.0), sum_z(cells, 0.0);
+  std::vector<int> count(cells, 0);
+  for (int i = 0; i < size; ++i) {
+    double t = std::fmod(theta[i], 2.0 * std::numbers::pi);
+    if (t < 0.0) t += 2.0 * std::numbers::pi;
+    const int wedge = std::min(static_cast<int>(t / wedge_width), wedges - 1);
+    const int cell = wedge * radial + bins.Of(data.r[i]);
+    sum_r[cell] += data.r[i];
+    sum_theta[cell] += t;
+    sum_z[cell] += data.target(i, 0);
+    ++count[cell];
+  }
+  std::vector<double> r, z, w;
+  cell_theta->clear();
+  for (int c = 0; c < cells; ++c) {
+    if (count[c] == 0) continue;
+    r.push_back(sum_r[c] / count[c]);
+    cell_theta->push_back(sum_theta[c] / count[c]);
+    z.push_back(sum_z[c] / count[c]);
+    w.push_back(count[c]);
+  }
+  SolveData binned;
+  binned.objective = data.objective;
+  const int m = static_cast<int>(r.size());
+  binned.r = Eigen::Map<Eigen::ArrayXd>(r.data(), m);
+  binned.target = Eigen::Map<Eigen::ArrayXd>(z.data(), m);
+  binned.sqrt_weight = Eigen::Map<Eigen::ArrayXd>(w.data(), m).sqrt();
+  return binned;
+}
+
 // Eq. 3 by block coordinate descent over the segments, from the given start profiles.
 // data holds one log target column (a channel, or the combined target of Eq. 5).
 std::vector<ExpProfile> FitSegments(const SolveData& data,
@@ -552,6 +681,16 @@ std::vector<ExpProfile> FitSegments(const SolveData& data,
                                     int* iterations) {
   const int num_segments = options.num_segments;
   reports->assign(num_segments, FitReport{});
+  if (options.sample_budget != SampleBudget::kAll && data.objective == FitObjective::kLog &&
+      data.sqrt_weight.size() == 0) {
+    std::vector<double> cell_theta;
+    const SolveData cells = BinDirections(data, theta, options, &cell_theta);
+    if (cells.size() < data.size()) {
+      ExpFitOptions all_rows = options;
+      all_rows.sample_budget = SampleBudget::kAll;
+      return FitSegments(cells, cell_theta, std::move(segments), all_rows, reports, iterations);
+    }
+  }
   // Rows in each segment's hat support and their weights.
   std::vector<std::vector<int>> rows(num_segments);
   std::vector<std::vector<double>> weight(num_segments);
@@ -710,11 +849,13 @@ AnisotropicSet FitAnisotropicSet(const SolveData& data,
   column.target = CombinedTarget(inliers, log_scale);
   set.segments =
       FitSegments(column, inlier_theta, std::move(starts), options, &set.reports, &set.iterations);
+  // Refinements below start next to the solution: one sweep each (the rejection rounds
+  // measured as accurate as full sweeps and about a third cheaper, docs/fitters.md).
+  ExpFitOptions one_sweep = options;
+  one_sweep.segment_sweeps = 1;
   if (options.shared_falloff && channels > 1) {
     // Alternate the exact minimiser of the scales given the shapes (Eq. 5 is additive in the
     // log-scales) with a sweep of the shapes on the updated combined target.
-    ExpFitOptions one_sweep = options;
-    one_sweep.segment_sweeps = 1;
     for (int pass = 0; pass < 2; ++pass) {
       const Eigen::ArrayXd log_m = AnisotropicLogModel(inliers, inlier_theta, set.segments);
       for (int ch = 1; ch < channels; ++ch) log_scale[ch] = (inliers.target.col(ch) - log_m).mean();
@@ -739,7 +880,7 @@ AnisotropicSet FitAnisotropicSet(const SolveData& data,
       column.r = inliers.r;
       column.target = CombinedTarget(inliers, log_scale);
       set.segments =
-          FitSegments(column, inlier_theta, set.segments, options, &set.reports, &set.iterations);
+          FitSegments(column, inlier_theta, set.segments, one_sweep, &set.reports, &set.iterations);
     }
   }
   set.num_rejected = data.size() - static_cast<int>(kept.size());
@@ -765,6 +906,20 @@ std::string_view ToString(FitSolver solver) {
 
 std::ostream& operator<<(std::ostream& os, FitSolver solver) { return os << ToString(solver); }
 
+std::string_view ToString(SampleBudget budget) {
+  switch (budget) {
+    case SampleBudget::kAll:
+      return "all";
+    case SampleBudget::kRadialBins:
+      return "radial_bins";
+    case SampleBudget::kSubsample:
+      return "subsample";
+  }
+  return "unknown";
+}
+
+std::ostream& operator<<(std::ostream& os, SampleBudget budget) { return os << ToString(budget); }
+
 bool ExpFitOptions::Check(std::string* why) const {
   auto fail = [&](const std::string& message) {
     if (why) *why = message;
@@ -788,6 +943,9 @@ bool ExpFitOptions::Check(std::string* why) const {
   if (!(max_outlier_fraction >= 0.0 && max_outlier_fraction < 1.0))
     return fail("max_outlier_fraction must be in [0, 1)");
   if (segment_sweeps < 1) return fail("segment_sweeps must be at least 1");
+  if (!(wedge_restart_fraction >= 0.0)) return fail("wedge_restart_fraction must be >= 0");
+  if (radial_bins < 4 || radial_bins > 100000) return fail("radial_bins must be in 4..100000");
+  if (max_samples < 8) return fail("max_samples must be at least 8");
   if (objective == FitObjective::kAbsolute && num_segments != 1)
     return fail("the absolute objective supports isotropic fits only");
   return true;
@@ -797,7 +955,8 @@ std::ostream& operator<<(std::ostream& os, const ExpFitOptions& o) {
   return os << "ExpFitOptions{max_terms=" << o.max_terms << ", num_segments=" << o.num_segments
             << ", shared_falloff=" << o.shared_falloff
             << ", objective=" << (o.objective == FitObjective::kLog ? "log" : "absolute")
-            << ", solver=" << o.solver << ", max_iterations=" << o.max_iterations << "}";
+            << ", solver=" << o.solver << ", max_iterations=" << o.max_iterations
+            << ", sample_budget=" << o.sample_budget << "}";
 }
 
 ProfileFit FitProfile(const double* r_mm,
@@ -911,16 +1070,17 @@ PointFit FitPointModel(const PointSamples& samples, const ExpFitOptions& options
     }
     // Anisotropic: every segment starts from the isotropic fit, on its inliers. To an isotropic
     // model a strong anisotropy (an order of magnitude between directions) can look like
-    // outliers and hide real ones; so when the anisotropic model still finds outliers, the fit
-    // is repeated with each segment started from an isotropic fit of its own wedge (the samples
-    // nearest its centre, its outliers rejected), and the fit with the lower trimmed cost wins.
+    // outliers and hide real ones; so when the anisotropic model still rejects more than
+    // wedge_restart_fraction of the samples, the fit is repeated with each segment started
+    // from an isotropic fit of its own wedge (the samples nearest its centre, its outliers
+    // rejected), and the fit with the lower trimmed cost wins.
     AnisotropicSet best = FitAnisotropicSet(data,
                                             theta,
                                             std::vector<ExpProfile>(options.num_segments, iso),
                                             core.inliers,
                                             core.log_scale,
                                             options);
-    if (best.num_rejected > 0) {
+    if (best.num_rejected > options.wedge_restart_fraction * data.size()) {
       std::vector<int> wedge_rows;
       std::vector<ExpProfile> wedge_starts =
           WedgeStarts(data, theta, iso, options, &wedge_rows, &fit.report.iterations);

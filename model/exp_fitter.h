@@ -53,6 +53,22 @@ enum class FitSolver {
 std::string_view ToString(FitSolver solver);
 std::ostream& operator<<(std::ostream& os, FitSolver solver);
 
+// How many rows a solve of the log objective sees (docs/fitters.md has the measurements).
+// Samples at exactly the same distance always merge into one weighted row (exact for an
+// isotropic model); the budget decides what happens beyond that.
+enum class SampleBudget {
+  kAll,         // every sample is a row.
+  kRadialBins,  // samples averaged in bins of sqrt(r) (isotropic solves: radial_bins bins;
+                // anisotropic: 2 L direction wedges of radial_bins / 4 bins, at least 8), one
+                // row per non-empty bin weighted by its count. Outliers are still judged, and
+                // errors reported, on the individual samples.
+  kSubsample,   // at most max_samples rows: evenly spaced in distance order (isotropic), a
+                // fixed pseudo-random subset (anisotropic).
+};
+
+std::string_view ToString(SampleBudget budget);
+std::ostream& operator<<(std::ostream& os, SampleBudget budget);
+
 // Options of every exponential fit; the keys of configs/fit/*.yaml mirror these fields.
 struct ExpFitOptions {
   // Most exponential terms n per profile (1..4).
@@ -96,6 +112,16 @@ struct ExpFitOptions {
   double max_outlier_fraction = 0.2;
   // Block coordinate sweeps over the segments of an anisotropic fit.
   int segment_sweeps = 3;
+  // An anisotropic fit that still rejects more than this fraction of the samples is repeated
+  // from isotropic fits of each segment's own wedge (masking: to an isotropic start a strong
+  // anisotropy can look like outliers and hide real ones), and the better fit is kept. 0: after
+  // any rejection (docs/fitters.md: 0.02 halves seg8 fit time and costs up to 20 % in logE).
+  double wedge_restart_fraction = 0.0;
+  // The rows each solve of the log objective sees (the absolute objective uses every sample).
+  // (kAll here, so the fitter alone is exact; the pipeline's FitStageOptions picks its own.)
+  SampleBudget sample_budget = SampleBudget::kAll;
+  int radial_bins = 64;
+  int max_samples = 512;
 
   // True when every field is in range; otherwise says why.
   bool Check(std::string* why) const;

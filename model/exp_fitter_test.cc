@@ -8,7 +8,10 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
+#include <cstdio>
+#include <string>
 #include <limits>
 #include <random>
 
@@ -194,6 +197,75 @@ INSTANTIATE_TEST_SUITE_P(Variants,
                                             ::testing::Values(0.0, 0.02),
                                             ::testing::Values(1, 2, 3)));
 
+// The sample budgets against every sample, on the same data: radial bins lose a little
+// information, not the answer; subsampling loses what it drops. Bounds are the measured values
+// (in the instantiation's comments) with a margin of about 1.5x.
+struct BudgetCase {
+  SampleBudget budget;
+  // logE against the truth: noise-free isotropic (the bias of binning), noisy isotropic and
+  // noisy anisotropic, each relative to the fit of every sample on the same data (noisy) or
+  // absolute (noise-free).
+  double max_noise_free_log_error;
+  double max_noisy_ratio;
+  double max_anisotropic_ratio;
+};
+
+class SampleBudgetRecovery : public ::testing::TestWithParam<BudgetCase> {};
+
+TEST_P(SampleBudgetRecovery, StaysCloseToEverySample) {
+  const BudgetCase c = GetParam();
+  ExpFitOptions all;
+  all.max_terms = 3;
+  ExpFitOptions budget = all;
+  budget.sample_budget = c.budget;
+  // A fine grid: 5,000 samples, far more rows than the budget keeps.
+  PointSamples s = GridSamples(0.04, 2.0, 1);
+  ASSERT_GT(s.size(), 20 * budget.radial_bins);
+  const PointModel truth = MakeIsotropicModel({kThreeTerms});
+  Synthesize(truth, 0.0, 3, &s);
+  const PointFit exact = FitPointModel(s, budget);
+  ASSERT_TRUE(exact.report.converged) << exact.report;
+  EXPECT_LT(LogErrorAgainstTruth(exact.model, truth, s), c.max_noise_free_log_error);
+
+  Synthesize(truth, 0.02, 5, &s);
+  const PointFit noisy_all = FitPointModel(s, all);
+  const PointFit noisy = FitPointModel(s, budget);
+  ASSERT_TRUE(noisy_all.report.converged && noisy.report.converged) << noisy.report;
+  EXPECT_LT(LogErrorAgainstTruth(noisy.model, truth, s),
+            c.max_noisy_ratio * LogErrorAgainstTruth(noisy_all.model, truth, s));
+  // The reported cost is Eq. 4 over the samples, whichever rows the solver saw: never below
+  // the optimum over every sample (up to the solver's tolerance).
+  EXPECT_GE(noisy.report.final_cost, noisy_all.report.final_cost * (1.0 - 1e-6));
+
+  PointSamples a = GridSamples(0.05, 2.5, 1);
+  const PointModel anisotropic = AnisotropicTruth(8, 1, false, 2);
+  Synthesize(anisotropic, 0.02, 7, &a);
+  all.num_segments = budget.num_segments = 8;
+  all.max_terms = budget.max_terms = 2;
+  const PointFit aniso_all = FitPointModel(a, all);
+  const PointFit aniso = FitPointModel(a, budget);
+  ASSERT_TRUE(aniso_all.report.converged && aniso.report.converged) << aniso.report;
+  EXPECT_LT(LogErrorAgainstTruth(aniso.model, anisotropic, a),
+            c.max_anisotropic_ratio * LogErrorAgainstTruth(aniso_all.model, anisotropic, a));
+  std::printf("budget %s: logE vs truth noise-free %.3g, noisy %.4g (all samples %.4g), "
+              "anisotropic %.4g (all samples %.4g)\n",
+              std::string(ToString(c.budget)).c_str(), LogErrorAgainstTruth(exact.model, truth, s),
+              LogErrorAgainstTruth(noisy.model, truth, s),
+              LogErrorAgainstTruth(noisy_all.model, truth, s),
+              LogErrorAgainstTruth(aniso.model, anisotropic, a),
+              LogErrorAgainstTruth(aniso_all.model, anisotropic, a));
+}
+
+INSTANTIATE_TEST_SUITE_P(Budgets,
+                         SampleBudgetRecovery,
+                         ::testing::Values(
+                             // measured 7.8e-5 (the bins' second-order bias), 0.99, 1.31
+                             BudgetCase{SampleBudget::kRadialBins, 2e-4, 1.2, 2.0},
+                             // measured 2.5e-9 (exact samples), 1.97 (noise: sqrt(5000 / 512)
+                             // = 3.1 expected), 13.6 (512 random samples keep about 7 within
+                             // the fast terms' 0.3 mm: their extrapolation is the error)
+                             BudgetCase{SampleBudget::kSubsample, 1e-6, 3.0, 20.0}));
+
 TEST(ExpFitter, ReducesOrderForNearlyEqualFalloffs) {
   PointSamples s = GridSamples(0.15, 3.0, 1);
   const ExpProfile truth{{1.0, 1.0}, {2.02, 2.0}};
@@ -355,6 +427,41 @@ TEST(ExpFitterBadInput, DirectionWithNoSamples) {
   for (int l : {0, 1, 7}) EXPECT_TRUE(fit.segment_reports[l].converged) << fit.segment_reports[l];
   // Empty segments fall back to the isotropic profile: the model stays valid everywhere.
   for (const ExpProfile& p : fit.model.profiles) EXPECT_TRUE(p.IsValid()) << p;
+}
+
+TEST(ExpFitterBadInput, BorderPointSegmentsStayBounded) {
+  // A lit point on the field's edge: only the half-plane x >= 0 (and a sliver beyond) is
+  // sampled, so the segments facing the border see a few grazing samples. No segment may
+  // extrapolate to a value far from the truth at the point's nearest distance (renders
+  // evaluate there) - the failure seen on sweeps was a term of c = 4e17, d = 324 / mm.
+  for (const uint32_t seed : {1u, 2u, 3u, 4u, 5u, 6u}) {
+    PointSamples all = GridSamples(0.1, 2.0, 1);
+    const PointModel truth = AnisotropicTruth(8, 1, false, 3);
+    Synthesize(truth, 0.03, seed, &all);
+    PointSamples s;
+    for (int i = 0; i < all.size(); ++i) {
+      if (all.r_mm[i] * std::cos(all.theta[i]) < -0.1 - 0.01 * seed) continue;
+      s.r_mm.push_back(all.r_mm[i]);
+      s.theta.push_back(all.theta[i]);
+      s.value.push_back(all.value[i]);
+    }
+    ExpFitOptions options;
+    options.num_segments = 8;
+    options.max_terms = 3;
+    for (const SampleBudget budget : {SampleBudget::kAll, SampleBudget::kRadialBins}) {
+      options.sample_budget = budget;
+      const PointFit fit = FitPointModel(s, options);
+      ASSERT_TRUE(fit.report.converged) << fit.report;
+      const double r_min = *std::min_element(s.r_mm.begin(), s.r_mm.end());
+      for (int l = 0; l < 8; ++l) {
+        const double theta = kTwoPi * l / 8;
+        const double ratio = fit.model.Eval(0, r_min, theta) / truth.Eval(0, r_min, theta);
+        EXPECT_LT(std::abs(std::log(ratio)), std::log(3.0))
+            << "seed " << seed << " segment " << l << " budget " << budget << ": "
+            << fit.model.profiles[l] << " vs " << truth.profiles[l];
+      }
+    }
+  }
 }
 
 TEST(ExpFitterBadInput, MalformedSamplesAndOptions) {

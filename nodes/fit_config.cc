@@ -63,6 +63,9 @@ std::vector<Section> Sections(FitConfig& c) {
         {"min_outlier_log_error", &e.min_outlier_log_error},
         {"max_outlier_fraction", &e.max_outlier_fraction},
         {"segment_sweeps", &e.segment_sweeps},
+        {"wedge_restart_fraction", &e.wedge_restart_fraction},
+        {"radial_bins", &e.radial_bins},
+        {"max_samples", &e.max_samples},
         {"merge_identical_channels", &c.fitting.merge_identical_channels},
         {"isotropy_test", &c.fitting.isotropy_test},
         {"isotropy_z", &c.fitting.isotropy_z}}},
@@ -70,7 +73,8 @@ std::vector<Section> Sections(FitConfig& c) {
        {{"eta", &c.fitting.dipole.eta},
         {"max_iterations", &c.fitting.dipole.max_iterations},
         {"init_grid_size", &c.fitting.dipole.init_grid_size},
-        {"init_max_samples", &c.fitting.dipole.init_max_samples}}},
+        {"init_max_samples", &c.fitting.dipole.init_max_samples},
+        {"radial_bins", &c.fitting.dipole.radial_bins}}},
       {"texture",
        {{"min_noise_multiple", &c.texture.min_noise_multiple},
         {"max_saturation_fraction", &c.texture.max_saturation_fraction},
@@ -92,6 +96,18 @@ const char* SolverKey(FitSolver solver) {
   for (const auto& [key, s] : kSolvers)
     if (s == solver) return key;
   return "tiny_solver";
+}
+
+constexpr std::pair<const char*, SampleBudget> kBudgets[] = {
+    {"all", SampleBudget::kAll},
+    {"radial_bins", SampleBudget::kRadialBins},
+    {"subsample", SampleBudget::kSubsample},
+};
+
+const char* BudgetKey(SampleBudget budget) {
+  for (const auto& [key, b] : kBudgets)
+    if (b == budget) return key;
+  return "all";
 }
 
 std::string Format(double v) {
@@ -148,8 +164,10 @@ std::string FitConfig::CanonicalText() const {
       if (auto* b = std::get_if<bool*>(&f.value)) text += **b ? "true" : "false";
       text += "\n";
     }
-    if (std::string(section.name) == "fitting")
+    if (std::string(section.name) == "fitting") {
       text += std::string("fitting.solver: ") + SolverKey(fitting.exp.solver) + "\n";
+      text += std::string("fitting.sample_budget: ") + BudgetKey(fitting.exp.sample_budget) + "\n";
+    }
   }
   return text;
 }
@@ -223,6 +241,19 @@ FitConfig Parse(const YamlMap& map) {
           sub.Fail("solver",
                    "unknown solver '" + solver +
                        "' (known: tiny_solver, ceres_problem, variable_projection)");
+      }
+      std::string budget;
+      if (sub.Get("sample_budget", &budget)) {
+        bool known = false;
+        for (const auto& [key, b] : kBudgets) {
+          if (budget == key) {
+            config.fitting.exp.sample_budget = b;
+            known = true;
+          }
+        }
+        if (!known)
+          sub.Fail("sample_budget",
+                   "unknown sample budget '" + budget + "' (known: all, radial_bins, subsample)");
       }
     }
   }

@@ -55,6 +55,25 @@ TEST(FitConfig, KeysSetTheirFields) {
   EXPECT_NE(c.CanonicalText().find("fitting.solver: variable_projection"), std::string::npos);
 }
 
+TEST(FitConfig, SampleBudgetKeys) {
+  const FitConfig c = ParseFitConfig(
+      "fitting: {sample_budget: subsample, max_samples: 100, radial_bins: 32, "
+      "wedge_restart_fraction: 0.01}\n",
+      "c.yaml");
+  EXPECT_EQ(c.fitting.exp.sample_budget, SampleBudget::kSubsample);
+  EXPECT_EQ(c.fitting.exp.max_samples, 100);
+  EXPECT_EQ(c.fitting.exp.radial_bins, 32);
+  EXPECT_EQ(c.fitting.exp.wedge_restart_fraction, 0.01);
+  EXPECT_NE(c.CanonicalText().find("fitting.sample_budget: subsample"), std::string::npos);
+  // The budget changes the fit, so it changes the run's fingerprint.
+  EXPECT_NE(c.CanonicalText(), FitConfig{}.CanonicalText());
+  EXPECT_EQ(ErrorOf([] { ParseFitConfig("fitting: {sample_budget: half}\n", "f.yaml"); }),
+            "f.yaml: key 'fitting.sample_budget': unknown sample budget 'half' (known: all, "
+            "radial_bins, subsample)");
+  EXPECT_EQ(ErrorOf([] { ParseFitConfig("fitting: {radial_bins: 2}\n", "f.yaml"); }),
+            "f.yaml: fitting: radial_bins must be in 4..100000");
+}
+
 TEST(FitConfig, BadKeysAndValuesAreConfigErrorsNamingTheKey) {
   EXPECT_EQ(ErrorOf([] { ParseFitConfig("fitting: {max_trems: 2}\n", "f.yaml"); }),
             "f.yaml: key 'fitting.max_trems': unknown key");

@@ -48,10 +48,19 @@ DipoleModel DipoleModelOf(const VariantSpec& spec);
 // How the fit stage runs.
 struct FitStageOptions {
   // The exponential fitter (max_terms, outliers, solver ...); num_segments and shared_falloff
-  // are set per variant.
-  ExpFitOptions exp;
-  // The dipole fitter; its model is set per variant.
-  DipoleFitOptions dipole;
+  // are set per variant. The pipeline fits radial bins of the samples (docs/fitters.md: about
+  // 4x faster for +0.2..1 % in logE), where the fitter alone defaults to every sample.
+  ExpFitOptions exp = [] {
+    ExpFitOptions o;
+    o.sample_budget = SampleBudget::kRadialBins;
+    return o;
+  }();
+  // The dipole fitter; its model is set per variant. Radial bins as for exp.
+  DipoleFitOptions dipole = [] {
+    DipoleFitOptions o;
+    o.radial_bins = 64;
+    return o;
+  }();
   // Fit channels with identical values once.
   bool merge_identical_channels = true;
   // Skip anisotropic fits where the isotropy test finds no direction dependence.

@@ -8,6 +8,9 @@ fitting:
   outlier_sigmas: 5
   isotropy_test: true         # skip anisotropic fits where the samples show no direction
   merge_identical_channels: true
+  sample_budget: radial_bins  # solves see samples averaged in 64 bins of sqrt(r) (docs/fitters.md)
+  radial_bins: 64
+  wedge_restart_fraction: 0   # repeat an anisotropic fit from wedge starts after any outlier
 texture:
   min_noise_multiple: 10      # Eq. 6 uses medium intensities only
   max_saturation_fraction: 0.5
