@@ -277,6 +277,15 @@ int SupportedTerms(const SolveData& data, int max_terms) {
   return std::min({max_terms, distinct / 2, by_residuals});
 }
 
+// True when the parameters give a valid profile (finite positive c_k, finite ordered d_k > 0)
+// with finite channel scales and a finite cost.
+bool FiniteSolution(const Params& p, double cost) {
+  if (!std::isfinite(cost) || !p.x.allFinite()) return false;
+  ExpProfile profile;
+  FromParams(p, &profile.c, &profile.falloff_per_mm);
+  return profile.IsValid();
+}
+
 // Solves with order reduction: from `start` (n terms), remove redundant terms and re-solve;
 // a failed solve restarts from a peeled start with one term fewer.
 SolveOutcome SolveWithReduction(const SolveData& data,
@@ -289,6 +298,13 @@ SolveOutcome SolveWithReduction(const SolveData& data,
   while (true) {
     out = RunSolver(data, options, p);
     *iterations += out.iterations;
+    // A solve that stalled in a far-off valley can end "converged" at non-finite scales (the
+    // stress benchmark found c = inf, d = 9e81 on 5 samples with an outlier): a numerical
+    // failure, retried like any other.
+    if (out.converged && !FiniteSolution(*p, out.cost)) {
+      out.converged = false;
+      out.failure = FitFailure::kNumerical;
+    }
     if (!out.converged) {
       if (p->n <= 1) return out;
       *p = PeelStart(data.r, peel_target, p->n - 1, log_scale);

@@ -8,6 +8,9 @@
 
 #include <Eigen/Core>
 
+#include <algorithm>
+#include <cmath>
+
 #include <vector>
 
 namespace lucent::internal {
@@ -28,11 +31,13 @@ struct SolveData {
   int channels() const { return static_cast<int>(target.cols()); }
 };
 
-// Unpacks the fall-offs d_k from x = (a, u): d_n = e^{u_n}, d_k = d_{k+1} + e^{u_k}.
+// Unpacks the fall-offs d_k from x = (a, u): d_n = e^{u_n}, d_k = d_{k+1} + e^{u_k}. u is
+// capped at 700 so that e^u stays finite: an infinite e^u times a zero term share made NaN
+// Jacobians (the stress benchmark; such a fit fails as non-finite, model/exp_fitter.cc).
 inline void Falloffs(const double* x, int n, double* d, double* eu) {
   double acc = 0.0;
   for (int k = n - 1; k >= 0; --k) {
-    eu[k] = std::exp(x[n + k]);
+    eu[k] = std::exp(std::min(x[n + k], 700.0));
     acc += eu[k];
     d[k] = acc;
   }
