@@ -492,6 +492,9 @@ FitRunSummary RunFit(const FitRunOptions& options) {
     binning.num_segments = std::max(binning.num_segments, v.num_segments);
   if (!binning.Check(&why)) throw ConfigError("fit config: binning: " + why);
   FitStageCounters counters = CountersFrom(run);
+  // Fitting time per variant in this process (a resumed run counts only its own points).
+  std::vector<double> fit_seconds(num_variants, 0.0);
+  int64_t points_timed = 0;
   if (!todo.empty() && !stopped()) {
     struct Fitted {
       size_t seq = 0;
@@ -500,6 +503,7 @@ FitRunSummary RunFit(const FitRunOptions& options) {
       PointSamples samples;
       std::vector<PointResult> results;
       FitStageCounters counters;
+      std::vector<double> variant_seconds;
     };
     flow::graph g;
     size_t next = 0;
@@ -528,7 +532,9 @@ FitRunSummary RunFit(const FitRunOptions& options) {
             out->samples.num_channels = channels;
           }
           RunFile::RoundToStored(&out->samples);
-          out->results = FitVariants(out->samples, info.variants, config.fitting, &out->counters);
+          out->variant_seconds.assign(info.variants.size(), 0.0);
+          out->results = FitVariants(
+              out->samples, info.variants, config.fitting, &out->counters, &out->variant_seconds);
           // A "converged" exponential fit with non-finite parameters or without a scale per
           // channel (seen for Eq. 5 with 8 segments on a border point whose segment has no
           // samples) would poison the texture and the errors: it is a failed fit, interpolated.
@@ -565,6 +571,7 @@ FitRunSummary RunFit(const FitRunOptions& options) {
             if (run.GetPointStatus(v, f->point) == PointStatus::kNotDone)
               run.WritePointResult(v, f->point, f->results[v]);
           if (first) counters.Add(f->counters);
+          for (int v = 0; v < num_variants; ++v) fit_seconds[v] += f->variant_seconds[v];
           ++written;
           uncommitted = true;
           if ((todo_rank[f->seq] + 1) % commit_every == 0) {
@@ -595,6 +602,7 @@ FitRunSummary RunFit(const FitRunOptions& options) {
     if (written < static_cast<int64_t>(todo.size())) {
       return stopped_run();
     }
+    points_timed = written;
   }
   summary.fitting = counters;
 
@@ -766,6 +774,7 @@ FitRunSummary RunFit(const FitRunOptions& options) {
     vs.mean_num_terms = vs.num_fitted + vs.num_interpolated > 0
                             ? terms / static_cast<double>(vs.num_fitted + vs.num_interpolated)
                             : 0.0;
+    if (points_timed > 0) vs.ms_per_point = 1e3 * fit_seconds[v] / points_timed;
     summary.variant_summary.push_back(vs);
   }
   // Each variant's own texture (`lucent render --variant` uses the variant's texture).

@@ -5,6 +5,7 @@
 
 #include <Eigen/Dense>
 
+#include <chrono>
 #include <cmath>
 #include <limits>
 #include <sstream>
@@ -174,6 +175,23 @@ std::ostream& operator<<(std::ostream& os, const FitStageCounters& c) {
             << ", reduced_order=" << c.profiles_reduced_order << "}";
 }
 
+namespace {
+
+// Adds the time since `start` to (*seconds)[v] when it goes out of scope (a variant's loop body
+// has several exits).
+struct VariantTimer {
+  std::vector<double>* seconds;
+  size_t v;
+  std::chrono::steady_clock::time_point start;
+  ~VariantTimer() {
+    if (seconds != nullptr && v < seconds->size())
+      (*seconds)[v] +=
+          std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  }
+};
+
+}  // namespace
+
 double IsotropyScore(const std::vector<double>& e,
                      const std::vector<double>& r_mm,
                      const std::vector<double>& theta,
@@ -227,7 +245,8 @@ double IsotropyScore(const std::vector<double>& e,
 std::vector<PointResult> FitVariants(const PointSamples& samples,
                                      const std::vector<VariantSpec>& variants,
                                      const FitStageOptions& options,
-                                     FitStageCounters* counters) {
+                                     FitStageCounters* counters,
+                                     std::vector<double>* variant_seconds) {
   FitStageCounters local;
   local.points = 1;
   std::vector<PointResult> results(variants.size());
@@ -290,6 +309,8 @@ std::vector<PointResult> FitVariants(const PointSamples& samples,
   };
 
   for (size_t v = 0; v < variants.size(); ++v) {
+    const auto start = std::chrono::steady_clock::now();
+    const VariantTimer timer{variant_seconds, v, start};
     const VariantSpec& spec = variants[v];
     PointResult& result = results[v];
     result.status = PointStatus::kFailed;

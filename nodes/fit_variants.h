@@ -96,11 +96,14 @@ std::ostream& operator<<(std::ostream& os, const FitStageCounters& counters);
 
 // Fits every variant to one point's samples. The results (in the order of `variants`) have
 // status kFitted, kFailed or kNoSamples; log_error is left empty (the error stage fills it once
-// the texture is known). Deterministic. Options must pass Check().
+// the texture is known). Deterministic. Options must pass Check(). With `variant_seconds`
+// (sized as variants), each variant's wall time is added to its entry (an isotropic fit shared
+// with the isotropy test counts for the variant that first needs it).
 std::vector<PointResult> FitVariants(const PointSamples& samples,
                                      const std::vector<VariantSpec>& variants,
                                      const FitStageOptions& options,
-                                     FitStageCounters* counters);
+                                     FitStageCounters* counters,
+                                     std::vector<double>* variant_seconds = nullptr);
 
 // Rd of a fitted point for one channel at distance r_mm in direction theta (the model of the
 // variant: Eq. 1/3/5, or the dipole with its scale); NaN unless the status is kFitted or

@@ -303,6 +303,8 @@ TEST_F(FitPipelineTest, FitsComeCloseToTheNoiseAndSegmentsBeatIsotropyOnAnAnisot
               << ", expected " << expected << "\n";
     EXPECT_GT(e, kMinRatio * expected) << name;
     EXPECT_LT(e, kMaxRatio * expected) << name;
+    // Every variant's fitting time is recorded (the report's timing column).
+    EXPECT_GT(summary[v].ms_per_point, 0.0) << name;
   }
   // Eight segments follow the stretched glow that one isotropic profile cannot.
   constexpr double kMaxSegmentToIsoRatio = 0.7;
