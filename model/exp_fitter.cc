@@ -26,6 +26,9 @@ using internal::ToParams;
 constexpr double kInf = std::numeric_limits<double>::infinity();
 // The share of Rd above which a term counts as visible in a sample.
 constexpr double kVisibleShare = 0.2;
+// Samples (hat-weighted) a direction segment or wedge needs per exponential term before it is
+// fitted on its own: three per parameter.
+constexpr double kMinSupportPerTerm = 6.0;
 
 // Least-squares line z = alpha + beta r through the selected points; false if degenerate.
 bool FitLine(const Eigen::ArrayXd& r, const Eigen::ArrayXd& z, double* alpha, double* beta) {
@@ -741,7 +744,18 @@ std::vector<ExpProfile> FitSegments(const SolveData& data,
         sub.log_offset[j] =
             w < 1.0 ? std::log1p(-w) + segments[other[l][j]].LogEval(sub.r[j]) : -kInf;
       }
-      const int n = std::min(segments[l].num_terms(), SupportedTerms(sub, options.max_terms));
+      // The segment's support in samples (hat weights times row weights): a term needs
+      // kMinSupportPerTerm of it, or a segment seen by a stray sample or two at a field's
+      // border is fitted to them (c = 1e17, d = 300 / mm was seen) instead of keeping its start.
+      double support = 0.0;
+      for (int j = 0; j < sub.size(); ++j) {
+        const double row_weight =
+            sub.sqrt_weight.size() > 0 ? sub.sqrt_weight[j] * sub.sqrt_weight[j] : 1.0;
+        support += weight[l][j] * row_weight;
+      }
+      const int n = std::min({segments[l].num_terms(),
+                              SupportedTerms(sub, options.max_terms),
+                              static_cast<int>(support / kMinSupportPerTerm)});
       if (n < 1) {
         report.converged = false;
         report.failure = FitFailure::kTooFewSamples;
@@ -826,7 +840,7 @@ std::vector<ExpProfile> WedgeStarts(const SolveData& data,
   }
   std::vector<char> rejected(data.size(), 0);
   for (int l = 0; l < options.num_segments; ++l) {
-    if (wedge[l].empty()) continue;
+    if (static_cast<double>(wedge[l].size()) < kMinSupportPerTerm) continue;  // keeps iso
     const SolveData wedge_data = Subset(data, wedge[l]);
     if (SupportedTerms(wedge_data, 1) < 1) continue;
     const CoreFit wedge_fit = FitCore(wedge_data, options);

@@ -430,8 +430,8 @@ TEST(ExpFitterBadInput, DirectionWithNoSamples) {
 }
 
 TEST(ExpFitterBadInput, BorderPointSegmentsStayBounded) {
-  // A lit point on the field's edge: only the half-plane x >= 0 (and a sliver beyond) is
-  // sampled, so the segments facing the border see a few grazing samples. No segment may
+  // A lit point on the field's edge or corner: the segments facing the border see a few
+  // grazing samples. No segment may
   // extrapolate to a value far from the truth at the point's nearest distance (renders
   // evaluate there) - the failure seen on sweeps was a term of c = 4e17, d = 324 / mm.
   for (const uint32_t seed : {1u, 2u, 3u, 4u, 5u, 6u}) {
@@ -439,8 +439,21 @@ TEST(ExpFitterBadInput, BorderPointSegmentsStayBounded) {
     const PointModel truth = AnisotropicTruth(8, 1, false, 3);
     Synthesize(truth, 0.03, seed, &all);
     PointSamples s;
+    // Odd seeds: an edge point (the half-plane x >= 0 and a sliver beyond); even seeds: a
+    // corner point of a small field (the quadrant x, y >= 0 within 1 mm), whose other wedges
+    // hold a sample or two - the case of the failure.
+    int strays = 0;
     for (int i = 0; i < all.size(); ++i) {
-      if (all.r_mm[i] * std::cos(all.theta[i]) < -0.1 - 0.01 * seed) continue;
+      const double x = all.r_mm[i] * std::cos(all.theta[i]);
+      const double y = all.r_mm[i] * std::sin(all.theta[i]);
+      if (seed % 2 == 1) {
+        if (x < -0.1 - 0.01 * seed) continue;
+      } else {
+        const bool quadrant = x >= -1e-9 && y >= -1e-9 && all.r_mm[i] <= 1.0;
+        const bool stray = !quadrant && all.r_mm[i] <= 0.3 && strays < static_cast<int>(seed);
+        if (!quadrant && !stray) continue;
+        strays += stray ? 1 : 0;
+      }
       s.r_mm.push_back(all.r_mm[i]);
       s.theta.push_back(all.theta[i]);
       s.value.push_back(all.value[i]);
@@ -456,7 +469,9 @@ TEST(ExpFitterBadInput, BorderPointSegmentsStayBounded) {
       for (int l = 0; l < 8; ++l) {
         const double theta = kTwoPi * l / 8;
         const double ratio = fit.model.Eval(0, r_min, theta) / truth.Eval(0, r_min, theta);
-        EXPECT_LT(std::abs(std::log(ratio)), std::log(3.0))
+        // Segments without data keep the isotropic fit, which may be a few times off the
+        // anisotropic truth; a blow-up is 100x and more.
+        EXPECT_LT(std::abs(std::log(ratio)), std::log(10.0))
             << "seed " << seed << " segment " << l << " budget " << budget << ": "
             << fit.model.profiles[l] << " vs " << truth.profiles[l];
       }
