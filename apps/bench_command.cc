@@ -150,7 +150,7 @@ struct BenchSetting {
   int max_terms = 3;
   std::string solver = "tiny_solver";
   std::string tolerance = "default";
-  std::string budget = "all";
+  std::string budget = "default";
   int threads = 0;
   // Filled by the probe: empty when the fit config accepts the text, else why not.
   std::string skipped;
@@ -166,10 +166,12 @@ std::string ToleranceLines(const std::string& tolerance) {
   return "";
 }
 
-// The fitting lines of each sample budget (the lead's `fitting.sample_budget`; a setting whose
-// key the config does not know yet is probed and skipped).
+// The fitting lines of each sample budget (`fitting.sample_budget`, docs/fitters.md; a setting
+// whose key the config does not know is probed and skipped): "default" is the pipeline's
+// (radial bins, 64), "all" every sample, "radial32" 32 bins, "subsample" 256 samples.
 std::string BudgetLines(const std::string& budget) {
-  if (budget == "radial") return "  sample_budget: radial\n  radial_bins: 32\n";
+  if (budget == "all") return "  sample_budget: all\n";
+  if (budget == "radial32") return "  sample_budget: radial_bins\n  radial_bins: 32\n";
   if (budget == "subsample") return "  sample_budget: subsample\n  max_samples: 256\n";
   return "";
 }
@@ -191,7 +193,7 @@ BenchSetting GridSetting(const std::string& variant,
   s.name = variant + "_n" + std::to_string(n);
   if (solver != "tiny_solver") s.name += solver == "ceres_problem" ? "_ceres" : "_varpro";
   if (tolerance != "default") s.name += "_" + tolerance;
-  if (budget != "all") s.name += "_" + budget;
+  if (budget != "default") s.name += "_" + budget;
   s.name += "_t" + std::to_string(threads);
   s.yaml = "# lucent bench setting " + s.name + "\nvariants: [" + variant + "]\nfitting:\n" +
            "  max_terms: " + std::to_string(n) + "\n  solver: " + solver + "\n" +
@@ -208,30 +210,30 @@ std::vector<BenchSetting> Grid(const std::string& set, bool full) {
   const std::vector<std::string> variants = {
       "iso_channel", "iso_shared", "seg4_channel", "seg4_shared", "seg8_channel", "seg8_shared"};
   if (set == "smoke") {
-    grid.push_back(GridSetting("iso_channel", 1, "tiny_solver", "default", "all", 2));
-    grid.push_back(GridSetting("iso_channel", 3, "tiny_solver", "default", "all", 1));
+    grid.push_back(GridSetting("iso_channel", 1, "tiny_solver", "default", "default", 2));
+    grid.push_back(GridSetting("iso_channel", 3, "tiny_solver", "default", "default", 1));
     grid.push_back(GridSetting("seg4_shared", 2, "variable_projection", "loose", "all", 2));
     return grid;
   }
   if (full) {
     for (const std::string& v : variants)
       for (int n = 1; n <= 4; ++n)
-        grid.push_back(GridSetting(v, n, "tiny_solver", "default", "all", 2));
+        grid.push_back(GridSetting(v, n, "tiny_solver", "default", "default", 2));
   } else {
     for (const char* v : {"iso_channel", "iso_shared", "seg8_channel", "seg8_shared"})
-      grid.push_back(GridSetting(v, 3, "tiny_solver", "default", "all", 2));
+      grid.push_back(GridSetting(v, 3, "tiny_solver", "default", "default", 2));
   }
   for (const char* v : {"iso_channel", "iso_shared", "seg8_shared"})
     for (const char* solver : {"ceres_problem", "variable_projection"})
-      grid.push_back(GridSetting(v, 3, solver, "default", "all", 2));
+      grid.push_back(GridSetting(v, 3, solver, "default", "default", 2));
   for (const char* v : {"iso_channel", "seg8_shared"})
     for (const char* tolerance : {"loose", "tight"})
-      grid.push_back(GridSetting(v, 3, "tiny_solver", tolerance, "all", 2));
+      grid.push_back(GridSetting(v, 3, "tiny_solver", tolerance, "default", 2));
   for (const char* v : {"iso_channel", "seg8_shared"})
-    for (const char* budget : {"radial", "subsample"})
+    for (const char* budget : {"all", "radial32", "subsample"})
       grid.push_back(GridSetting(v, 3, "tiny_solver", "default", budget, 2));
   for (const char* v : {"iso_channel", "seg8_shared"})
-    grid.push_back(GridSetting(v, 3, "tiny_solver", "default", "all", 1));
+    grid.push_back(GridSetting(v, 3, "tiny_solver", "default", "default", 1));
   return grid;
 }
 
