@@ -1111,11 +1111,15 @@ PointFit FitPointModel(const PointSamples& samples, const ExpFitOptions& options
                                             core.log_scale,
                                             options);
     if (best.num_rejected > options.wedge_restart_fraction * data.size()) {
+      // Wedge starts are each segment's own fit already: one sweep from them (measured: the
+      // same logE on the benchmark and tests/fit_pipeline as three, 28 % less seg8 time).
+      ExpFitOptions restart = options;
+      restart.segment_sweeps = 1;
       std::vector<int> wedge_rows;
       std::vector<ExpProfile> wedge_starts =
           WedgeStarts(data, theta, iso, options, &wedge_rows, &fit.report.iterations);
       AnisotropicSet other =
-          FitAnisotropicSet(data, theta, wedge_starts, wedge_rows, core.log_scale, options);
+          FitAnisotropicSet(data, theta, wedge_starts, wedge_rows, core.log_scale, restart);
       const double tau = best.threshold;
       if (TrimmedCost(data, theta, other, tau) < TrimmedCost(data, theta, best, tau)) {
         other.iterations += best.iterations;
