@@ -1,4 +1,5 @@
 #include "synth/camera.h"
+#include "synth/split_mix.h"
 
 #include <cmath>
 #include <numbers>
@@ -12,16 +13,9 @@ constexpr double kHalfMax = 65504.0;
 // Below this many expected photons the shot noise is drawn exactly.
 constexpr double kExactPoissonBelow = 64.0;
 
-// SplitMix64's finaliser: a bijective 64-bit mix.
-uint64_t Mix(uint64_t z) {
-  z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ULL;
-  z = (z ^ (z >> 27)) * 0x94d049bb133111ebULL;
-  return z ^ (z >> 31);
-}
-
 // A uniform number in (0, 1) from (key, counter).
 double Uniform(uint64_t key, uint64_t counter) {
-  const uint64_t h = Mix(key + 0x9e3779b97f4a7c15ULL * (counter + 1));
+  const uint64_t h = SplitMixFinalise(key + kSplitMixGamma * (counter + 1));
   return (static_cast<double>(h >> 11) + 0.5) * 0x1.0p-53;
 }
 
@@ -122,7 +116,7 @@ Frame ApplyCamera(const Frame& radiance,
   }
   const bool shot = !options.noise_free && options.photons_per_unit > 0.0;
   const bool read = !options.noise_free && options.read_noise > 0.0;
-  const uint64_t key = Mix(seed ^ 0x6c7563656e74ULL);  // "lucent"
+  const uint64_t key = SplitMixFinalise(seed ^ 0x6c7563656e74ULL);  // "lucent"
   CameraStats counts;
   for (int y = 0; y < radiance.height; ++y) {
     for (int x = 0; x < radiance.width; ++x) {

@@ -1,4 +1,5 @@
 #include "synth/sweep_plan.h"
+#include "synth/split_mix.h"
 
 #include <algorithm>
 #include <cmath>
@@ -15,20 +16,14 @@ constexpr int kMaxHeldout = 10000;
 // Draws per held-out spot before giving up.
 constexpr int kHeldoutAttempts = 100000;
 
-// SplitMix64's finaliser: a bijective 64-bit mix.
-uint64_t Mix(uint64_t z) {
-  z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ULL;
-  z = (z ^ (z >> 27)) * 0x94d049bb133111ebULL;
-  return z ^ (z >> 31);
-}
-
 // Independent streams of random numbers of one seed.
 enum Stream : uint64_t { kJitter = 1, kRepeatPick, kRepeatAngle, kOrder, kHeldout };
 
 // A uniform number in [0, 1) of (seed, stream, counter).
 double Uniform(uint64_t seed, Stream stream, uint64_t counter) {
-  const uint64_t key = Mix(seed ^ Mix(0x73776565702dULL + stream));  // "sweep-"
-  const uint64_t h = Mix(key + 0x9e3779b97f4a7c15ULL * (counter + 1));
+  // 0x73776565702d: "sweep-".
+  const uint64_t key = SplitMixFinalise(seed ^ SplitMixFinalise(0x73776565702dULL + stream));
+  const uint64_t h = SplitMixFinalise(key + kSplitMixGamma * (counter + 1));
   return static_cast<double>(h >> 11) * 0x1.0p-53;
 }
 

@@ -1,4 +1,5 @@
 #include "synth/sweep_writer.h"
+#include "synth/split_mix.h"
 
 #include "storage/errors.h"
 #include "storage/exr_io.h"
@@ -23,18 +24,12 @@ namespace {
 
 namespace fs = std::filesystem;
 
-// SplitMix64's finaliser: a bijective 64-bit mix.
-uint64_t Mix(uint64_t z) {
-  z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ULL;
-  z = (z ^ (z >> 27)) * 0x94d049bb133111ebULL;
-  return z ^ (z >> 31);
-}
-
 // The seeds of one frame: what the renderer gets, and the camera's noise.
 enum SeedKind : uint64_t { kSweepRender = 1, kSweepCamera, kHeldoutRender };
 
 uint64_t SeedOf(uint64_t seed, SeedKind kind, uint64_t index) {
-  return Mix(Mix(seed ^ (0x5eed0000ULL + kind)) + 0x9e3779b97f4a7c15ULL * (index + 1));
+  const uint64_t key = SplitMixFinalise(seed ^ (0x5eed0000ULL + kind));
+  return SplitMixFinalise(key + kSplitMixGamma * (index + 1));
 }
 
 std::string Number(double v) {

@@ -1,4 +1,5 @@
 #include "synth/transport.h"
+#include "synth/split_mix.h"
 
 #include "storage/errors.h"
 #include "synth/scene_volumes.h"
@@ -46,33 +47,23 @@ class PathRng {
  public:
   PathRng() : state_(0) {}
   PathRng(uint64_t seed, uint64_t path, uint64_t walk)
-      : state_(Mix(Mix(seed) ^ Mix(path * 0xd1342543de82ef95ULL + walk))) {}
+      : state_(SplitMix64(SplitMix64(seed) ^ SplitMix64(path * 0xd1342543de82ef95ULL + walk))) {}
   // Uniform in [0, 1).
   double Next() {
-    state_ += 0x9e3779b97f4a7c15ULL;
-    uint64_t z = state_;
-    z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ULL;
-    z = (z ^ (z >> 27)) * 0x94d049bb133111ebULL;
-    z ^= z >> 31;
-    return static_cast<double>(z >> 11) * 0x1.0p-53;
+    state_ += kSplitMixGamma;
+    return static_cast<double>(SplitMixFinalise(state_) >> 11) * 0x1.0p-53;
   }
   // Uniform in (0, 1]: safe for -log.
   double NextOpen() { return 1.0 - Next(); }
   // An independent stream for a split copy of the path; advances this one.
   PathRng Fork() {
     PathRng child = *this;
-    child.state_ = Mix(state_ ^ 0x5851f42d4c957f2dULL);
-    state_ += 0x9e3779b97f4a7c15ULL;
+    child.state_ = SplitMix64(state_ ^ 0x5851f42d4c957f2dULL);
+    state_ += kSplitMixGamma;
     return child;
   }
 
  private:
-  static uint64_t Mix(uint64_t x) {
-    x += 0x9e3779b97f4a7c15ULL;
-    x = (x ^ (x >> 30)) * 0xbf58476d1ce4e5b9ULL;
-    x = (x ^ (x >> 27)) * 0x94d049bb133111ebULL;
-    return x ^ (x >> 31);
-  }
   uint64_t state_;
 };
 

@@ -1,4 +1,5 @@
 #include "synth/truth.h"
+#include "synth/split_mix.h"
 
 #include "storage/errors.h"
 #include "storage/exr_io.h"
@@ -13,16 +14,10 @@ namespace {
 
 namespace fs = std::filesystem;
 
-// SplitMix64's finaliser: a bijective 64-bit mix.
-uint64_t Mix(uint64_t z) {
-  z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ULL;
-  z = (z ^ (z >> 27)) * 0x94d049bb133111ebULL;
-  return z ^ (z >> 31);
-}
-
 // The seed of truth image k, apart from every seed of the sweep's frames.
 uint64_t TruthSeed(uint64_t seed, int k) {
-  return Mix(Mix(seed ^ 0x7e0757a11ULL) + 0x9e3779b97f4a7c15ULL * (static_cast<uint64_t>(k) + 1));
+  const uint64_t key = SplitMixFinalise(seed ^ 0x7e0757a11ULL);
+  return SplitMixFinalise(key + kSplitMixGamma * (static_cast<uint64_t>(k) + 1));
 }
 
 bool IsBuiltin(const std::string& entry) { return entry == "edge" || entry == "stripes"; }

@@ -1,4 +1,5 @@
 #include "synth/volume.h"
+#include "synth/split_mix.h"
 
 #include "model/dipole.h"
 #include "storage/errors.h"
@@ -18,14 +19,6 @@ namespace {
 
 constexpr double kPi = 3.14159265358979323846;
 
-// SplitMix64: the hash behind the seeded generators (and the transport's random numbers).
-uint64_t Mix64(uint64_t x) {
-  x += 0x9e3779b97f4a7c15ULL;
-  x = (x ^ (x >> 30)) * 0xbf58476d1ce4e5b9ULL;
-  x = (x ^ (x >> 27)) * 0x94d049bb133111ebULL;
-  return x ^ (x >> 31);
-}
-
 // A uniform value in [0, 1) from a hash.
 double Unit(uint64_t h) { return static_cast<double>(h >> 11) * 0x1.0p-53; }
 
@@ -37,9 +30,9 @@ double ValueNoise(double x, double y, double z, uint64_t seed) {
   auto smooth = [](double t) { return t * t * t * (t * (t * 6.0 - 15.0) + 10.0); };
   const double tx = smooth(x - fx), ty = smooth(y - fy), tz = smooth(z - fz);
   auto lattice = [&](int64_t a, int64_t b, int64_t c) {
-    uint64_t h = Mix64(seed ^ Mix64(static_cast<uint64_t>(a) * 0x8da6b343ULL ^
-                                    Mix64(static_cast<uint64_t>(b) * 0xd8163841ULL ^
-                                          static_cast<uint64_t>(c) * 0xcb1ab31fULL)));
+    const uint64_t bc = SplitMix64(static_cast<uint64_t>(b) * 0xd8163841ULL ^
+                                   static_cast<uint64_t>(c) * 0xcb1ab31fULL);
+    const uint64_t h = SplitMix64(seed ^ SplitMix64(static_cast<uint64_t>(a) * 0x8da6b343ULL ^ bc));
     return 2.0 * Unit(h) - 1.0;
   };
   double v[2][2][2];
@@ -56,7 +49,7 @@ double ValueNoise(double x, double y, double z, uint64_t seed) {
 double FractalNoise(double x, double y, double z, int octaves, uint64_t seed) {
   double sum = 0.0, amplitude = 1.0, norm = 0.0, scale = 1.0;
   for (int o = 0; o < octaves; ++o) {
-    sum += amplitude * ValueNoise(x * scale, y * scale, z * scale, Mix64(seed + o));
+    sum += amplitude * ValueNoise(x * scale, y * scale, z * scale, SplitMix64(seed + o));
     norm += amplitude;
     amplitude *= 0.5;
     scale *= 2.0;
@@ -390,9 +383,9 @@ class MixField {
     along_x_ = std::cos(a);
     along_y_ = std::sin(a);
     if (o.generator == VolumeGenerator::kInclusions) {
-      uint64_t state = Mix64(o.seed ^ 0x1c105e5ULL);
+      uint64_t state = SplitMix64(o.seed ^ 0x1c105e5ULL);
       auto next = [&]() {
-        state = Mix64(state);
+        state = SplitMix64(state);
         return Unit(state);
       };
       for (int i = 0; i < o.inclusions.count; ++i) {
