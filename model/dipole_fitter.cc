@@ -1,4 +1,5 @@
 #include "model/dipole_fitter.h"
+#include "model/radial_bins.h"
 
 #include <ceres/tiny_solver.h>
 #include <ceres/tiny_solver_autodiff_function.h>
@@ -61,8 +62,8 @@ struct LogResidual {
   }
 };
 
-// The samples averaged in `bins` bins of sqrt(r) (mean r, mean log value, weight = count), as
-// the exponential fitter's radial sample budget (model/exp_fitter.h SampleBudget).
+// The samples averaged in `bins` radial bins (model/radial_bins.h; mean r, mean log value,
+// weight = count), as the exponential fitter's radial sample budget.
 void RadialBinned(const std::vector<double>& r,
                   const std::vector<double>& log_value,
                   int bins,
@@ -70,14 +71,11 @@ void RadialBinned(const std::vector<double>& r,
                   std::vector<double>* bin_log_value,
                   std::vector<double>* sqrt_weight) {
   const auto [lo, hi] = std::minmax_element(r.begin(), r.end());
-  const double u_lo = std::sqrt(*lo);
-  const double span = std::sqrt(*hi) - u_lo;
+  const internal::RadialBins radial(*lo, *hi, bins);
   std::vector<double> sum_r(bins, 0.0), sum_z(bins, 0.0);
   std::vector<int> count(bins, 0);
   for (size_t i = 0; i < r.size(); ++i) {
-    const int b = span > 0.0 ? std::clamp(static_cast<int>((std::sqrt(r[i]) - u_lo) / span * bins),
-                                          0, bins - 1)
-                             : 0;
+    const int b = radial.active() ? radial.Of(r[i]) : 0;
     sum_r[b] += r[i];
     sum_z[b] += log_value[i];
     ++count[b];

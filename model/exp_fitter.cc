@@ -1,6 +1,7 @@
 #include "model/exp_fitter.h"
 
 #include "model/exp_solve.h"
+#include "model/radial_bins.h"
 
 #include <Eigen/Core>
 #include <Eigen/QR>
@@ -18,6 +19,7 @@ using internal::ExpSumCost;
 using internal::Falloffs;
 using internal::FromParams;
 using internal::Params;
+using internal::RadialBins;
 using internal::RunSolver;
 using internal::SolveData;
 using internal::SolveOutcome;
@@ -340,25 +342,6 @@ Eigen::ArrayXd CombinedTarget(const SolveData& data, const std::vector<double>& 
   for (int ch = 1; ch < data.channels(); ++ch) z += data.target.col(ch) - log_scale[ch];
   return z / data.channels();
 }
-
-// The radial bins of a sample budget: equal widths in sqrt(r) over [r_lo, r_hi], so they are
-// finest next to the spot, where the fast terms live and the samples are fewest.
-struct RadialBins {
-  double u_lo = 0.0;
-  double inv_width = 0.0;  // 0: one bin per distinct distance (no binning)
-  int count = 0;
-
-  RadialBins() = default;
-  RadialBins(double r_lo, double r_hi, int bins) : count(bins) {
-    u_lo = std::sqrt(std::max(r_lo, 0.0));
-    const double span = std::sqrt(std::max(r_hi, 0.0)) - u_lo;
-    inv_width = span > 0.0 ? bins / span : 0.0;
-  }
-  bool active() const { return inv_width > 0.0; }
-  int Of(double r) const {
-    return std::clamp(static_cast<int>((std::sqrt(r) - u_lo) * inv_width), 0, count - 1);
-  }
-};
 
 // The rows of `data` picked by `rows` (sorted by distance), merged into weighted rows: samples
 // at the same distance always (for an isotropic model, whose prediction depends on r alone,

@@ -3,10 +3,11 @@
 // well-posed part at least 99.5 % must converge with logE against the generating profile within
 //   bound = kNoiseFactor * noise * sqrt(2 * max_terms / samples) + kBiasAllowance,
 // i.e. a few times the statistical error of a least-squares fit with 2 n parameters, plus an
-// allowance for the bias of dropping a term that carries under 0.1 % of Rd. Well-posed: at least
-// kMinWellPosedSamples samples, and every generating term carries at least kVisibleShare of Rd at
-// kMinVisibleSamples of them or more (a term seen at one or two samples is not determined by
-// any method; the generator's camera-like layout, denser far from the spot, makes many such).
+// allowance for the bias of dropping a term that carries under 0.1 % of Rd. Well-posed
+// (IsWellPosed, model/stress_profiles.h): at least kWellPosedMinSamples samples, and every
+// generating term carries at least kWellPosedVisibleShare of Rd at kWellPosedMinVisible of them
+// or more (a term seen at one or two samples is not determined by any method; the generator's
+// camera-like layout, denser far from the spot, makes many such).
 
 #include "model/exp_fitter.h"
 #include "model/stress_profiles.h"
@@ -21,25 +22,9 @@ namespace lucent {
 namespace {
 
 constexpr int kProfiles = 10000;
-constexpr int kMinWellPosedSamples = 30;
-constexpr double kVisibleShare = 0.2;
-constexpr int kMinVisibleSamples = 10;
 constexpr double kNoiseFactor = 4.0;
 constexpr double kBiasAllowance = 0.005;
 constexpr double kMinConvergedFraction = 0.995;
-
-bool IsWellPosed(const StressProfile& p) {
-  if (static_cast<int>(p.r_mm.size()) < kMinWellPosedSamples) return false;
-  for (int k = 0; k < p.truth.num_terms(); ++k) {
-    int visible = 0;
-    for (double r : p.r_mm)
-      if (p.truth.c[k] * std::exp(-p.truth.falloff_per_mm[k] * r) >=
-          kVisibleShare * p.truth.Eval(r))
-        ++visible;
-    if (visible < kMinVisibleSamples) return false;
-  }
-  return true;
-}
 
 TEST(ExpFitterStress, TenThousandRandomProfiles) {
   ExpFitOptions options;

@@ -35,24 +35,6 @@
 namespace lucent {
 namespace {
 
-// As model/exp_fitter_stress_test.cc: enough samples, and every generating term visible.
-constexpr int kMinWellPosedSamples = 30;
-constexpr double kVisibleShare = 0.2;
-constexpr int kMinVisibleSamples = 10;
-
-bool IsWellPosed(const StressProfile& p) {
-  if (static_cast<int>(p.r_mm.size()) < kMinWellPosedSamples) return false;
-  for (int k = 0; k < p.truth.num_terms(); ++k) {
-    int visible = 0;
-    for (double r : p.r_mm)
-      if (p.truth.c[k] * std::exp(-p.truth.falloff_per_mm[k] * r) >=
-          kVisibleShare * p.truth.Eval(r))
-        ++visible;
-    if (visible < kMinVisibleSamples) return false;
-  }
-  return true;
-}
-
 // What one solver did over the profiles.
 struct Tally {
   int64_t profiles = 0;

@@ -86,4 +86,17 @@ double LogErrorAgainstTruth(const ExpProfile& fit, const StressProfile& p) {
   return p.r_mm.empty() ? 0.0 : std::sqrt(sum / p.r_mm.size());
 }
 
+bool IsWellPosed(const StressProfile& p) {
+  if (static_cast<int>(p.r_mm.size()) < kWellPosedMinSamples) return false;
+  for (int k = 0; k < p.truth.num_terms(); ++k) {
+    int visible = 0;
+    for (double r : p.r_mm)
+      if (p.truth.c[k] * std::exp(-p.truth.falloff_per_mm[k] * r) >=
+          kWellPosedVisibleShare * p.truth.Eval(r))
+        ++visible;
+    if (visible < kWellPosedMinVisible) return false;
+  }
+  return true;
+}
+
 }  // namespace lucent

@@ -37,4 +37,12 @@ StressProfile MakeStressProfile(uint64_t seed, uint64_t index);
 // RMS of ln(fit / truth) over the profile's sample distances.
 double LogErrorAgainstTruth(const ExpProfile& fit, const StressProfile& p);
 
+// The well-posed part of the stress distribution (issue 2's 99.5 % bound applies to it): at
+// least kWellPosedMinSamples samples, and every generating term carrying
+// kWellPosedVisibleShare of the profile at kWellPosedMinVisible of them or more.
+inline constexpr int kWellPosedMinSamples = 30;
+inline constexpr double kWellPosedVisibleShare = 0.2;
+inline constexpr int kWellPosedMinVisible = 10;
+bool IsWellPosed(const StressProfile& p);
+
 }  // namespace lucent
