@@ -1,9 +1,10 @@
 #include "synth/truth.h"
-#include "synth/split_mix.h"
 
 #include "storage/errors.h"
 #include "storage/exr_io.h"
+#include "synth/split_mix.h"
 
+#include <algorithm>
 #include <cctype>
 #include <cmath>
 #include <filesystem>
@@ -170,6 +171,46 @@ Frame RenderTruth(const Volume& volume,
   return frame;
 }
 
+void AddTruthReflection(const IrradianceSource& irradiance,
+                        const SpotReflection& reflection,
+                        double scale,
+                        Frame* image) {
+  if (!(reflection.energy > 0.0)) return;
+  const int width = image->width, height = image->height, channels = image->num_channels();
+  // Spot positions per pixel axis: the centre, or a midpoint grid over the pixel.
+  const int grid = irradiance.pixel_centres ? 1 : 16;
+  // The Gaussian beyond this many pixels from its spot is below 1e-9 of its energy (8 sigma).
+  const int reach = static_cast<int>(std::ceil(8.0 * reflection.sigma_px)) + 1;
+  std::vector<double> sum(static_cast<size_t>(width) * height, 0.0);
+  for (int r = 0; r < height; ++r) {
+    for (int c = 0; c < width; ++c) {
+      const double e = irradiance.per_pixel.empty()
+                           ? 1.0
+                           : irradiance.per_pixel[static_cast<size_t>(r) * width + c];
+      if (e == 0.0) continue;
+      for (int ky = 0; ky < grid; ++ky) {
+        for (int kx = 0; kx < grid; ++kx) {
+          SpotReflection spot = reflection;
+          spot.x_px = c + (kx + 0.5) / grid;
+          spot.y_px = r + (ky + 0.5) / grid;
+          const double w = e / (grid * grid);
+          for (int yo = std::max(0, r - reach); yo < std::min(height, r + reach + 1); ++yo) {
+            for (int xo = std::max(0, c - reach); xo < std::min(width, c + reach + 1); ++xo) {
+              sum[static_cast<size_t>(yo) * width + xo] += w * SpotReflectionAt(spot, xo, yo);
+            }
+          }
+        }
+      }
+    }
+  }
+  for (size_t i = 0; i < sum.size(); ++i) {
+    for (int ch = 0; ch < channels; ++ch) {
+      float& v = image->pixels[i * channels + ch];
+      v = static_cast<float>(v + scale * sum[i]);
+    }
+  }
+}
+
 void WriteTruthImages(const std::string& truth_dir,
                       const TruthOptions& options,
                       const std::vector<TruthPattern>& patterns,
@@ -177,6 +218,7 @@ void WriteTruthImages(const std::string& truth_dir,
                       const LaserOptions& laser,
                       const TransportOptions& transport,
                       const CameraOptions& camera,
+                      const SpotReflection& reflection,
                       const SpotGeometry& field,
                       int threads,
                       uint64_t seed,
@@ -186,15 +228,18 @@ void WriteTruthImages(const std::string& truth_dir,
   auto stopping = [&] { return stop != nullptr && stop->load(); };
   auto write = [&](const std::string& stem, IrradianceSource irradiance, int k) {
     irradiance.pixel_centres = options.pixel_centres;
-    const Frame truth = RenderTruth(volume,
-                                    laser,
-                                    transport,
-                                    camera,
-                                    field,
-                                    irradiance,
-                                    options.paths,
-                                    threads,
-                                    TruthSeed(seed, k));
+    Frame truth = RenderTruth(volume,
+                              laser,
+                              transport,
+                              camera,
+                              field,
+                              irradiance,
+                              options.paths,
+                              threads,
+                              TruthSeed(seed, k));
+    if (camera.first_surface) {
+      AddTruthReflection(irradiance, reflection, camera.exposure * camera.gain, &truth);
+    }
     WriteExrFrame((dir / (stem + ".exr")).string(), truth, ExrPixelType::kFloat);
     WriteExrFrame((dir / (stem + "_irradiance.exr")).string(),
                   IrradianceImage(irradiance, field.width, field.height, channels),

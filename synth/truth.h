@@ -7,14 +7,19 @@
 // The unit (the same as `lucent render`'s). Irradiance is measured in beam powers per pixel
 // area: E = 1 is the sweep's laser power (laser.power) spread over each pixel of the field; an
 // irradiance image holds one value E(c, r) per pixel. A truth image is, with the sweep's camera
-// (the same exposure and gain), noise-free, without the first-surface reflection (the model
-// does not represent it; the truth leaves it out) and without clipping at saturation or the
-// noise floor:
+// (the same exposure and gain), noise-free and without clipping at saturation or the noise floor,
+// the superposition of the noise-free frames of a laser spot at every pixel, weighted by E:
 //
 //   T(xo) = sum over every pixel (c, r) of the field of E(c, r) * S((c + 0.5, r + 0.5); xo)
 //
-// where S(x; xo) = exposure * gain * RenderSpot(spot centred at x)(xo) is the noise-free
-// subsurface frame of a laser spot of the sweep (its beam, estimator and transport options).
+// where S(x; xo) = exposure * gain * (RenderSpot(spot centred at x)(xo) + R(x; xo)) is the
+// noise-free frame of a laser spot of the sweep (its beam, estimator and transport options):
+// its subsurface light and its first-surface reflection R (synth/camera.h; none when the
+// camera's first_surface is off). The held-out truth frames are the same S, so the diffuse and
+// pattern truths and the held-out spots are scored against one convention: what the camera sees.
+// The model has no term for the reflection, but the samples beyond the lit pixel hold what of it
+// spills there and the fit learns it, as on a real rig; leaving it out of the truth made the
+// default scene's diffuse render 5x its truth (reflection_gain 50: ~80 % of the light).
 // So the diffuse truth (E = 1) is exactly the sum of the noise-free spot frames over every
 // lit-point grid position (the pixel centres), light entering outside the field not included.
 // This is the default, truth.pixel_centres: true. With pixel_centres: false the spots sit
@@ -26,12 +31,15 @@
 // slab (beam sigma 0.4 px, mean free path 1.8 px) by 3 % RMS over the pixels, the centres
 // brighter, since a spot on its pixel's centre puts the most light into that pixel.
 //
-// How it is made exact by construction (RenderIrradiance of synth/transport.h): each path draws
-// a pixel with probability E(c, r) / sum E (uniformly for the diffuse truth: importance
-// sampling, every path of the same weight) and centres the beam on the pixel's centre (or on a
-// uniform point in it), then goes on exactly as a laser spot's path: the beam's Gaussian
-// profile offset, its direction of incidence and its Fresnel transmission, the same random walk
-// and estimator; the frame is scaled by power * sum E / (paths * pixel area * pi).
+// The reflection part is analytic: sum over pixels of E(c, r) * R((c + 0.5, r + 0.5); xo), or
+// with pixel_centres: false the mean of R over a 16 x 16 grid of spot positions in each pixel.
+//
+// How the subsurface part is made exact by construction (RenderIrradiance of
+// synth/transport.h): each path draws a pixel with probability E(c, r) / sum E (uniformly for the
+// diffuse truth: importance sampling, every path of the same weight) and centres the beam on the
+// pixel's centre (or on a uniform point in it), then goes on exactly as a laser spot's path: the
+// beam's Gaussian profile offset, its direction of incidence and its Fresnel transmission, the same
+// random walk and estimator; the frame is scaled by power * sum E / (paths * pixel area * pi).
 //
 // Written by `lucent synth` (SynthesizeSweep) into the sweep's truth/ folder, inside the
 // writer's temporary directory, so an interrupted synth leaves none of it:
@@ -132,10 +140,21 @@ Frame RenderTruth(const Volume& volume,
                   int threads,
                   uint64_t seed);
 
+// Adds to *image (the field's size; every channel alike) the first-surface reflection of the
+// truth under this irradiance: scale * sum over pixels (c, r) of E(c, r) * SpotReflectionAt of a
+// spot at the pixel's centre (irradiance.pixel_centres) or averaged over the pixel, with the
+// spot's sigma_px and energy (its x_px, y_px are ignored). Nothing when energy is 0.
+void AddTruthReflection(const IrradianceSource& irradiance,
+                        const SpotReflection& reflection,
+                        double scale,
+                        Frame* image);
+
 // Renders and writes every truth image that `options` asks for into truth_dir (file names as in
-// the header comment), the patterns already loaded. Image k (0 = diffuse, then the patterns in
-// order) gets the seed derived from (seed, k). Returns early, with what was written, when *stop
-// becomes true (checked between images). Throws DataError when a file cannot be written.
+// the header comment), the patterns already loaded; `reflection` is the sweep's first-surface
+// reflection (sigma_px, energy; SweepWriterOptions), added when camera.first_surface is on. Image k
+// (0 = diffuse, then the patterns in order) gets the seed derived from (seed, k). Returns early,
+// with what was written, when *stop becomes true (checked between images). Throws DataError when a
+// file cannot be written.
 void WriteTruthImages(const std::string& truth_dir,
                       const TruthOptions& options,
                       const std::vector<TruthPattern>& patterns,
@@ -143,6 +162,7 @@ void WriteTruthImages(const std::string& truth_dir,
                       const LaserOptions& laser,
                       const TransportOptions& transport,
                       const CameraOptions& camera,
+                      const SpotReflection& reflection,
                       const SpotGeometry& field,
                       int threads,
                       uint64_t seed,

@@ -220,6 +220,72 @@ TEST(Truth, APatternOfOnesIsTheDiffuseTruthAndScalesWithTheIrradiance) {
   EXPECT_GT(total, 0.0);
 }
 
+// The noise-free camera's reflection of a spot at (x, y) (ApplyCamera on a dark frame: what the
+// held-out truth frames and the sweep's frames hold besides the subsurface light), times weight,
+// added to *sum.
+void AddCameraReflection(const SpotReflection& reflection,
+                         double x,
+                         double y,
+                         double weight,
+                         int width,
+                         int height,
+                         std::vector<double>* sum) {
+  CameraOptions camera = Camera();
+  camera.noise_free = true;
+  SpotReflection spot = reflection;
+  spot.x_px = x;
+  spot.y_px = y;
+  const Frame f = ApplyCamera(Frame::Zeros(width, height, {"Y"}), spot, camera, 0);
+  for (size_t i = 0; i < sum->size(); ++i) (*sum)[i] += weight * f.pixels[i];
+}
+
+TEST(Truth, TheReflectionIsTheCamerasReflectionOfASpotAtEveryLitPixel) {
+  // 9 x 7 px, the reflection wider than a pixel, a pattern with zeros and a weight of 2.
+  constexpr int kW = 9, kH = 7;
+  const SpotReflection reflection{0.0, 0.0, /*sigma_px=*/0.8, /*energy=*/3.0};
+  IrradianceSource pattern;
+  pattern.per_pixel.assign(kW * kH, 0.0f);
+  for (int i = 0; i < kW * kH; i += 3) pattern.per_pixel[i] = (i % 2) ? 2.0f : 1.0f;
+  const double scale = Camera().exposure * Camera().gain;
+  for (const bool centres : {true, false}) {
+    pattern.pixel_centres = centres;
+    Frame image = Frame::Zeros(kW, kH, {"Y"});
+    AddTruthReflection(pattern, reflection, scale, &image);
+    // The expectation: the camera's reflection of spots at the centres, or averaged over a
+    // 40 x 40 midpoint grid in each pixel (the truth uses 16 x 16).
+    const int grid = centres ? 1 : 40;
+    std::vector<double> expected(kW * kH, 0.0);
+    for (int r = 0; r < kH; ++r) {
+      for (int c = 0; c < kW; ++c) {
+        const double e = pattern.per_pixel[r * kW + c];
+        if (e == 0.0) continue;
+        for (int k = 0; k < grid * grid; ++k) {
+          AddCameraReflection(reflection,
+                              c + (k % grid + 0.5) / grid,
+                              r + (k / grid + 0.5) / grid,
+                              e / (grid * grid),
+                              kW,
+                              kH,
+                              &expected);
+        }
+      }
+    }
+    // Float images; the midpoint rule's 16 x 16 grid against 40 x 40 differs by ~1e-4 relative.
+    const double max_rel_error = centres ? 1e-6 : 1e-3;
+    double total = 0.0;
+    for (size_t i = 0; i < expected.size(); ++i) {
+      EXPECT_NEAR(image.pixels[i], expected[i], max_rel_error * expected[i] + 1e-9)
+          << (centres ? "centres" : "uniform") << ", pixel " << i;
+      total += expected[i];
+    }
+    EXPECT_GT(total, 0.0);
+  }
+  // Nothing without energy.
+  Frame dark = Frame::Zeros(kW, kH, {"Y"});
+  AddTruthReflection(pattern, SpotReflection{0.0, 0.0, 0.8, 0.0}, scale, &dark);
+  for (float v : dark.pixels) EXPECT_EQ(v, 0.0f);
+}
+
 TEST(Truth, AHalfPlaneEdgeIsDiffuseOnTheLitSideAndDarkOnTheOther) {
   // 20 x 3 px, lit where c < 10: columns 0-3 and 16-19 are 6+ px (1.5 mm, ~2 diffusion lengths)
   // from the edge.
@@ -344,7 +410,7 @@ std::string SceneText(const std::string& pattern_file) {
          "         extent_mm: [2.0, 2.0, 2.0]}\n"
          "laser: {sigma_mm: 0.1}\n"
          "transport: {paths: 500}\n"
-         "camera: {exposure: 2.0, output: float}\n"
+         "camera: {exposure: 2.0, output: float, reflection_gain: 100}\n"
          "sweep: {width_px: 6, height_px: 4, pixel_pitch_mm: 0.25, step_px: 2, heldout: 1}\n"
          "truth: {diffuse: true, patterns: [edge, stripes, '" +
          pattern_file + "'], paths: 20000}\n";
@@ -380,22 +446,33 @@ TEST(Truth, SynthWritesTheTruthImagesIntoTheSweep) {
     EXPECT_EQ(e.pixels, LoadTruthPattern(name == "dot" ? pattern : name, 6, 4).irradiance.per_pixel)
         << name;
   }
-  // The same as rendering it here: the synth's diffuse truth is RenderTruth's.
-  const Frame expected = RenderTruth(Volume::Build(scene.volume),
-                                     scene.laser,
-                                     scene.transport,
-                                     scene.camera,
-                                     SpotGeometry{0.0, 0.0, 6, 4, 0.25},
-                                     IrradianceSource{},
-                                     20000,
-                                     1,
-                                     0);
+  // The same as rendering it here: the synth's diffuse truth is RenderTruth's plus the
+  // reflection of the sweep's frames (SceneWriterOptions), at gain 100 ~60 % of the light.
+  Frame expected = RenderTruth(Volume::Build(scene.volume),
+                               scene.laser,
+                               scene.transport,
+                               scene.camera,
+                               SpotGeometry{0.0, 0.0, 6, 4, 0.25},
+                               IrradianceSource{},
+                               20000,
+                               1,
+                               0);
+  double subsurface = 0.0;
+  for (float v : expected.pixels) subsurface += v;
+  const SweepWriterOptions derived = SceneWriterOptions(scene);
+  AddTruthReflection(
+      IrradianceSource{},
+      SpotReflection{0.0, 0.0, derived.reflection_sigma_px, derived.reflection_energy},
+      scene.camera.exposure * scene.camera.gain,
+      &expected);
   double a = 0.0, b = 0.0;
   for (size_t i = 0; i < expected.pixels.size(); ++i) {
     a += diffuse.pixels[i];
     b += expected.pixels[i];
   }
   EXPECT_NEAR(a, b, /*max_rel_error=*/0.05 * b);
+  std::cout << "synth diffuse truth " << a << ", of which subsurface ~" << subsurface << "\n";
+  EXPECT_LT(subsurface, 0.6 * b) << "the reflection must be a large share for this test to see it";
 }
 
 TEST(Truth, AWrongSizedPatternStopsTheSynthBeforeAnyWork) {
@@ -427,6 +504,7 @@ TEST(Truth, AStopFlagWritesNoTruthImage) {
                    Beam(),
                    Transport(1),
                    Camera(),
+                   SpotReflection{0.0, 0.0, 0.5, 1.0},
                    Field(),
                    1,
                    1,
