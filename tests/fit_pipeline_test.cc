@@ -351,7 +351,7 @@ TEST_F(FitPipelineTest, HeldOutErrorIsWithinTenPercentOfTheNoiseFreeTwins) {
   const std::string heldout = (fs::path(aniso_->dir) / "truth" / "heldout.csv").string();
   // The Done-when: within 10 % of the same variant fitted to the noise-free twin.
   constexpr double kMaxRatioToTwin = 1.10;
-  for (const std::string variant : {"iso_shared", "seg8_channel", "seg8_shared"}) {
+  for (const std::string variant : {"iso_channel", "iso_shared", "seg8_channel", "seg8_shared"}) {
     const std::string noisy_dir = Path("render_" + variant);
     const std::string twin_dir = Path("render_twin_" + variant);
     const RunResult a = RunLucent(
