@@ -6,7 +6,9 @@
 //      decode nodes do (in parallel over the limiter, so this is the serial upper bound);
 //   2. fit-only: FitVariants of every lit point on samples binned beforehand, in parallel;
 //   3. end to end: RunFit with the default config (wall, CPU, peak memory);
-//   4. spot detection accuracy against the plan's positions.
+//   4. spot detection accuracy against the plan's positions: over the run file's spots, and split
+//      (interior / edge / saturated, nodes/spot_accuracy.h) over DetectSpot run on the frames
+//      of step 1 with the run's options, timed apart from the decoding (thread CPU).
 // Not a test: timings vary with the machine's load; compare within one run.
 //
 //   build/graph/fit_pipeline_benchmark [DIR] [--config FIT.yaml] [--reuse-sweep] [--fit-only] [--no-outliers]
@@ -29,6 +31,7 @@
 #include "model/error_metric.h"
 #include "nodes/fit_variants.h"
 #include "nodes/sample_binning.h"
+#include "nodes/spot_accuracy.h"
 #include "nodes/spot_detector.h"
 #include "nodes/test_frames.h"
 #include "storage/exr_io.h"
@@ -133,17 +136,27 @@ int main(int argc, char** argv) {
               Seconds(t_write));
   const SweepManifest manifest = LoadSweepManifest(dir);
 
-  // 1. Decode only.
-  auto t = Clock::now();
+  // 1. Decode only; and, timed apart, spot detection of every frame with the options the run
+  // uses, against the plan's positions (split by nodes/spot_accuracy.h).
+  FitConfig config = config_path.empty() ? FitConfig{} : LoadFitConfig(config_path);
+  SpotDetectorOptions detect = config.detection;
+  detect.saturation = manifest.saturation.value_or(INFINITY);
+  detect.noise_floor = manifest.noise_floor.value_or(0.0);
+  SpotAccuracy accuracy;
+  double decode_s = 0.0, detect_cpu_s = 0.0;
   std::vector<Frame> first_of_pixel(32 * 32);
   for (size_t i = 0; i < manifest.frames.size(); ++i) {
+    auto t = Clock::now();
     Frame f = ReadExrFrame(manifest.frames[i], manifest.channels);
+    decode_s += Seconds(t);
+    const double c = ThreadCpuSeconds();
+    const SpotDetection d = DetectSpot(f, detect);
+    detect_cpu_s += ThreadCpuSeconds() - c;
+    if (plan.frames[i].has_spot) accuracy.Add(d, plan.frames[i].x_px, plan.frames[i].y_px);
     if (i < first_of_pixel.size()) first_of_pixel[i] = std::move(f);
   }
-  const double decode_s = Seconds(t);
 
   // 2. Fit only: the first 1024 frames light every pixel once; bin them beforehand.
-  FitConfig config = config_path.empty() ? FitConfig{} : LoadFitConfig(config_path);
   if (no_outliers) config.fitting.exp.outlier_sigmas = 0.0;
   SampleBinningOptions binning = config.binning;
   binning.pixel_pitch_mm = manifest.pixel_pitch_mm;
@@ -204,7 +217,7 @@ int main(int argc, char** argv) {
     std::printf("samples per point: %.0f\n", rows / double(kProbePoints));
     return 0;
   }
-  t = Clock::now();
+  auto t = Clock::now();
   double cpu = CpuSeconds();
   tbb::parallel_for(size_t{0}, samples.size(), [&](size_t i) {
     FitVariants(samples[i], variants, config.fitting, nullptr);
@@ -246,7 +259,15 @@ int main(int argc, char** argv) {
               run_cpu / run_s);
   std::printf("| end to end / (decode + fit) | %.2f |\n", run_s / (decode_s + fit_s));
   std::printf("| peak memory (whole program) | %.0f MiB |\n", PeakMiB());
-  std::printf("| spot detection error | %.4f px RMS over %d frames |\n", std::sqrt(sum2 / n), n);
+  std::printf("| spot detection error (run file) | %.4f px RMS over %d frames |\n", std::sqrt(sum2 / n), n);
+  for (int g = 0; g < SpotAccuracy::kNumGroups; ++g) {
+    const SpotErrorStats& e = accuracy.group(static_cast<SpotAccuracy::Group>(g));
+    std::printf("| spot detection error, %s | %.4f px RMS over %d frames (max %.3f px) |\n",
+                SpotAccuracy::Name(static_cast<SpotAccuracy::Group>(g)), e.rms_px(), e.count,
+                e.max_px);
+  }
+  std::printf("| spot detection speed (1 thread) | %.0f frames/s (%.1f us per frame) |\n",
+              manifest.frames.size() / detect_cpu_s, 1e6 * detect_cpu_s / manifest.frames.size());
   std::printf("| superseded frames | %lld |\n", static_cast<long long>(summary.frames_superseded));
   std::printf("| samples per point (64 probe points) | %.0f |\n", rows / double(kProbePoints));
   for (size_t v = 0; v < variants.size(); ++v)

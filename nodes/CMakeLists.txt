@@ -16,7 +16,7 @@ target_link_libraries(lucent_nodes PRIVATE OpenCV::imgproc TBB::tbb)
 
 # Synthetic spot frames with known truth for the tests of nodes/ and graph/; never in the product.
 lucent_add_library(lucent_nodes_fixtures
-  SRCS test_frames.cc
+  SRCS spot_accuracy.cc test_frames.cc
   DEPS lucent_nodes lucent_model)
 
 lucent_add_test(spot_detector SRCS spot_detector_test.cc DEPS lucent_nodes_fixtures)

@@ -45,3 +45,6 @@ set_tests_properties(tests/bench PROPERTIES TIMEOUT 300)
 lucent_add_test(adversarial SRCS adversarial_test.cc DEPS lucent_test_sweeps lucent_test_run)
 add_dependencies(tests_adversarial lucent)
 set_tests_properties(tests/adversarial PROPERTIES TIMEOUT 300)
+
+# The spot detector's accuracy against truth/spots.csv on whole sweeps (docs/performance.md).
+lucent_add_benchmark(spot_accuracy_benchmark SRCS spot_accuracy_benchmark.cc DEPS lucent_test_sweeps)
