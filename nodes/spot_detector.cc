@@ -108,7 +108,29 @@ bool FitRimBell(const cv::Mat& image,
 
 // The fixed point of the Gaussian-window centroid (see the header), started at (*x_px, *y_px).
 // Returns the iterations taken; leaves the start when the weights vanish or it runs away.
+// The image bilinearly interpolated at (x_px, y_px) between the four pixel centres around it;
+// false when one of them is outside the image or bad.
+bool MirrorValue(const cv::Mat& image, const cv::Mat& bad, double x_px, double y_px, double* value) {
+  const double u = x_px - 0.5, v = y_px - 0.5;
+  const int x0 = static_cast<int>(std::floor(u)), y0 = static_cast<int>(std::floor(v));
+  if (x0 < 0 || y0 < 0 || x0 + 1 >= image.cols || y0 + 1 >= image.rows) return false;
+  const double fx = u - x0, fy = v - y0;
+  double sum = 0.0;
+  for (int j = 0; j < 2; ++j)
+    for (int i = 0; i < 2; ++i) {
+      if (bad.at<uint8_t>(y0 + j, x0 + i)) return false;
+      sum += (i ? fx : 1.0 - fx) * (j ? fy : 1.0 - fy) * image.at<float>(y0 + j, x0 + i);
+    }
+  *value = sum;
+  return true;
+}
+
+// Pixels marked in `bad` (CV_8U, or empty for none) take the value of their mirror image through
+// the current centre, interpolated bilinearly between the four pixel centres around it (or are
+// left out when one of those is bad or outside): for a point-symmetric spot that is the value
+// they would have, so a missing pixel neither pulls nor pushes the centroid.
 int RefineCentre(const cv::Mat& image,
+                 const cv::Mat& bad,
                  double background,
                  double s,
                  const SpotDetectorOptions& options,
@@ -140,10 +162,13 @@ int RefineCentre(const cv::Mat& image,
     double sw = 0.0, sx = 0.0, sy = 0.0;
     for (int y = y0; y <= y1; ++y) {
       const float* row = image.ptr<float>(y);
+      const uint8_t* bad_row = bad.empty() ? nullptr : bad.ptr<uint8_t>(y);
       const double dy = y + 0.5 - cy;
       for (int x = x0; x <= x1; ++x) {
         const double dx = x + 0.5 - cx;
-        const double w = std::exp(-(dx * dx + dy * dy) * inv_two_s2) * (row[x] - background);
+        double value = row[x];
+        if (bad_row && bad_row[x] && !MirrorValue(image, bad, cx - dx, cy - dy, &value)) continue;
+        const double w = std::exp(-(dx * dx + dy * dy) * inv_two_s2) * (value - background);
         sw += w;
         sx += w * dx;
         sy += w * dy;
@@ -168,6 +193,66 @@ int RefineCentre(const cv::Mat& image,
   return it;
 }
 
+// True when a blob of pixels (the non-zero pixels of `mask`) is a line rather than a spot: the
+// ratio of the axes of its second moments (each pixel a unit square, which adds 1/12 to both)
+// exceeds max_elongation. Five pixels in a row are 5:1; a compact plateau is below 2:1.
+bool IsLine(const cv::Mat& mask, double max_elongation) {
+  const cv::Moments m = cv::moments(mask, /*binaryImage=*/true);
+  if (!(m.m00 > 0.0)) return false;
+  const double a = m.mu20 / m.m00 + 1.0 / 12.0, c = m.mu02 / m.m00 + 1.0 / 12.0;
+  const double b = m.mu11 / m.m00;
+  const double mean = 0.5 * (a + c), spread = std::hypot(0.5 * (a - c), b);
+  return mean + spread > max_elongation * max_elongation * (mean - spread);
+}
+
+// True when the spot's blob holds a second spot: a local maximum (3 x 3; a plateau of equal
+// values counts once) other than the peak's that stands second_spot_ratio of the peak's height
+// above the background and that the blob, thresholded at `dip` below it, separates from the peak;
+// dip = max(second_spot_dip of its own height, second_spot_snr noise sigmas). Noise on the flank
+// of one spot makes local maxima too, but none with such a dip.
+bool HasSecondPeak(const cv::Mat& image,
+                   const cv::Mat& labels,
+                   int spot_label,
+                   const cv::Rect& blob,
+                   cv::Point peak,
+                   double background,
+                   double height,
+                   double blob_threshold,
+                   double noise_sigma,
+                   const SpotDetectorOptions& options) {
+  const cv::Mat window = image(blob);
+  const cv::Mat in_blob = labels(blob) == spot_label;
+  cv::Mat dilated;
+  cv::dilate(window, dilated, cv::Mat());
+  const cv::Mat maxima =
+      (window >= dilated) & in_blob & (window > background + options.second_spot_ratio * height);
+  cv::Mat max_labels;
+  const int num_maxima = cv::connectedComponents(maxima, max_labels, 8, CV_32S);
+  if (num_maxima <= 2) return false;  // the background and the peak's own maximum
+  const cv::Point local_peak = peak - blob.tl();
+  const int peak_max_label = max_labels.at<int>(local_peak);
+  std::vector<bool> seen(num_maxima, false);
+  seen[0] = true;
+  seen[peak_max_label] = true;
+  for (int y = 0; y < blob.height; ++y) {
+    const int* label_row = max_labels.ptr<int>(y);
+    for (int x = 0; x < blob.width; ++x) {
+      const int label = label_row[x];
+      if (seen[label]) continue;
+      seen[label] = true;
+      const double v = window.at<float>(y, x);
+      const double level = std::min(background + (1.0 - options.second_spot_dip) * (v - background),
+                                    v - options.second_spot_snr * noise_sigma);
+      // At or below the blob's own threshold the two are joined by the blob itself.
+      if (!(level > blob_threshold)) continue;
+      cv::Mat split_labels;
+      cv::connectedComponents((window > level) & in_blob, split_labels, 8, CV_32S);
+      if (split_labels.at<int>(y, x) != split_labels.at<int>(local_peak)) return true;
+    }
+  }
+  return false;
+}
+
 }  // namespace
 
 bool SpotDetectorOptions::Check(std::string* why) const {
@@ -183,9 +268,13 @@ bool SpotDetectorOptions::Check(std::string* why) const {
     return fail("second_spot_ratio must be in (0, 1)");
   if (!(second_spot_snr >= 0.0) || !std::isfinite(second_spot_snr))
     return fail("second_spot_snr must be finite and >= 0");
+  if (!(second_spot_dip > 0.0 && second_spot_dip < 1.0))
+    return fail("second_spot_dip must be in (0, 1)");
   if (min_spot_area_px < 1) return fail("min_spot_area_px must be at least 1");
   if (max_hot_pixels < 0) return fail("max_hot_pixels must be >= 0");
   if (max_saturated_area_px < 1) return fail("max_saturated_area_px must be at least 1");
+  if (!(max_saturated_elongation >= 1.0) || !std::isfinite(max_saturated_elongation))
+    return fail("max_saturated_elongation must be finite and >= 1");
   if (!(rim_min_fraction > 0.0 && rim_min_fraction < 1.0))
     return fail("rim_min_fraction must be in (0, 1)");
   if (!(max_bad_pixel_fraction >= 0.0 && max_bad_pixel_fraction <= 1.0))
@@ -202,9 +291,11 @@ std::ostream& operator<<(std::ostream& os, const SpotDetectorOptions& o) {
             << ", noise_floor=" << o.noise_floor << ", min_snr=" << o.min_snr
             << ", second_spot_ratio=" << o.second_spot_ratio
             << ", second_spot_snr=" << o.second_spot_snr
+            << ", second_spot_dip=" << o.second_spot_dip
             << ", min_spot_area_px=" << o.min_spot_area_px
             << ", max_hot_pixels=" << o.max_hot_pixels
             << ", max_saturated_area_px=" << o.max_saturated_area_px
+            << ", max_saturated_elongation=" << o.max_saturated_elongation
             << ", rim_min_fraction=" << o.rim_min_fraction
             << ", max_bad_pixel_fraction=" << o.max_bad_pixel_fraction
             << ", window_sigma_px=" << o.window_sigma_px << "}";
@@ -236,6 +327,7 @@ std::ostream& operator<<(std::ostream& os, const SpotDetection& d) {
   if (d.saturated) os << ", saturated " << d.saturated_area_px << " px";
   if (d.clipped_by_edge) os << ", clipped by the edge";
   if (d.hot_pixels > 0) os << ", hot_pixels=" << d.hot_pixels;
+  if (d.saturated_line_px > 0) os << ", saturated_line_px=" << d.saturated_line_px;
   return os << ", non_finite=" << d.non_finite_values << ", iterations=" << d.iterations << "}";
 }
 
@@ -280,11 +372,41 @@ SpotDetection DetectSpot(const Frame& frame, const SpotDetectorOptions& options)
     return result;
   }
   const double background = FiniteMedian(image);
+  // Bad pixels (non-finite, hot, saturated lines) are set to the background and marked here, so
+  // that the refinement leaves them out; empty while there are none.
+  cv::Mat bad;
+  auto mark_bad = [&](const cv::Rect& box, const cv::Mat& mask) {
+    if (bad.empty()) bad = cv::Mat::zeros(image.size(), CV_8U);
+    bad(box).setTo(1, mask);
+    image(box).setTo(background, mask);
+    saturated(box).setTo(0, mask);
+  };
   if (result.non_finite_values > 0) {
+    // (cv::compare does not see NaN as unequal to itself.)
+    cv::Mat non_finite = cv::Mat::zeros(image.size(), CV_8U);
     for (int y = 0; y < image.rows; ++y) {
-      float* row = image.ptr<float>(y);
-      for (int x = 0; x < image.cols; ++x)
-        if (!std::isfinite(row[x])) row[x] = static_cast<float>(background);
+      const float* row = image.ptr<float>(y);
+      uint8_t* mask_row = non_finite.ptr<uint8_t>(y);
+      for (int x = 0; x < image.cols; ++x) mask_row[x] = std::isnan(row[x]) ? 1 : 0;
+    }
+    mark_bad(cv::Rect(0, 0, image.cols, image.rows), non_finite);
+  }
+  // Saturated lines (rows or columns clipped by the sensor, a scratch that glints) are not spots:
+  // a saturated blob whose second moments are more than max_saturated_elongation : 1 is marked
+  // bad, and the spot is looked for elsewhere.
+  if (cv::countNonZero(saturated) > 0) {
+    cv::Mat sat_labels, sat_stats, sat_centroids;
+    const int n =
+        cv::connectedComponentsWithStats(saturated, sat_labels, sat_stats, sat_centroids, 8, CV_32S);
+    for (int label = 1; label < n; ++label) {
+      const cv::Rect box(sat_stats.at<int>(label, cv::CC_STAT_LEFT),
+                         sat_stats.at<int>(label, cv::CC_STAT_TOP),
+                         sat_stats.at<int>(label, cv::CC_STAT_WIDTH),
+                         sat_stats.at<int>(label, cv::CC_STAT_HEIGHT));
+      const cv::Mat component = sat_labels(box) == label;
+      if (!IsLine(component, options.max_saturated_elongation)) continue;
+      result.saturated_line_px += sat_stats.at<int>(label, cv::CC_STAT_AREA);
+      mark_bad(box, component);
     }
   }
   result.background = background;
@@ -293,7 +415,7 @@ SpotDetection DetectSpot(const Frame& frame, const SpotDetectorOptions& options)
   // The peak, and the blobs above the spot threshold. A peak whose blob has fewer than
   // min_spot_area_px pixels is a hot pixel (or a small cluster): it is set to the background
   // and the search repeated, so it is neither the spot nor a second one.
-  double max_value = 0.0, height = 0.0;
+  double max_value = 0.0, height = 0.0, threshold = 0.0;
   cv::Point max_loc;
   cv::Mat labels, stats, centroids;
   int num_labels = 0, spot_label = 0;
@@ -306,7 +428,7 @@ SpotDetection DetectSpot(const Frame& frame, const SpotDetectorOptions& options)
       result.quality = height > 0.0 && result.noise_sigma > 0.0 ? height / result.noise_sigma : 0.0;
       return result;
     }
-    const double threshold = background + std::max(options.second_spot_ratio * height,
+    threshold = background + std::max(options.second_spot_ratio * height,
                                                    options.second_spot_snr * result.noise_sigma);
     cv::Mat above;
     cv::threshold(image, above, threshold, 255.0, cv::THRESH_BINARY);
@@ -321,8 +443,7 @@ SpotDetection DetectSpot(const Frame& frame, const SpotDetectorOptions& options)
       result.status = SpotStatus::kTooManyBadPixels;
       return result;
     }
-    image.setTo(background, hot);
-    saturated.setTo(0, hot);
+    mark_bad(cv::Rect(0, 0, image.cols, image.rows), hot);
   }
   result.quality = std::min(kMaxQuality, height / std::max(result.noise_sigma, 1e-300));
 
@@ -339,6 +460,21 @@ SpotDetection DetectSpot(const Frame& frame, const SpotDetectorOptions& options)
                       stats.at<int>(spot_label, cv::CC_STAT_TOP),
                       stats.at<int>(spot_label, cv::CC_STAT_WIDTH),
                       stats.at<int>(spot_label, cv::CC_STAT_HEIGHT));
+  // Two spots whose glows join above the threshold make one blob with two peaks.
+  if (HasSecondPeak(image,
+                    labels,
+                    spot_label,
+                    blob,
+                    max_loc,
+                    background,
+                    height,
+                    threshold,
+                    result.noise_sigma,
+                    options)) {
+    result.num_blobs = 2;
+    result.status = SpotStatus::kTwoSpots;
+    return result;
+  }
   // The blob with a margin of two pixels, inside the frame.
   const cv::Rect window = cv::Rect(blob.x - 2, blob.y - 2, blob.width + 4, blob.height + 4) &
                           cv::Rect(0, 0, frame.width, frame.height);
@@ -388,7 +524,7 @@ SpotDetection DetectSpot(const Frame& frame, const SpotDetectorOptions& options)
   const double spot_sigma_px =
       std::sqrt(cv::countNonZero(half) / (2.0 * std::numbers::pi * std::numbers::ln2));
   const double window_sigma_px = std::clamp(spot_sigma_px, options.window_sigma_px, 10.0);
-  result.iterations = RefineCentre(image, background, window_sigma_px, options, &x, &y);
+  result.iterations = RefineCentre(image, bad, background, window_sigma_px, options, &x, &y);
   const int radius = static_cast<int>(std::ceil(4.0 * window_sigma_px));
   result.clipped_by_edge = std::floor(x) - radius < 0 || std::floor(y) - radius < 0 ||
                            std::floor(x) + radius >= frame.width ||

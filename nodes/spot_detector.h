@@ -3,23 +3,36 @@
 // Spot detection (issue 4, stage 2): where the laser spot of one frame lies, with sub-pixel
 // accuracy, or why the frame cannot be used.
 //
-// The channels are averaged into one image; non-finite pixels are counted and replaced by the
-// image's median. Then (OpenCV on CV_32F):
-//   1. background b = median, noise sigma = the frame's robust noise (or the known noise floor);
-//      the peak p comes from cv::minMaxLoc. p - b <= min_snr * sigma: no spot.
+// The channels are averaged into one image. Bad pixels are set to the background b (the
+// image's median), marked, and counted: non-finite pixels; saturated lines, i.e. saturated
+// blobs (cv::connectedComponentsWithStats) whose second moments (each pixel a unit square) have
+// axes more than max_saturated_elongation : 1 (rows or columns clipped by the sensor: five
+// pixels in a row are 5:1, a saturated spot's plateau below 2:1); and the hot pixels of step 2.
+// Then (OpenCV on CV_32F):
+//   1. noise sigma = the frame's robust noise (or the known noise floor); the peak p comes from
+//      cv::minMaxLoc. p - b <= min_snr * sigma: no spot.
 //   2. Blobs: cv::threshold at b + max(second_spot_ratio (p - b), second_spot_snr sigma) and
 //      cv::connectedComponentsWithStats (8-connected). A peak whose blob is smaller than
-//      min_spot_area_px is a hot pixel: it is set to b and step 1 repeated (more than
+//      min_spot_area_px is a hot pixel: it is marked bad and step 1 repeated (more than
 //      max_hot_pixels such pixels: too many bad pixels). Every other blob of at least
 //      min_spot_area_px pixels is a second spot. (So a spot must be at least min_spot_area_px
 //      pixels above second_spot_ratio of its peak: a reflection with sigma >= 0.5 px is.)
+//      Two spots whose glows join above the threshold make one blob with two peaks: another
+//      local maximum (cv::dilate 3 x 3) of the blob, v above b with v - b >= second_spot_ratio
+//      (p - b), is a second spot when the blob thresholded at max(second_spot_dip (v - b),
+//      second_spot_snr sigma) below v no longer joins it to the peak. Noise on a spot's flank
+//      makes local maxima without such a dip; two equal spots of sigma 0.8 px are told apart
+//      from about 3 px (at 2.5 px the dip between them is under 25 %, and they are one spot).
 //   3. Unsaturated: the centre is the fixed point c = sum_i w_i I_i x_i / sum_i w_i I_i of a
 //      Gaussian window w_i = exp(-|x_i - c|^2 / (2 s^2)), s = max(window_sigma_px, the spot's
 //      sigma from its half-maximum area A: sqrt(A / (2 pi ln 2))), started at the
 //      cv::moments centroid of the blob above half height. For a signal that is point-symmetric
 //      about the true centre (reflection plus any glow that is the same in opposite
 //      directions, plus a constant background) the true centre is that fixed point, so neither
-//      the glow nor the background biases it; only pixel sampling and noise do.
+//      the glow nor the background biases it; only pixel sampling and noise do. A bad pixel in
+//      the window takes the value at its mirror image 2c - x_i (bilinear), which keeps the sum
+//      point-symmetric (a NaN next to the peak: 0.014 px error, spot_detector_test.cc; leaving
+//      the pixel and its nearest mirror pixel out instead gave 0.13 px).
 //   4. Saturated (a channel >= saturation inside the spot's blob): the plateau alone fixes the
 //      centre only to a fraction of its size (a clipped centroid of plateau and rim was 0.14 px
 //      RMS for a plateau of ~7 px), so the centre comes from a Gaussian bell fitted (weighted
@@ -60,6 +73,9 @@ struct SpotDetectorOptions {
   double second_spot_ratio = 0.2;
   // ... and it must also stand this many noise sigmas above the background.
   double second_spot_snr = 6.0;
+  // A second peak inside the spot's blob is a second spot when the blob splits between the two
+  // at this fraction of the second peak's height below it (and second_spot_snr sigmas).
+  double second_spot_dip = 0.25;
   // Blobs smaller than this (pixels) are noise, not spots.
   int min_spot_area_px = 2;
   // Most hot pixels (peaks without a blob of min_spot_area_px) removed before the frame is
@@ -67,6 +83,9 @@ struct SpotDetectorOptions {
   int max_hot_pixels = 16;
   // Largest saturated blob (pixels) that is still located.
   int max_saturated_area_px = 400;
+  // A saturated blob whose axes (second moments) are more than this : 1 is a line (rows or
+  // columns clipped by the sensor), marked as bad pixels, not a spot.
+  double max_saturated_elongation = 4.0;
   // Rim pixels of a saturated spot must stand this fraction of the plateau above background.
   double rim_min_fraction = 0.05;
   // Largest fraction of non-finite pixel values before the frame is refused.
@@ -123,6 +142,8 @@ struct SpotDetection {
   int saturated_area_px = 0;
   // Hot pixels removed (see max_hot_pixels).
   int hot_pixels = 0;
+  // Pixels of saturated lines removed (see max_saturated_elongation).
+  int saturated_line_px = 0;
   // Pixel values (pixel x channel) that were NaN or Inf.
   int non_finite_values = 0;
   // True when the spot's window reaches the frame's border: the centre is less accurate.

@@ -199,6 +199,85 @@ TEST(SpotDetector, TwoSpots) {
   EXPECT_EQ(f.status, SpotStatus::kFound) << f;
 }
 
+TEST(SpotDetector, TwoSpotsWhoseGlowsJoinAreTwoSpots) {
+  // Two whole spots (reflection and glow) a few pixels apart: their glows join above
+  // second_spot_ratio of the peak, so they form one blob, but with two peaks and a dip between.
+  const SpotSceneOptions scene = MarbleScene();
+  for (const double distance_px : {3.5, 5.0, 7.0}) {
+    Frame frame = RenderSpotFrame(scene, 20.3, 22.6, 1);
+    const Frame other = RenderSpotFrame(scene, 20.3 + distance_px, 22.6 + 0.4, 2);
+    for (size_t i = 0; i < frame.pixels.size(); ++i) frame.pixels[i] += other.pixels[i];
+    const SpotDetection d = DetectSpot(frame, {});
+    EXPECT_EQ(d.status, SpotStatus::kTwoSpots) << "distance " << distance_px << ": " << d;
+    EXPECT_EQ(d.num_blobs, 2) << d;
+  }
+  // A second spot of a tenth of the main one's light is below second_spot_ratio of its peak.
+  Frame faint = RenderSpotFrame(scene, 20.3, 22.6, 1);
+  SpotSceneOptions dim = scene;
+  dim.reflection_power = 0.1;
+  dim.glow_power = 0.1;
+  dim.read_noise = 0.0;
+  const Frame other = RenderSpotFrame(dim, 23.8, 23.0, 2);
+  for (size_t i = 0; i < faint.pixels.size(); ++i) faint.pixels[i] += other.pixels[i];
+  const SpotDetection f = DetectSpot(faint, {});
+  EXPECT_EQ(f.status, SpotStatus::kFound) << f;
+}
+
+TEST(SpotDetector, NoisySpotsAreNeverTakenForTwo) {
+  // Read noise 1e-2 (peak SNR 20-40 on the channel mean) makes local maxima on the spot's flank;
+  // none may count as a second spot, for narrow, wider and stretched spots.
+  for (const double sigma_px : {0.6, 0.8, 1.2}) {
+    SpotSceneOptions scene = MarbleScene();
+    scene.read_noise = 1e-2;
+    scene.reflection_sigma_px = sigma_px;
+    scene.stretch = 2.0;
+    scene.glow_power = 4.0;
+    const PositionErrors e = MeasurePositionErrors(scene, {}, 200, 21);
+    EXPECT_EQ(e.not_found, 0) << "sigma " << sigma_px << ": " << e;
+  }
+}
+
+TEST(SpotDetector, SaturatedLinesAreBadPixelsNotSpots) {
+  // Two saturated rows and a saturated column (a sensor's clipped lines), brighter than the
+  // spot: the spot is still found where it is, and the lines are counted.
+  const SpotSceneOptions scene = MarbleScene();
+  const double x = 20.4, y = 27.3;
+  Frame frame = RenderSpotFrame(scene, x, y, 3);
+  const float saturation = 1.0f;
+  for (int c = 0; c < frame.width; ++c)
+    for (int row : {3, 4})
+      for (int ch = 0; ch < 3; ++ch) frame.at(c, row, ch) = saturation;
+  for (int r = 10; r < frame.height; ++r)
+    for (int ch = 0; ch < 3; ++ch) frame.at(40, r, ch) = saturation;
+  SpotDetectorOptions options;
+  options.saturation = saturation;
+  const SpotDetection d = DetectSpot(frame, options);
+  ASSERT_TRUE(d.found()) << d;
+  EXPECT_FALSE(d.saturated) << d;
+  EXPECT_EQ(d.saturated_line_px, 2 * frame.width + (frame.height - 10)) << d;
+  EXPECT_LT(std::hypot(d.x_px - x, d.y_px - y), /*max_error_px=*/0.05) << d;
+
+  // A saturated column through the spot's window, 3 px from it: its pixels and their mirror
+  // images are left out of the refinement, so the centre does not move.
+  Frame near = RenderSpotFrame(scene, x, y, 4);
+  for (int r = 0; r < near.height; ++r)
+    for (int ch = 0; ch < 3; ++ch) near.at(23, r, ch) = saturation;
+  const SpotDetection n = DetectSpot(near, options);
+  ASSERT_TRUE(n.found()) << n;
+  EXPECT_EQ(n.saturated_line_px, near.height) << n;
+  EXPECT_LT(std::hypot(n.x_px - x, n.y_px - y), /*max_error_px=*/0.05) << n;
+
+  // A compact saturated spot is a spot, not a line (max_saturated_elongation).
+  SpotSceneOptions bright = scene;
+  bright.reflection_power = 10.0;
+  bright.saturation = 0.5;
+  options.saturation = 0.5;
+  const SpotDetection s = DetectSpot(RenderSpotFrame(bright, x, y, 5), options);
+  ASSERT_TRUE(s.found()) << s;
+  EXPECT_TRUE(s.saturated) << s;
+  EXPECT_EQ(s.saturated_line_px, 0) << s;
+}
+
 TEST(SpotDetector, HotPixelsAreNeitherSpotsNorSecondSpots) {
   SpotSceneOptions scene = MarbleScene();
   Frame frame = RenderSpotFrame(scene, 18.3, 27.9, 1);
@@ -260,10 +339,13 @@ TEST(SpotDetector, FewNonFinitePixelsAreCountedAndIgnored) {
   frame.at(3, 4, 0) = nan;
   frame.at(40, 10, 2) = inf;
   frame.at(10, 40, 1) = -inf;
+  frame.at(22, 25, 1) = nan;  // next to the spot's peak: left out with its mirror image
   const SpotDetection d = DetectSpot(frame, {});
   ASSERT_TRUE(d.found()) << d;
-  EXPECT_EQ(d.non_finite_values, 3);
-  EXPECT_LT(std::hypot(d.x_px - 21.3, d.y_px - 25.6), /*max_error_px=*/0.05) << d;
+  EXPECT_EQ(d.non_finite_values, 4);
+  std::cout << "NaN next to the peak: error " << std::hypot(d.x_px - 21.3, d.y_px - 25.6)
+            << " px\n";
+  EXPECT_LT(std::hypot(d.x_px - 21.3, d.y_px - 25.6), /*max_error_px=*/0.02) << d;
 }
 
 TEST(SpotDetector, TooManyBadPixels) {

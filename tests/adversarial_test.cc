@@ -3,9 +3,9 @@
 // lost but what is reported as skipped: every frame is listed by `lucent export spots` with a
 // status, the counts of the fit's summary line add up to the frames, every used frame's pixel is
 // lit and fitted, the frames whose damage the detector can see past are used with their spot in
-// the right place, and the others are skipped for the reason that fits them. Two cases fail
-// today (detector bugs, see the DISABLED_ tests at the end): a frame with two spots whose glows
-// touch is used as one spot, and saturated rows are taken for the spot.
+// the right place, and the others are skipped for the reason that fits them. The last two tests
+// hold two detector bugs this sweep found, fixed since: a frame with two spots whose glows touch
+// was used as one spot, and saturated rows were taken for the spot.
 
 #include "storage/exr_io.h"
 #include "storage/run_file.h"
@@ -259,11 +259,11 @@ TEST_F(AdversarialTest, NothingIsLostButWhatIsReportedAsSkipped) {
   }
 }
 
-// KNOWN BUG (nodes/spot_detector.cc, found by this test): two spots whose glows overlap above
-// second_spot_ratio of the peak form ONE connected blob, so the frame is "used" with its centre
-// pulled towards the second spot (0.1-0.2 px) and its samples holding the second spot's light.
-// Enable when the detector looks for a second peak inside the blob.
-TEST_F(AdversarialTest, DISABLED_AFrameWithTwoSpotsIsSkipped) {
+// Two spots whose glows overlap above second_spot_ratio of the peak form ONE connected blob; the
+// frame was "used" with its centre pulled towards the second spot (0.1-0.2 px) and its samples
+// holding the second spot's light. The detector now looks for a second peak inside the blob
+// (SpotDetectorOptions::second_spot_dip).
+TEST_F(AdversarialTest, AFrameWithTwoSpotsIsSkipped) {
   const AdversarialRun a = Run();
   SCOPED_TRACE(a.outcome);
   ASSERT_EQ(a.fit.exit_code, 0) << a.fit;
@@ -271,12 +271,11 @@ TEST_F(AdversarialTest, DISABLED_AFrameWithTwoSpotsIsSkipped) {
   EXPECT_THAT(a.fit.err, HasSubstr("1 several spots")) << a.fit;
 }
 
-// KNOWN BUG (nodes/spot_detector.cc, found by this test): two saturated rows far from the spot
-// are taken for a saturated spot (a 24 px plateau, under max_saturated_area_px): the frame's
-// spot is put on the rows, at the wrong place, and the frame then counts as "superseded", so it
-// is lost without a skip reason. Enable when a saturated blob must hold the frame's peak glow
-// (or rows / columns of saturation are treated as bad pixels).
-TEST_F(AdversarialTest, DISABLED_SaturatedRowsDoNotMoveTheSpot) {
+// Two saturated rows far from the spot were taken for a saturated spot (a 24 px plateau, under
+// max_saturated_area_px): the frame's spot was put on the rows, and the frame then counted as
+// "superseded", lost without a skip reason. Saturated lines are now bad pixels
+// (SpotDetectorOptions::max_saturated_elongation) and the true spot is found.
+TEST_F(AdversarialTest, SaturatedRowsDoNotMoveTheSpot) {
   const AdversarialRun a = Run();
   SCOPED_TRACE(a.outcome);
   ASSERT_EQ(a.fit.exit_code, 0) << a.fit;
