@@ -220,34 +220,45 @@ bool HasSecondPeak(const cv::Mat& image,
                    double blob_threshold,
                    double noise_sigma,
                    const SpotDetectorOptions& options) {
-  const cv::Mat window = image(blob);
-  const cv::Mat in_blob = labels(blob) == spot_label;
-  cv::Mat dilated;
-  cv::dilate(window, dilated, cv::Mat());
-  const cv::Mat maxima =
-      (window >= dilated) & in_blob & (window > background + options.second_spot_ratio * height);
-  cv::Mat max_labels;
-  const int num_maxima = cv::connectedComponents(maxima, max_labels, 8, CV_32S);
-  if (num_maxima <= 2) return false;  // the background and the peak's own maximum
-  const cv::Point local_peak = peak - blob.tl();
-  const int peak_max_label = max_labels.at<int>(local_peak);
-  std::vector<bool> seen(num_maxima, false);
-  seen[0] = true;
-  seen[peak_max_label] = true;
-  for (int y = 0; y < blob.height; ++y) {
-    const int* label_row = max_labels.ptr<int>(y);
-    for (int x = 0; x < blob.width; ++x) {
-      const int label = label_row[x];
-      if (seen[label]) continue;
-      seen[label] = true;
-      const double v = window.at<float>(y, x);
+  // Candidates by a plain loop (this runs on every frame; cv::dilate and a labelling of the
+  // maxima made the detector 10-25 % slower): a pixel of the blob at least as high as its eight
+  // neighbours; of a plateau of equal values only the pixels without an equal neighbour earlier
+  // in raster order, which keeps at least one per plateau.
+  const double min_value = background + options.second_spot_ratio * height;
+  for (int y = blob.y; y < blob.y + blob.height; ++y) {
+    const float* row = image.ptr<float>(y);
+    const int* label_row = labels.ptr<int>(y);
+    for (int x = blob.x; x < blob.x + blob.width; ++x) {
+      const float v = row[x];
+      if (label_row[x] != spot_label || !(v > min_value) || (x == peak.x && y == peak.y)) continue;
+      bool is_max = true;
+      for (int dy = -1; dy <= 1 && is_max; ++dy) {
+        const int yy = y + dy;
+        if (yy < 0 || yy >= image.rows) continue;
+        const float* nrow = image.ptr<float>(yy);
+        for (int dx = -1; dx <= 1; ++dx) {
+          const int xx = x + dx;
+          if ((dx == 0 && dy == 0) || xx < 0 || xx >= image.cols) continue;
+          const bool earlier = dy < 0 || (dy == 0 && dx < 0);
+          if (nrow[xx] > v || (earlier && nrow[xx] == v)) {
+            is_max = false;
+            break;
+          }
+        }
+      }
+      if (!is_max) continue;
       const double level = std::min(background + (1.0 - options.second_spot_dip) * (v - background),
                                     v - options.second_spot_snr * noise_sigma);
       // At or below the blob's own threshold the two are joined by the blob itself.
       if (!(level > blob_threshold)) continue;
       cv::Mat split_labels;
-      cv::connectedComponents((window > level) & in_blob, split_labels, 8, CV_32S);
-      if (split_labels.at<int>(y, x) != split_labels.at<int>(local_peak)) return true;
+      cv::connectedComponents((image(blob) > level) & (labels(blob) == spot_label),
+                              split_labels,
+                              8,
+                              CV_32S);
+      if (split_labels.at<int>(y - blob.y, x - blob.x) !=
+          split_labels.at<int>(peak.y - blob.y, peak.x - blob.x))
+        return true;
     }
   }
   return false;
