@@ -70,10 +70,13 @@ bool ClippedCentroid(const cv::Mat& image,
 
 // Fits the Gaussian bell log(I - b) = a0 + a1 x + a2 y + a3 (x^2 + y^2) by weighted least
 // squares to the unsaturated pixels of `window` that stand more than `min_height` above the
-// background b; the centre is (-a1, -a2) / (2 a3). Leaves (*x_px, *y_px) when it cannot.
+// background b; the centre is (-a1, -a2) / (2 a3). Leaves (*x_px, *y_px) when it cannot, or when
+// the centre lies outside the bounding box of the saturated pixels (`plateau`): a rim that the
+// frame's edge cuts can put it well outside (up to a pixel outside the frame, measured).
 bool FitRimBell(const cv::Mat& image,
                 const cv::Mat& saturated,
                 const cv::Rect& window,
+                const cv::Rect& plateau,
                 double background,
                 double min_height,
                 double* x_px,
@@ -100,7 +103,10 @@ bool FitRimBell(const cv::Mat& image,
   const double a3 = p.at<double>(3);
   if (!(a3 < 0.0)) return false;
   const double cx = x0 - p.at<double>(1) / (2.0 * a3), cy = y0 - p.at<double>(2) / (2.0 * a3);
-  if (!std::isfinite(cx) || !std::isfinite(cy) || !window.contains(cv::Point(cx, cy))) return false;
+  // A bell's plateau surrounds its centre, so the centre lies within the plateau's pixels.
+  if (!(cx >= plateau.x && cx <= plateau.x + plateau.width && cy >= plateau.y &&
+        cy <= plateau.y + plateau.height))
+    return false;
   *x_px = cx;
   *y_px = cy;
   return true;
@@ -514,6 +520,7 @@ SpotDetection DetectSpot(const Frame& frame, const SpotDetectorOptions& options)
     if (FitRimBell(image,
                    saturated,
                    rim,
+                   cv::boundingRect(in_blob),
                    background,
                    std::max(options.min_snr * result.noise_sigma,
                             options.rim_min_fraction * (clip - background)),

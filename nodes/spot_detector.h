@@ -38,7 +38,9 @@
 //      RMS for a plateau of ~7 px), so the centre comes from a Gaussian bell fitted (weighted
 //      linear least squares on log(I - b)) to the unsaturated pixels of the plateau's rim that
 //      stand rim_min_fraction of the plateau above background, with the plateau's cv::moments
-//      centroid as the fallback; blobs of more than max_saturated_area_px pixels are refused.
+//      centroid as the fallback (also when the bell's centre lies off the plateau's bounding
+//      box, as it can for a rim that the frame's edge cuts); blobs of more than
+//      max_saturated_area_px pixels are refused.
 // Measured on nodes/test_frames.h frames (48 x 48 RGB, Gaussian reflection sigma 0.8 px, peak
 // 0.2, marble glow; 300 random positions, spot_detector_test.cc): unsaturated RMS error
 // 0.004 px at read noise 1e-3 (peak SNR 200 per channel), 0.01 px at 3e-3, 0.03 px at 1e-2,
@@ -47,7 +49,10 @@
 // 0.06 px at 0.4 px, whatever the method; wide spots lose peak SNR); the anisotropic glow (a = 2)
 // moves the mean by < 5e-4 px; noise-free sampling error < 0.004 px. Saturated (peak 4x and 40x
 // saturation): 0.001 to 0.003 px RMS at noise 1e-3, 0.008 px at 1e-2; this relies on the
-// reflection's rim being bell-shaped, which real optics only approximate. A spot whose window
+// reflection's rim being bell-shaped, which real optics only approximate: a narrow reflection
+// (sigma 0.5 px) on a glow as bright as it, clipped to a plateau of 1-4 px, is 0.04 px RMS
+// inside the frame and 0.14-0.38 px within 3 px of its edge (tests/spot_accuracy_benchmark,
+// spot_detector_test.cc). A spot whose window
 // reaches the frame's border is located (clipped_by_edge is set) but its centre is pulled inwards,
 // by up to a pixel for a spot on the border. Positions are in SPEC.md §1 pixel units: the centre of
 // pixel (c, r) is (c + 0.5, r + 0.5).

@@ -159,6 +159,52 @@ TEST(SpotDetector, SaturatedSpotsLocatedFromTheBlob) {
   EXPECT_GE(d.saturated_area_px, 4) << d;
 }
 
+TEST(SpotDetector, SaturatedSpotsByTheEdgeStayOnTheirPlateau) {
+  // Saturated spots 0.5..3 px from an edge, a narrow reflection on a glow as bright as it (as in
+  // the saturating sweep of tests/spot_accuracy_benchmark): the rim that the edge cuts is no
+  // bell, and its fit put centres off the plateau, some outside the frame. A bell's plateau
+  // surrounds its centre, so the centre must lie within the saturated pixels' bounding box.
+  SpotSceneOptions scene = MarbleScene();
+  scene.reflection_power = 4.0;
+  scene.reflection_sigma_px = 0.5;
+  scene.glow_power = 100.0;
+  scene.read_noise = 2e-4;
+  scene.saturation = 1.0;
+  SpotDetectorOptions options;
+  options.saturation = scene.saturation;
+  std::mt19937 rng(23);
+  std::uniform_real_distribution<double> near(0.5, 3.0), along(10.0, 38.0);
+  double sum2 = 0.0;
+  int off_plateau = 0;
+  constexpr int kSpots = 100;
+  for (int i = 0; i < kSpots; ++i) {
+    const double d = near(rng), a = along(rng);
+    double x = a, y = a;
+    switch (i % 4) {
+      case 0: x = d; break;
+      case 1: x = scene.width - d; break;
+      case 2: y = d; break;
+      default: y = scene.height - d; break;
+    }
+    const Frame frame = RenderSpotFrame(scene, x, y, i);
+    const SpotDetection det = DetectSpot(frame, options);
+    ASSERT_TRUE(det.found()) << det;
+    ASSERT_TRUE(det.saturated) << det;
+    sum2 += std::pow(det.x_px - x, 2) + std::pow(det.y_px - y, 2);
+    int x0 = frame.width, y0 = frame.height, x1 = -1, y1 = -1;
+    for (int r = 0; r < frame.height; ++r)
+      for (int c = 0; c < frame.width; ++c)
+        for (int ch = 0; ch < frame.num_channels(); ++ch)
+          if (frame.at(c, r, ch) >= scene.saturation) {
+            x0 = std::min(x0, c), x1 = std::max(x1, c), y0 = std::min(y0, r), y1 = std::max(y1, r);
+          }
+    if (det.x_px < x0 || det.x_px > x1 + 1 || det.y_px < y0 || det.y_px > y1 + 1) ++off_plateau;
+  }
+  // Not a target, the figure this test keeps an eye on (0.49 px before the plateau rule).
+  std::cout << "saturated by the edge: rms " << std::sqrt(sum2 / kSpots) << " px\n";
+  EXPECT_EQ(off_plateau, 0);
+}
+
 TEST(SpotDetector, FrameWithoutSpot) {
   SpotSceneOptions scene = MarbleScene();
   scene.reflection_power = 0.0;
