@@ -112,8 +112,6 @@ bool FitRimBell(const cv::Mat& image,
   return true;
 }
 
-// The fixed point of the Gaussian-window centroid (see the header), started at (*x_px, *y_px).
-// Returns the iterations taken; leaves the start when the weights vanish or it runs away.
 // The image bilinearly interpolated at (x_px, y_px) between the four pixel centres around it;
 // false when one of them is outside the image or bad.
 bool MirrorValue(const cv::Mat& image, const cv::Mat& bad, double x_px, double y_px, double* value) {
@@ -131,6 +129,8 @@ bool MirrorValue(const cv::Mat& image, const cv::Mat& bad, double x_px, double y
   return true;
 }
 
+// The fixed point of the Gaussian-window centroid (see the header), started at (*x_px, *y_px).
+// Returns the iterations taken; leaves the start when the weights vanish or it runs away.
 // Pixels marked in `bad` (CV_8U, or empty for none) take the value of their mirror image through
 // the current centre, interpolated bilinearly between the four pixel centres around it (or are
 // left out when one of those is bad or outside): for a point-symmetric spot that is the value
