@@ -13,6 +13,7 @@
 #include "nodes/render.h"
 #include "nodes/report_figures.h"
 #include "storage/errors.h"
+#include "storage/exr_io.h"
 #include "storage/run_file.h"
 #include "storage/sweep_manifest.h"
 
@@ -251,6 +252,26 @@ double FrameSum(const Frame& f) {
   double sum = 0.0;
   for (float v : f.pixels) sum += v;
   return sum;
+}
+
+// A render scored against a truth image of the same size and channels (SPEC.md section 4's
+// held-out metric applied to extended light): RMS over pixels and channels of ln(render /
+// truth) where the truth lies above 3 noise floors (all positive pixels without one), and the
+// ratio of the totals.
+json ScoreAgainstTruth(const Frame& render, const Frame& truth, std::optional<double> noise_floor) {
+  const double floor = 3.0 * noise_floor.value_or(0.0);
+  double sum_sq = 0.0;
+  int64_t scored = 0;
+  for (size_t i = 0; i < truth.pixels.size(); ++i) {
+    const double t = truth.pixels[i], r = render.pixels[i];
+    if (!(t > floor) || !(r > 0.0) || !std::isfinite(r)) continue;
+    const double l = std::log(r / t);
+    sum_sq += l * l;
+    ++scored;
+  }
+  return {{"log_rms", scored ? std::sqrt(sum_sq / scored) : -1.0},
+          {"total_ratio", FrameSum(render) / FrameSum(truth)},
+          {"scored", scored}};
 }
 
 // The BGR colour of a channel in plots: R red, G green, B blue, anything else dark grey.
@@ -782,6 +803,43 @@ void WriteReport(const RunFile& run,
              files);
     diffuse_json["file"] = "diffuse.png";
   }
+  // Against the sweep's Monte Carlo truth (truth/diffuse.exr of `lucent synth`), every variant.
+  const fs::path truth_path = fs::path(args.sweep_dir) / "truth" / "diffuse.exr";
+  json truth_json = {{"available", false}, {"variants", json::array()}};
+  if (!sweep.usable) {
+    truth_json["note"] = sweep.note;
+  } else if (!fs::exists(truth_path)) {
+    truth_json["note"] = "the sweep has no truth/diffuse.exr";
+  } else {
+    try {
+      const Frame truth = ReadExrFrame(truth_path.string(), info.channels);
+      if (truth.width != info.width || truth.height != info.height)
+        throw DataError(truth_path.string() + ": not the run's size");
+      for (const auto& variant : info.variants) {
+        json score = ScoreAgainstTruth(
+            RenderDiffuse(LoadFittedField(run, variant.name), RenderOptions{}, nullptr),
+            truth,
+            sweep.manifest.noise_floor);
+        score["variant"] = variant.name;
+        truth_json["variants"].push_back(score);
+      }
+      truth_json["available"] = true;
+      truth_json["note"] =
+          "each variant's diffuse render against truth/diffuse.exr: log RMS over the pixels "
+          "above 3 noise floors, and the ratio of the totals";
+      if (diffuse) {
+        WritePng(dir,
+                 "diffuse_truth.png",
+                 PairPicture(*diffuse, "diffuse render of " + best, truth, "truth/diffuse.exr"),
+                 files);
+        truth_json["file"] = "diffuse_truth.png";
+      }
+    } catch (const std::exception& e) {
+      truth_json["variants"] = json::array();
+      truth_json["note"] = std::string("the diffuse truth cannot be scored: ") + e.what();
+    }
+  }
+  diffuse_json["truth"] = truth_json;
   report["diffuse"] = diffuse_json;
 
   json heldout = {{"available", false}, {"note", sweep.note}, {"variants", json::array()}};
@@ -905,6 +963,27 @@ void WriteReport(const RunFile& run,
   if (diffuse_json.contains("file")) figure("diffuse.png", "left: diffuse render; right: measured");
   h << "<p class=\"note\">Render: " << Html(diffuse ? "uniform unit irradiance" : diffuse_why)
     << ". Measured: " << Html(measured_note) << ".</p>\n";
+  if (truth_json["available"].get<bool>()) {
+    if (truth_json.contains("file"))
+      figure("diffuse_truth.png", "left: diffuse render; right: the sweep's Monte Carlo truth");
+    h << "<p class=\"note\">" << Html(truth_json["note"].get<std::string>())
+      << ".</p>\n<table><tr><th>variant</th><th>log RMS</th><th>total / truth</th>"
+         "<th>pixels</th></tr>\n";
+    for (const json& v : truth_json["variants"]) {
+      char row[160];
+      std::snprintf(row,
+                    sizeof row,
+                    "<td>%.4f</td><td>%.4f</td><td>%lld</td>",
+                    v["log_rms"].get<double>(),
+                    v["total_ratio"].get<double>(),
+                    static_cast<long long>(v["scored"].get<int64_t>()));
+      h << "<tr><td>" << Html(v["variant"].get<std::string>()) << "</td>" << row << "</tr>\n";
+    }
+    h << "</table>\n";
+  } else {
+    h << "<p class=\"note\">Against truth: none: " << Html(truth_json["note"].get<std::string>())
+      << ".</p>\n";
+  }
   h << "<h2>Fig. 3: samples and models at chosen points</h2>\n<p class=\"note\">The samples of "
        "the lit point (dots) against distance, the fitted model of "
     << Html(best) << " (solid, averaged over 16 directions) and the dipoles (dashed).</p>\n";

@@ -46,7 +46,8 @@ lucent_add_test(adversarial SRCS adversarial_test.cc DEPS lucent_test_sweeps luc
 add_dependencies(tests_adversarial lucent)
 set_tests_properties(tests/adversarial PROPERTIES TIMEOUT 300)
 
-lucent_add_test(synth_render SRCS synth_render_test.cc DEPS lucent_test_sweeps lucent_test_run)
+lucent_add_test(synth_render SRCS synth_render_test.cc
+  DEPS lucent_test_sweeps lucent_test_run nlohmann_json::nlohmann_json)
 add_dependencies(tests_synth_render lucent)
 set_tests_properties(tests/synth_render PROPERTIES TIMEOUT 300)
 

@@ -4,7 +4,8 @@
 // reflection included, as the held-out frames); `lucent fit` with the default config; `lucent
 // render --diffuse` and `--pattern` of each default variant, scored as the held-out spots are
 // (SPEC.md §4): RMS over pixels and channels of ln(render / truth) where the truth is above 3
-// noise floors, and the ratio of the totals.
+// noise floors, and the ratio of the totals; `lucent report` puts the same figures into
+// report.json.
 //
 // LUCENT_SYNTH_RENDER_TEST_SEED (default 1) changes the scene's seed; the bounds below were
 // measured over seeds 1-4 (docs/performance.md, "Relighting").
@@ -14,6 +15,7 @@
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
 
 #include <cmath>
 #include <cstdio>
@@ -175,6 +177,27 @@ TEST_F(SynthRenderTest, DiffuseAndPatternRendersMatchTheMonteCarloTruth) {
     // The paper's finding, relit: the sum of exponentials beats the dipole (measured 0.49 log
     // RMS diffuse, 0.63 of the total: the dipole cannot follow the near field).
     EXPECT_LT(diffuse[variant].log_rms, diffuse["dipole_jensen"].log_rms);
+  }
+}
+
+TEST_F(SynthRenderTest, TheReportScoresEveryVariantsDiffuseRenderAgainstTheTruth) {
+  const std::string out = Path("report");
+  const RunResult r = RunLucent({"report", Path("run.h5"), "--out", out, "--sweep", Path("sweep")});
+  ASSERT_EQ(r.exit_code, 0) << r;
+  std::ifstream in(fs::path(out) / "report.json");
+  const nlohmann::json report = nlohmann::json::parse(in);
+  const nlohmann::json& truth = report["diffuse"]["truth"];
+  ASSERT_TRUE(truth["available"].get<bool>()) << truth.dump();
+  EXPECT_TRUE(fs::exists(fs::path(out) / "diffuse_truth.png"));
+  const Frame diffuse_truth = ReadExrFrame(Path("sweep/truth/diffuse.exr"), {"R", "G", "B"});
+  ASSERT_EQ(truth["variants"].size(), 6u) << truth.dump();
+  for (const nlohmann::json& v : truth["variants"]) {
+    const std::string variant = v["variant"].get<std::string>();
+    // The report's figures are this test's scoring of the CLI's render (written as FLOAT).
+    const Score s = Compare(Render({"--diffuse"}, variant), diffuse_truth);
+    EXPECT_NEAR(v["log_rms"].get<double>(), s.log_rms, 1e-9) << variant;
+    EXPECT_NEAR(v["total_ratio"].get<double>(), s.total_ratio, 1e-9) << variant;
+    EXPECT_EQ(v["scored"].get<int>(), s.scored) << variant;
   }
 }
 
