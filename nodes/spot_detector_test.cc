@@ -9,6 +9,7 @@
 #include <limits>
 #include <random>
 #include <sstream>
+#include <utility>
 #include <vector>
 
 namespace lucent {
@@ -159,6 +160,21 @@ TEST(SpotDetector, SaturatedSpotsLocatedFromTheBlob) {
   EXPECT_GE(d.saturated_area_px, 4) << d;
 }
 
+// A spot d px from one of the four edges (the i-th in turn: left, right, top, bottom), at a px
+// along it.
+std::pair<double, double> NearAnEdge(const SpotSceneOptions& scene, int i, double d, double a) {
+  switch (i % 4) {
+    case 0:
+      return {d, a};
+    case 1:
+      return {scene.width - d, a};
+    case 2:
+      return {a, d};
+    default:
+      return {a, scene.height - d};
+  }
+}
+
 TEST(SpotDetector, SaturatedSpotsByTheEdgeStayOnTheirPlateau) {
   // Saturated spots 0.5..3 px from an edge, a narrow reflection on a glow as bright as it (as in
   // the saturating sweep of tests/spot_accuracy_benchmark): the rim that the edge cuts is no
@@ -179,13 +195,7 @@ TEST(SpotDetector, SaturatedSpotsByTheEdgeStayOnTheirPlateau) {
   constexpr int kSpots = 100;
   for (int i = 0; i < kSpots; ++i) {
     const double d = near(rng), a = along(rng);
-    double x = a, y = a;
-    switch (i % 4) {
-      case 0: x = d; break;
-      case 1: x = scene.width - d; break;
-      case 2: y = d; break;
-      default: y = scene.height - d; break;
-    }
+    const auto [x, y] = NearAnEdge(scene, i, d, a);
     const Frame frame = RenderSpotFrame(scene, x, y, i);
     const SpotDetection det = DetectSpot(frame, options);
     ASSERT_TRUE(det.found()) << det;
@@ -431,13 +441,7 @@ TEST(SpotDetector, SpotsNearTheFrameEdgeAreNotPulledInwards) {
   constexpr int kSpots = 40;
   for (int i = 0; i < kSpots; ++i) {
     const double d = near(rng), a = along(rng);
-    double x = a, y = a;
-    switch (i % 4) {
-      case 0: x = d; break;
-      case 1: x = scene.width - d; break;
-      case 2: y = d; break;
-      default: y = scene.height - d; break;
-    }
+    const auto [x, y] = NearAnEdge(scene, i, d, a);
     const SpotDetection det = DetectSpot(RenderSpotFrame(scene, x, y, i), {});
     ASSERT_TRUE(det.found()) << det;
     sum2 += std::pow(det.x_px - x, 2) + std::pow(det.y_px - y, 2);
