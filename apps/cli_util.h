@@ -1,6 +1,9 @@
 #pragma once
 
-// Small checks shared by the sub-commands' Args::Check().
+// Small helpers shared by the sub-commands: the checks of their Args::Check() and the peak
+// memory of their summaries.
+
+#include <sys/resource.h>
 
 #include <cerrno>
 #include <cmath>
@@ -40,6 +43,10 @@ inline bool ParseSpotPx(const std::string& text, double* x_px, double* y_px) {
 }
 
 // Peak resident memory of this process in MiB (getrusage).
-double PeakMemoryMiB();
+inline double PeakMemoryMiB() {
+  rusage usage{};
+  getrusage(RUSAGE_SELF, &usage);
+  return usage.ru_maxrss / 1024.0;  // ru_maxrss is in KiB on Linux
+}
 
 }  // namespace lucent

@@ -2,7 +2,6 @@
 
 #include "apps/fit_command.h"
 
-#include <sys/resource.h>
 #include <unistd.h>
 
 #include <atomic>
@@ -18,12 +17,6 @@
 #include "storage/sweep_manifest.h"
 
 namespace lucent {
-
-double PeakMemoryMiB() {
-  rusage usage{};
-  getrusage(RUSAGE_SELF, &usage);
-  return usage.ru_maxrss / 1024.0;  // ru_maxrss is in KiB on Linux
-}
 
 namespace {
 
