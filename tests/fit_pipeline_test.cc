@@ -65,30 +65,14 @@ double MeanLogError(const VariantSummary& s) {
 // Held-out error (SPEC.md §4) of the frames in `rendered` (NNNN.exr) against the sweep's
 // truth/heldout/NNNN.exr: the mean over held-out spots of the RMS pooled over channels.
 double HeldOutLogRms(const testing::TestSweep& sweep, const std::string& rendered) {
-  HeldOutOptions options;
-  options.noise_floor = sweep.manifest.noise_floor.value_or(0.0);
-  options.saturation = sweep.manifest.saturation.value_or(options.saturation);
   double sum = 0.0;
-  for (const HeldoutSpot& h : sweep.plan.heldout) {
-    char name[16];
-    std::snprintf(name, sizeof name, "%04d.exr", h.id);
-    const Frame predicted =
-        ReadExrFrame((fs::path(rendered) / name).string(), sweep.manifest.channels);
-    const Frame truth = ReadExrFrame((fs::path(sweep.dir) / "truth" / "heldout" / name).string(),
-                                     sweep.manifest.channels);
-    const HeldOutError e = ComputeHeldOutError(predicted.pixels.data(),
-                                               truth.pixels.data(),
-                                               truth.width,
-                                               truth.height,
-                                               truth.num_channels(),
-                                               h.x_px,
-                                               h.y_px,
-                                               options);
+  const std::vector<HeldOutError> errors = testing::ScoreHeldOutFiles(sweep, rendered);
+  for (const HeldOutError& e : errors) {
     EXPECT_GT(e.overall.num_scored, 100) << e;
     EXPECT_EQ(e.overall.num_bad_prediction, 0) << e;
     sum += e.overall.log_rms;
   }
-  return sum / static_cast<double>(sweep.plan.heldout.size());
+  return sum / static_cast<double>(errors.size());
 }
 
 // Sweeps and runs shared by the tests (written and fitted once).

@@ -128,27 +128,11 @@ TEST_F(RenderCliTest, HeldOutSpotsMatchTheTruthWithinTheBound) {
   const std::string out = Path("heldout");
   const RunResult r = RunLucent({"render", Path("run.h5"), "--spots", heldout, "--out", out});
   ASSERT_EQ(r.exit_code, 0) << r;
-  HeldOutOptions options;
-  options.noise_floor = sweep_->manifest.noise_floor.value_or(0.0);
-  options.saturation = sweep_->manifest.saturation.value_or(options.saturation);
+  const HeldOutOptions options = testing::HeldOutOptionsOf(*sweep_);
   // Score the files the binary wrote, pooled as EvaluateHeldOut pools them.
   double sum = 0.0;
   int64_t scored = 0;
-  for (const HeldoutSpot& h : sweep_->plan.heldout) {
-    char name[16];
-    std::snprintf(name, sizeof name, "%04d.exr", h.id);
-    const Frame predicted =
-        ReadExrFrame((fs::path(out) / name).string(), sweep_->manifest.channels);
-    const Frame truth = ReadExrFrame((fs::path(sweep_->dir) / "truth" / "heldout" / name).string(),
-                                     sweep_->manifest.channels);
-    const HeldOutError e = ComputeHeldOutError(predicted.pixels.data(),
-                                               truth.pixels.data(),
-                                               truth.width,
-                                               truth.height,
-                                               truth.num_channels(),
-                                               h.x_px,
-                                               h.y_px,
-                                               options);
+  for (const HeldOutError& e : testing::ScoreHeldOutFiles(*sweep_, out)) {
     EXPECT_GT(e.overall.num_scored, 100) << e;
     EXPECT_EQ(e.overall.num_bad_prediction, 0) << e;
     sum += e.overall.log_rms * e.overall.log_rms * static_cast<double>(e.overall.num_scored);

@@ -132,6 +132,35 @@ TestSweep WriteNoiseFreeTwin(const std::string& dir, const TestSweepOptions& opt
   return Write(dir, options, /*noise_free=*/true);
 }
 
+HeldOutOptions HeldOutOptionsOf(const TestSweep& sweep) {
+  HeldOutOptions options;
+  options.noise_floor = sweep.manifest.noise_floor.value_or(0.0);
+  options.saturation = sweep.manifest.saturation.value_or(options.saturation);
+  return options;
+}
+
+std::vector<HeldOutError> ScoreHeldOutFiles(const TestSweep& sweep, const std::string& rendered) {
+  const HeldOutOptions options = HeldOutOptionsOf(sweep);
+  std::vector<HeldOutError> errors;
+  for (const HeldoutSpot& h : sweep.plan.heldout) {
+    char name[16];
+    std::snprintf(name, sizeof name, "%04d.exr", h.id);
+    const Frame predicted =
+        ReadExrFrame((fs::path(rendered) / name).string(), sweep.manifest.channels);
+    const Frame truth = ReadExrFrame((fs::path(sweep.dir) / "truth" / "heldout" / name).string(),
+                                     sweep.manifest.channels);
+    errors.push_back(ComputeHeldOutError(predicted.pixels.data(),
+                                         truth.pixels.data(),
+                                         truth.width,
+                                         truth.height,
+                                         truth.num_channels(),
+                                         h.x_px,
+                                         h.y_px,
+                                         options));
+  }
+  return errors;
+}
+
 double NoiseLogError(const TestSweep& noisy, const TestSweep& twin) {
   const double floor = 3.0 * noisy.manifest.noise_floor.value_or(0.0);
   const double saturation =

@@ -15,6 +15,7 @@
 // only the camera's noise differs. The twin's fit is the "same variant fitted to noise-free
 // data" of the issue's held-out criterion.
 
+#include "model/error_metric.h"
 #include "nodes/test_frames.h"
 #include "storage/frame.h"
 #include "storage/sweep_manifest.h"
@@ -88,6 +89,14 @@ TestSweep WriteNoiseFreeTwin(const std::string& dir, const TestSweepOptions& opt
 // pixel) of ln(noisy / noise-free), pooled over channels; then the mean over frames. A model
 // that equals the truth reaches about this logE on the noisy sweep.
 double NoiseLogError(const TestSweep& noisy, const TestSweep& twin);
+
+// The held-out errors (SPEC.md §4, the sweep's noise floor and saturation) of the frames
+// `rendered`/NNNN.exr (as `lucent render --spots` writes them) against the sweep's
+// truth/heldout/NNNN.exr, one per held-out spot in plan order. Throws when a file is missing.
+std::vector<HeldOutError> ScoreHeldOutFiles(const TestSweep& sweep, const std::string& rendered);
+
+// The HeldOutOptions of a sweep: its manifest's noise floor and saturation.
+HeldOutOptions HeldOutOptionsOf(const TestSweep& sweep);
 
 // A fresh, empty directory under the system's temporary folder, unique to this process and
 // `name`.
