@@ -10,10 +10,10 @@ add_dependencies(tests_cli lucent)
 lucent_add_test(demo SRCS demo_test.cc DEPS lucent_test_run nlohmann_json::nlohmann_json)
 add_dependencies(tests_demo lucent)
 
-lucent_add_test(fit_resume SRCS fit_resume_test.cc DEPS lucent_test_run lucent_synth lucent_nodes_fixtures)
+lucent_add_test(fit_resume SRCS fit_resume_test.cc DEPS lucent_test_sweeps lucent_test_run)
 add_dependencies(tests_fit_resume lucent)
 
-lucent_add_test(fit_memory SRCS fit_memory_test.cc DEPS lucent_test_run lucent_synth lucent_nodes_fixtures)
+lucent_add_test(fit_memory SRCS fit_memory_test.cc DEPS lucent_test_sweeps lucent_test_run)
 add_dependencies(tests_fit_memory lucent)
 
 # Sweeps of the test generator (synth/sweep_writer.h with nodes/test_frames.h glow) and twins.

@@ -3,11 +3,9 @@
 // positions repeated); the peak resident set of the child process (wait4's ru_maxrss) of the
 // second run stays within 10 % of the first.
 
-#include "nodes/test_frames.h"
 #include "synth/camera.h"
-#include "synth/sweep_plan.h"
-#include "synth/sweep_writer.h"
 #include "tests/run_lucent.h"
+#include "tests/sweep_fixture.h"
 
 #include <gtest/gtest.h>
 
@@ -34,42 +32,24 @@ constexpr int kCopies = 4;
 // 100 lit points), the frames repeated `copies` times in a row. A frame is 27 KiB of floats, so
 // keeping the frames of the long run alive would add about 11 MiB, beyond the bound.
 void WriteTestSweep(const fs::path& dir, int copies) {
-  SweepOptions sweep;
-  sweep.width_px = 48;
-  sweep.height_px = 48;
-  sweep.pixel_pitch_mm = 0.1;
-  sweep.step_px = 4;
-  sweep.margin_px = 4;
-  sweep.blank_frames = 2;
-  sweep.heldout = 1;
-  sweep.seed = 3;
-  SweepPlan plan = PlanSweep(sweep);
-  const std::vector<SweepFrame> once = plan.frames;
-  for (int c = 1; c < copies; ++c)
-    for (SweepFrame f : once) {
-      f.index = static_cast<int>(plan.frames.size());
-      plan.frames.push_back(f);
-    }
-  CameraOptions camera;
-  camera.photons_per_unit = 2e4;
-  camera.read_noise = 1e-4;
-  camera.saturation = 1e4;
-  SweepWriterOptions writer;
-  writer.seed = 3;
-  writer.threads = 2;
-  writer.reflection_sigma_px = 0.6;
-  writer.reflection_energy = SpotReflectionEnergy(0.02, 1.0, sweep.pixel_pitch_mm);
-  SpotSceneOptions scene;
-  scene.width = sweep.width_px;
-  scene.height = sweep.height_px;
-  scene.pixel_pitch_mm = sweep.pixel_pitch_mm;
-  scene.reflection_power = 0.0;  // the camera adds the reflection
-  scene.dipole_medium = "marble";
-  const RenderSpotFn render = [scene](double x, double y, uint64_t s) {
-    return RenderSpotFrame(scene, x, y, s);
-  };
-  WriteSweep(
-      dir.string(), plan, camera, SweepManifestFor(plan, camera, {"R", "G", "B"}), render, writer);
+  testing::TestSweepOptions o;
+  o.scene.width = 48;
+  o.scene.height = 48;
+  o.scene.pixel_pitch_mm = 0.1;
+  o.scene.dipole_medium = "marble";
+  o.plan.step_px = 4;
+  o.plan.margin_px = 4;
+  o.plan.blank_frames = 2;
+  o.plan.heldout = 1;
+  o.plan.seed = 3;
+  o.copies = copies;
+  o.camera.photons_per_unit = 2e4;
+  o.camera.read_noise = 1e-4;
+  o.camera.saturation = 1e4;
+  o.seed = 3;
+  o.reflection_sigma_px = 0.6;
+  o.reflection_energy = SpotReflectionEnergy(0.02, 1.0, o.scene.pixel_pitch_mm);
+  testing::WriteTestSweep(dir.string(), o);
 }
 
 // What one child run gave.

@@ -4,12 +4,10 @@
 // equal an uninterrupted run's bit for bit. Also Ctrl-C (exit 130, resumable), --resume against
 // another sweep or config (exit 1, the file untouched) and --resume of a finished run.
 
-#include "nodes/test_frames.h"
 #include "storage/run_file.h"
 #include "synth/camera.h"
-#include "synth/sweep_plan.h"
-#include "synth/sweep_writer.h"
 #include "tests/run_lucent.h"
+#include "tests/sweep_fixture.h"
 
 #include <gtest/gtest.h>
 
@@ -58,48 +56,28 @@ std::string Slurp(const fs::path& path) {
 // A small model-based sweep: 16 x 16 px, every pixel inside a 2 px margin lit once, a quarter of
 // them twice (so the selection matters), a few blank frames, shuffled; marble's better dipole as
 // the glow, through the synthetic camera (shot and read noise, the first-surface reflection).
-void WriteTestSweep(const fs::path& dir, uint64_t seed, int copies = 1) {
-  SweepOptions sweep;
-  sweep.width_px = 16;
-  sweep.height_px = 16;
-  sweep.pixel_pitch_mm = 0.1;
-  sweep.step_px = 1;
-  sweep.margin_px = 2;
-  sweep.repeat_fraction = 0.25;
-  sweep.blank_frames = 4;
-  sweep.heldout = 2;
-  sweep.shuffle = true;
-  sweep.seed = seed;
-  SweepPlan plan = PlanSweep(sweep);
-  // Repeated sweeps over the same positions (the memory test's 4x the frames).
-  const std::vector<SweepFrame> once = plan.frames;
-  for (int c = 1; c < copies; ++c)
-    for (SweepFrame f : once) {
-      f.index = static_cast<int>(plan.frames.size());
-      plan.frames.push_back(f);
-    }
-  CameraOptions camera;
-  camera.photons_per_unit = 2e4;
-  camera.read_noise = 1e-4;
-  camera.saturation = 1e4;
-  SweepWriterOptions writer;
-  writer.seed = seed;
-  writer.threads = 2;
-  writer.reflection_sigma_px = 0.6;
-  writer.reflection_energy = SpotReflectionEnergy(0.02, 1.0, sweep.pixel_pitch_mm);
-  SpotSceneOptions scene;
-  scene.width = sweep.width_px;
-  scene.height = sweep.height_px;
-  scene.pixel_pitch_mm = sweep.pixel_pitch_mm;
-  scene.reflection_power = 0.0;  // the camera adds the reflection
-  scene.dipole_medium = "marble";
-  scene.stretch = 1.5;
-  scene.stretch_angle = 0.4;
-  const RenderSpotFn render = [scene](double x, double y, uint64_t s) {
-    return RenderSpotFrame(scene, x, y, s);
-  };
-  WriteSweep(
-      dir.string(), plan, camera, SweepManifestFor(plan, camera, {"R", "G", "B"}), render, writer);
+void WriteTestSweep(const fs::path& dir, uint64_t seed) {
+  testing::TestSweepOptions o;
+  o.scene.width = 16;
+  o.scene.height = 16;
+  o.scene.pixel_pitch_mm = 0.1;
+  o.scene.dipole_medium = "marble";
+  o.scene.stretch = 1.5;
+  o.scene.stretch_angle = 0.4;
+  o.plan.step_px = 1;
+  o.plan.margin_px = 2;
+  o.plan.repeat_fraction = 0.25;
+  o.plan.blank_frames = 4;
+  o.plan.heldout = 2;
+  o.plan.shuffle = true;
+  o.plan.seed = seed;
+  o.camera.photons_per_unit = 2e4;
+  o.camera.read_noise = 1e-4;
+  o.camera.saturation = 1e4;
+  o.seed = seed;
+  o.reflection_sigma_px = 0.6;
+  o.reflection_energy = SpotReflectionEnergy(0.02, 1.0, o.scene.pixel_pitch_mm);
+  testing::WriteTestSweep(dir.string(), o);
 }
 
 // A child `lucent` process whose stdout and stderr go to files.

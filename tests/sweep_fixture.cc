@@ -23,7 +23,14 @@ SweepPlan PlanOf(const TestSweepOptions& options) {
   plan.width_px = options.scene.width;
   plan.height_px = options.scene.height;
   plan.pixel_pitch_mm = options.scene.pixel_pitch_mm;
-  return PlanSweep(plan);
+  SweepPlan swept = PlanSweep(plan);
+  const std::vector<SweepFrame> once = swept.frames;
+  for (int c = 1; c < options.copies; ++c)
+    for (SweepFrame f : once) {
+      f.index = static_cast<int>(swept.frames.size());
+      swept.frames.push_back(f);
+    }
+  return swept;
 }
 
 // The glow alone: the camera adds reflection, noise and clipping.
@@ -74,13 +81,18 @@ bool TestSweepOptions::Check(std::string* why) const {
     if (why) *why = "reflection_sigma_px and reflection_energy must be >= 0";
     return false;
   }
+  if (copies < 1) {
+    if (why) *why = "copies must be >= 1";
+    return false;
+  }
   return true;
 }
 
 std::ostream& operator<<(std::ostream& os, const TestSweepOptions& o) {
   return os << "TestSweepOptions{" << o.scene << ", " << o.plan << ", " << o.camera
             << ", reflection sigma_px=" << o.reflection_sigma_px
-            << " energy=" << o.reflection_energy << ", seed=" << o.seed << "}";
+            << " energy=" << o.reflection_energy << ", seed=" << o.seed << ", copies=" << o.copies
+            << "}";
 }
 
 std::ostream& operator<<(std::ostream& os, const TestSweep& s) {

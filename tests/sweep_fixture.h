@@ -45,6 +45,8 @@ struct TestSweepOptions {
   double reflection_energy = 0.05;
   // Seed of the camera noise (the plan has its own).
   uint64_t seed = 1;
+  // The plan's frames repeated this many times in a row (the same positions swept again).
+  int copies = 1;
 
   // True when every part passes its Check(); otherwise says why.
   bool Check(std::string* why) const;
