@@ -80,7 +80,8 @@ Params PeelStart(const Eigen::ArrayXd& r,
     // 16-byte aligned, and Eigen takes the head of an unaligned buffer with the scalar std::log,
     // whose last bit can differ from its own packet log, so the start (and the fit) would depend
     // on where the allocator put the buffer (two identical runs differed; tests/fit_resume).
-    const Eigen::ArrayXd log_residual = Eigen::Map<const Eigen::ArrayXd>(zs.data(), zs.size()).log();
+    const Eigen::ArrayXd log_residual =
+        Eigen::Map<const Eigen::ArrayXd>(zs.data(), zs.size()).log();
     Eigen::Map<Eigen::ArrayXd>(zs.data(), zs.size()) = log_residual;
     const double slower = k + 1 < n ? d[k + 1] : 0.0;
     double alpha = 0.0, beta = 0.0;
@@ -518,9 +519,9 @@ CoreFit FitCore(const SolveData& all,
   fit.report.num_outliers = all.size() - static_cast<int>(rows.size());
   fit.report.iterations = iterations;
   // With a sample budget the solves saw bins or a subset: report Eq. 4 over the inliers.
-  fit.report.final_cost =
-      out.converged && budget != SampleBudget::kAll ? CostAt(Subset(all, rows), fit.params)
-                                                    : out.cost;
+  fit.report.final_cost = out.converged && budget != SampleBudget::kAll
+                              ? CostAt(Subset(all, rows), fit.params)
+                              : out.cost;
   fit.report.num_terms = out.converged ? fit.params.n : 0;
   fit.report.num_samples = static_cast<int>(fit.inliers.size());
   fit.report.converged = out.converged;
@@ -1003,6 +1004,12 @@ ProfileFit FitProfile(const double* r_mm,
 }
 
 PointFit FitPointModel(const PointSamples& samples, const ExpFitOptions& options) {
+  return FitPointModel(samples, options, nullptr);
+}
+
+PointFit FitPointModel(const PointSamples& samples,
+                       const ExpFitOptions& options,
+                       IsotropicStart* start) {
   PointFit fit;
   const int channels = samples.num_channels;
   const int n = samples.size();
@@ -1050,6 +1057,12 @@ PointFit FitPointModel(const PointSamples& samples, const ExpFitOptions& options
   fit.report.num_invalid = invalid;
   fit.model.profiles.resize(static_cast<size_t>(sets) * options.num_segments);
   fit.segment_reports.resize(fit.model.profiles.size());
+  const bool reuse = start != nullptr && start->shared_falloff == options.shared_falloff &&
+                     static_cast<int>(start->sets.size()) == sets;
+  if (start != nullptr && !reuse) {
+    start->sets.clear();
+    start->shared_falloff = options.shared_falloff;
+  }
   for (int set = 0; set < sets; ++set) {
     SolveData data;
     data.objective = all.objective;
@@ -1058,8 +1071,16 @@ PointFit FitPointModel(const PointSamples& samples, const ExpFitOptions& options
     // An anisotropic fit starts from the isotropic one and its inliers; since to an isotropic
     // model the anisotropy itself can look like outliers, the final rejection below is made
     // again from all samples against the anisotropic model.
-    CoreFit core = FitCore(data, options);
-    fit.report.iterations += core.report.iterations;
+    IsotropicStart::Set iso_set;
+    if (reuse) {
+      iso_set = start->sets[set];
+    } else {
+      const CoreFit core = FitCore(data, options);
+      iso_set = {ToProfile(core.params), core.log_scale, core.inliers, core.report};
+      if (start != nullptr) start->sets.push_back(iso_set);
+      fit.report.iterations += core.report.iterations;
+    }
+    const IsotropicStart::Set& core = iso_set;
     if (options.num_segments == 1) fit.report.num_outliers += core.report.num_outliers;
     fit.report.num_samples = core.report.num_samples;
     if (!core.report.converged) {
@@ -1073,7 +1094,7 @@ PointFit FitPointModel(const PointSamples& samples, const ExpFitOptions& options
     if (options.shared_falloff)
       for (int ch = 0; ch < channels; ++ch)
         fit.model.channel_scale[ch] = std::exp(core.log_scale[ch]);
-    const ExpProfile iso = ToProfile(core.params);
+    const ExpProfile& iso = core.profile;
     fit.report.num_terms = std::max(fit.report.num_terms, iso.num_terms());
     if (options.num_segments == 1) {
       fit.model.profiles[set] = iso;

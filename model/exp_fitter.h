@@ -172,7 +172,34 @@ struct PointFit {
   std::vector<FitReport> segment_reports;
 };
 
+// The isotropic fits inside one FitPointModel call, one per profile set (each channel, or one
+// for a shared fall-off), kept so that the fits of other direction counts on the same samples
+// with the same options start from them instead of fitting them again: an 8-segment fit starts
+// from the isotropic one, so iso_channel and seg8_channel share it (nodes/fit_variants).
+struct IsotropicStart {
+  // One profile set's isotropic fit.
+  struct Set {
+    ExpProfile profile;
+    // Per-channel log-scales (first 0; one entry per channel of a shared fall-off).
+    std::vector<double> log_scale;
+    // The valid samples (in order) that its final solve used.
+    std::vector<int> inliers;
+    FitReport report;
+  };
+  std::vector<Set> sets;
+  // Whether the sets were fitted with a shared fall-off (they start only such fits).
+  bool shared_falloff = false;
+};
+
 // Fits Eq. 1, 3 or 5 (as the options say) to the samples of one lit point.
 PointFit FitPointModel(const PointSamples& samples, const ExpFitOptions& options);
+
+// The same; `start` carries the isotropic fits between calls on the same samples whose options
+// differ in num_segments alone: when it holds sets of this shared_falloff, they are used (the
+// result is bit-identical to a fresh fit, the isotropic iterations are not counted again);
+// when empty, it receives this call's.
+PointFit FitPointModel(const PointSamples& samples,
+                       const ExpFitOptions& options,
+                       IsotropicStart* start);
 
 }  // namespace lucent

@@ -11,9 +11,9 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
-#include <string>
 #include <limits>
 #include <random>
+#include <string>
 
 namespace lucent {
 namespace {
@@ -247,13 +247,15 @@ TEST_P(SampleBudgetRecovery, StaysCloseToEverySample) {
   ASSERT_TRUE(aniso_all.report.converged && aniso.report.converged) << aniso.report;
   EXPECT_LT(LogErrorAgainstTruth(aniso.model, anisotropic, a),
             c.max_anisotropic_ratio * LogErrorAgainstTruth(aniso_all.model, anisotropic, a));
-  std::printf("budget %s: logE vs truth noise-free %.3g, noisy %.4g (all samples %.4g), "
-              "anisotropic %.4g (all samples %.4g)\n",
-              std::string(ToString(c.budget)).c_str(), LogErrorAgainstTruth(exact.model, truth, s),
-              LogErrorAgainstTruth(noisy.model, truth, s),
-              LogErrorAgainstTruth(noisy_all.model, truth, s),
-              LogErrorAgainstTruth(aniso.model, anisotropic, a),
-              LogErrorAgainstTruth(aniso_all.model, anisotropic, a));
+  std::printf(
+      "budget %s: logE vs truth noise-free %.3g, noisy %.4g (all samples %.4g), "
+      "anisotropic %.4g (all samples %.4g)\n",
+      std::string(ToString(c.budget)).c_str(),
+      LogErrorAgainstTruth(exact.model, truth, s),
+      LogErrorAgainstTruth(noisy.model, truth, s),
+      LogErrorAgainstTruth(noisy_all.model, truth, s),
+      LogErrorAgainstTruth(aniso.model, anisotropic, a),
+      LogErrorAgainstTruth(aniso_all.model, anisotropic, a));
 }
 
 INSTANTIATE_TEST_SUITE_P(Budgets,
@@ -333,6 +335,48 @@ TEST(ExpFitter, IsDeterministic) {
   for (size_t p = 0; p < a.model.profiles.size(); ++p) {
     EXPECT_EQ(a.model.profiles[p].c, b.model.profiles[p].c);
     EXPECT_EQ(a.model.profiles[p].falloff_per_mm, b.model.profiles[p].falloff_per_mm);
+  }
+}
+
+// Equal models, parameter by parameter and bit for bit.
+void ExpectSameModel(const PointModel& a, const PointModel& b) {
+  ASSERT_EQ(a.profiles.size(), b.profiles.size());
+  EXPECT_EQ(a.channel_scale, b.channel_scale);
+  for (size_t p = 0; p < a.profiles.size(); ++p) {
+    EXPECT_EQ(a.profiles[p].c, b.profiles[p].c) << p;
+    EXPECT_EQ(a.profiles[p].falloff_per_mm, b.profiles[p].falloff_per_mm) << p;
+  }
+}
+
+TEST(ExpFitter, AnIsotropicStartGivesTheSameFitAsAFreshOne) {
+  PointSamples s = GridSamples(0.15, 3.0, 3);
+  Synthesize(AnisotropicTruth(8, 3, false), 0.03, 22, &s);
+  for (const bool shared : {false, true}) {
+    SCOPED_TRACE(shared ? "shared fall-off" : "per channel");
+    ExpFitOptions iso;
+    iso.shared_falloff = shared;
+    ExpFitOptions seg8 = iso;
+    seg8.num_segments = 8;
+    IsotropicStart start;
+    const PointFit iso_fit = FitPointModel(s, iso, &start);
+    ASSERT_TRUE(iso_fit.report.converged) << iso_fit.report;
+    ASSERT_EQ(start.sets.size(), shared ? 1u : 3u);
+    EXPECT_EQ(start.shared_falloff, shared);
+    ExpectSameModel(iso_fit.model, FitPointModel(s, iso).model);
+    // The 8-segment fit from the kept isotropic fits equals a fresh one, with fewer iterations.
+    const PointFit fresh = FitPointModel(s, seg8);
+    const PointFit reused = FitPointModel(s, seg8, &start);
+    ASSERT_TRUE(reused.report.converged) << reused.report;
+    ExpectSameModel(reused.model, fresh.model);
+    EXPECT_EQ(reused.report.num_outliers, fresh.report.num_outliers);
+    EXPECT_EQ(reused.report.final_cost, fresh.report.final_cost);
+    EXPECT_LT(reused.report.iterations, fresh.report.iterations);
+    // A start of the other kind is not used but replaced.
+    ExpFitOptions other = seg8;
+    other.shared_falloff = !shared;
+    const PointFit switched = FitPointModel(s, other, &start);
+    ExpectSameModel(switched.model, FitPointModel(s, other).model);
+    EXPECT_EQ(start.shared_falloff, !shared);
   }
 }
 

@@ -261,11 +261,14 @@ std::vector<PointResult> FitVariants(const PointSamples& samples,
   const PointSamples first = merge ? FirstChannel(samples) : PointSamples{};
   const PointSamples& fit_samples = merge ? first : samples;
 
+  // The isotropic fits inside the exponential fits, per channel [0] and shared [1]: the
+  // anisotropic variants start from the isotropic variant's instead of fitting it again.
+  IsotropicStart starts[2];
   auto fit_exp = [&](int segments, bool shared, PointModel* model) -> bool {
     ExpFitOptions o = options.exp;
     o.num_segments = segments;
     o.shared_falloff = shared && fit_samples.num_channels > 1;
-    PointFit fit = FitPointModel(fit_samples, o);
+    PointFit fit = FitPointModel(fit_samples, o, &starts[shared ? 1 : 0]);
     ++local.fits;
     if (merge) local.channel_fits_merged += channels - 1;
     if (!fit.report.converged) {
