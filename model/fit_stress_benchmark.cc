@@ -9,8 +9,14 @@
 //
 //   build/model/fit_stress_benchmark [--profiles N] [--first I] [--seed S] [--threads T]
 //                                    [--solver tiny_solver|ceres_problem|variable_projection|all]
+//                                    [--budget all|radial_bins|subsample] [--radial-bins B]
 //                                    [--max-seconds S] [--trace 1]
-//   build/model/fit_stress_benchmark --show I [--seed S]   # one profile and its fits, printed
+//   build/model/fit_stress_benchmark --show I [--seed S] [--budget ...]  # one profile, printed
+//
+// --budget is ExpFitOptions::sample_budget: `all` (the fitter's default, every sample a row) or
+// the pipeline's `radial_bins` (64 bins of sqrt(r); the fit of a 5,000-sample profile then
+// solves on 64 rows). Per profile the thread CPU time is kept: the report gives the time by
+// sample count and the slowest profiles, so that where the time goes can be read off.
 //
 // It takes minutes (a benchmark, never a test); the figures are in docs/performance.md.
 
@@ -25,15 +31,34 @@
 #include <cstdio>
 #include <cstdlib>
 #include <exception>
+#include <malloc.h>
 #include <map>
 #include <mutex>
 #include <sstream>
 #include <string>
 #include <thread>
+#include <time.h>
 #include <vector>
 
 namespace lucent {
 namespace {
+
+// Sample-count classes of the time table: [3, 30), [30, 300), [300, 3000), [3000, 5000].
+constexpr int kSizeClassEdges[] = {30, 300, 3000};
+const char* const kSizeClassNames[] = {"3-29", "30-299", "300-2999", "3000-5000"};
+constexpr size_t kSlowest = 8;
+
+int SizeClass(int samples) {
+  int c = 0;
+  while (c < 3 && samples >= kSizeClassEdges[c]) ++c;
+  return c;
+}
+
+double ThreadCpuSeconds() {
+  timespec ts{};
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return ts.tv_sec + 1e-9 * ts.tv_nsec;
+}
 
 // What one solver did over the profiles.
 struct Tally {
@@ -53,8 +78,34 @@ struct Tally {
   double worst_well_posed_error = 0.0;
   uint64_t worst_well_posed_index = 0;
   double seconds = 0.0;
+  // Thread CPU seconds and profiles per sample-count class (kSizeClasses), and the slowest
+  // profiles (index, samples, CPU s), kept sorted, at most kSlowest.
+  double class_cpu[4] = {0, 0, 0, 0};
+  int64_t class_count[4] = {0, 0, 0, 0};
+  struct Slow {
+    uint64_t index;
+    int samples;
+    double cpu_s;
+    int iterations;
+    int terms;
+  };
+  std::vector<Slow> slowest;
+
+  void AddSlow(const Slow& s) {
+    if (slowest.size() >= kSlowest && s.cpu_s <= slowest.back().cpu_s) return;
+    slowest.push_back(s);
+    std::sort(slowest.begin(), slowest.end(), [](const Slow& a, const Slow& b) {
+      return a.cpu_s > b.cpu_s;
+    });
+    if (slowest.size() > kSlowest) slowest.pop_back();
+  }
 
   void Add(const Tally& o) {
+    for (int c = 0; c < 4; ++c) {
+      class_cpu[c] += o.class_cpu[c];
+      class_count[c] += o.class_count[c];
+    }
+    for (const Slow& x : o.slowest) AddSlow(x);
     profiles += o.profiles;
     converged += o.converged;
     reduced_order += o.reduced_order;
@@ -80,8 +131,14 @@ void FitOne(uint64_t seed, uint64_t i, const ExpFitOptions& options, Tally* t) {
   ++t->profiles;
   try {
     const StressProfile p = MakeStressProfile(seed, i);
+    const double cpu0 = ThreadCpuSeconds();
     const ProfileFit fit =
         FitProfile(p.r_mm.data(), p.value.data(), static_cast<int>(p.r_mm.size()), options);
+    const double cpu = ThreadCpuSeconds() - cpu0;
+    const int samples = static_cast<int>(p.r_mm.size());
+    t->class_cpu[SizeClass(samples)] += cpu;
+    ++t->class_count[SizeClass(samples)];
+    t->AddSlow({i, samples, cpu, fit.report.iterations, fit.profile.num_terms()});
     const bool well_posed = IsWellPosed(p);
     t->well_posed += well_posed;
     if (fit.report.converged) {
@@ -134,15 +191,15 @@ double Percentile(std::vector<float> v, double q) {
 // Fits profiles [first, first + profiles) on `threads` threads, stopping (at a chunk boundary)
 // once max_seconds have passed; with `trace` each index goes to stderr before its fit, so that a
 // message a back-end prints (Ceres' glog) can be tied to its profile.
-Tally RunSolver(FitSolver solver,
+Tally RunSolver(const ExpFitOptions& base,
+                FitSolver solver,
                 uint64_t seed,
                 int64_t first,
                 int64_t profiles,
                 int threads,
                 double max_seconds,
                 bool trace) {
-  ExpFitOptions options;
-  options.max_terms = 3;
+  ExpFitOptions options = base;
   options.solver = solver;
   std::vector<Tally> parts(threads);
   std::atomic<int64_t> next{first};
@@ -207,6 +264,25 @@ void Print(FitSolver solver, uint64_t seed, const Tally& t) {
       t.worst_well_posed_error,
       static_cast<unsigned long long>(seed),
       static_cast<unsigned long long>(t.worst_well_posed_index));
+  double cpu = 0.0;
+  for (double c : t.class_cpu) cpu += c;
+  std::printf("  fit CPU time by samples per profile (%.1f CPU s in all):\n", cpu);
+  for (int c = 0; c < 4; ++c)
+    std::printf("    %-10s %9lld profiles  %7.1f CPU s (%4.1f %%)  %8.3f ms per fit\n",
+                kSizeClassNames[c],
+                static_cast<long long>(t.class_count[c]),
+                t.class_cpu[c],
+                100.0 * t.class_cpu[c] / std::max(1e-9, cpu),
+                1e3 * t.class_cpu[c] / std::max<int64_t>(1, t.class_count[c]));
+  std::printf("  slowest fits:\n");
+  for (const Tally::Slow& x : t.slowest)
+    std::printf("    MakeStressProfile(%llu, %llu): %d samples, %.1f ms CPU, %d iterations, %d terms\n",
+                static_cast<unsigned long long>(seed),
+                static_cast<unsigned long long>(x.index),
+                x.samples,
+                1e3 * x.cpu_s,
+                x.iterations,
+                x.terms);
   std::printf("  BUGS (NaN, invalid result, exception): %zu\n", t.bugs.size());
   for (size_t k = 0; k < t.bugs.size() && k < 20; ++k)
     std::printf("    MakeStressProfile(%llu, %llu): %s\n",
@@ -221,6 +297,12 @@ void Print(FitSolver solver, uint64_t seed, const Tally& t) {
 
 int main(int argc, char** argv) {
   using namespace lucent;
+  // As apps/main.cc: solver buffers stay in the heap instead of being mmap'd per fit.
+  mallopt(M_MMAP_THRESHOLD, 64 << 20);
+  mallopt(M_TRIM_THRESHOLD, 256 << 20);
+  ExpFitOptions base;
+  base.max_terms = 3;
+  std::string budget = "all";
   int64_t profiles = 1000000;
   int64_t first = 0;
   uint64_t seed = 2026;
@@ -245,6 +327,10 @@ int main(int argc, char** argv) {
       seed = std::strtoull(value.c_str(), nullptr, 10);
     else if (key == "--solver")
       solver = value;
+    else if (key == "--budget")
+      budget = value;
+    else if (key == "--radial-bins")
+      base.radial_bins = std::atoi(value.c_str());
     else if (key == "--threads")
       threads = std::max(1, std::atoi(value.c_str()));
     else {
@@ -252,10 +338,24 @@ int main(int argc, char** argv) {
       return 2;
     }
   }
+  if (budget == "all")
+    base.sample_budget = SampleBudget::kAll;
+  else if (budget == "radial_bins")
+    base.sample_budget = SampleBudget::kRadialBins;
+  else if (budget == "subsample")
+    base.sample_budget = SampleBudget::kSubsample;
+  else {
+    std::fprintf(stderr, "fit_stress_benchmark: unknown budget %s\n", budget.c_str());
+    return 2;
+  }
+  std::string why;
+  if (!base.Check(&why)) {
+    std::fprintf(stderr, "fit_stress_benchmark: %s\n", why.c_str());
+    return 2;
+  }
   if (show >= 0) {
     const StressProfile p = MakeStressProfile(seed, static_cast<uint64_t>(show));
-    ExpFitOptions options;
-    options.max_terms = 3;
+    ExpFitOptions options = base;
     for (const auto& [name, s] :
          {std::pair{"tiny_solver", FitSolver::kTinySolver},
           std::pair{"ceres_problem", FitSolver::kCeresProblem},
@@ -280,16 +380,20 @@ int main(int argc, char** argv) {
       {"tiny_solver", FitSolver::kTinySolver},
       {"ceres_problem", FitSolver::kCeresProblem},
       {"variable_projection", FitSolver::kVariableProjection}};
-  std::printf("fit_stress_benchmark: %lld profiles of seed %llu, max_terms 3, %d threads\n",
-              static_cast<long long>(profiles),
-              static_cast<unsigned long long>(seed),
-              threads);
+  std::printf(
+      "fit_stress_benchmark: %lld profiles of seed %llu from %lld, max_terms 3, budget %s, %d "
+      "threads\n",
+      static_cast<long long>(profiles),
+      static_cast<unsigned long long>(seed),
+      static_cast<long long>(first),
+      budget.c_str(),
+      threads);
   size_t bugs = 0;
   bool known = false;
   for (const auto& [name, s] : solvers) {
     if (solver != "all" && solver != name) continue;
     known = true;
-    const Tally t = RunSolver(s, seed, first, profiles, threads, max_seconds, trace);
+    const Tally t = RunSolver(base, s, seed, first, profiles, threads, max_seconds, trace);
     Print(s, seed, t);
     bugs += t.bugs.size();
   }
