@@ -145,8 +145,11 @@ struct BenchSetting {
   std::string kind;
   // The fit config text.
   std::string yaml;
-  // What the text sets, for the tables.
+  // What the text sets, for the tables: the variants (space-separated, config order) and the
+  // variant set (sorted, space-separated): settings of one variant set deliver the same models
+  // and are judged on one front.
   std::string variants;
+  std::string variant_set;
   int max_terms = 3;
   std::string solver = "tiny_solver";
   std::string tolerance = "default";
@@ -176,7 +179,18 @@ std::string BudgetLines(const std::string& budget) {
   return "";
 }
 
-BenchSetting GridSetting(const std::string& variant,
+// The variant set of a variant list: sorted, space-separated.
+std::string VariantSetOf(std::vector<std::string> variants) {
+  std::sort(variants.begin(), variants.end());
+  std::string set;
+  for (const std::string& v : variants) set += (set.empty() ? "" : " ") + v;
+  return set;
+}
+
+// A grid setting: the variants (`label` names them in the setting's name), n, solver,
+// tolerance, sample budget and threads; every other key at its default.
+BenchSetting GridSetting(const std::string& label,
+                         const std::vector<std::string>& variants,
                          int n,
                          const std::string& solver,
                          const std::string& tolerance,
@@ -184,22 +198,36 @@ BenchSetting GridSetting(const std::string& variant,
                          int threads) {
   BenchSetting s;
   s.kind = "grid";
-  s.variants = variant;
+  std::string list;
+  for (const std::string& v : variants) {
+    s.variants += (s.variants.empty() ? "" : " ") + v;
+    list += (list.empty() ? "" : ", ") + v;
+  }
+  s.variant_set = VariantSetOf(variants);
   s.max_terms = n;
   s.solver = solver;
   s.tolerance = tolerance;
   s.budget = budget;
   s.threads = threads;
-  s.name = variant + "_n" + std::to_string(n);
+  s.name = label + "_n" + std::to_string(n);
   if (solver != "tiny_solver") s.name += solver == "ceres_problem" ? "_ceres" : "_varpro";
   if (tolerance != "default") s.name += "_" + tolerance;
   if (budget != "default") s.name += "_" + budget;
   s.name += "_t" + std::to_string(threads);
-  s.yaml = "# lucent bench setting " + s.name + "\nvariants: [" + variant + "]\nfitting:\n" +
+  s.yaml = "# lucent bench setting " + s.name + "\nvariants: [" + list + "]\nfitting:\n" +
            "  max_terms: " + std::to_string(n) + "\n  solver: " + solver + "\n" +
            ToleranceLines(tolerance) + BudgetLines(budget) +
            "pipeline:\n  threads: " + std::to_string(threads) + "\n";
   return s;
+}
+
+BenchSetting GridSetting(const std::string& variant,
+                         int n,
+                         const std::string& solver,
+                         const std::string& tolerance,
+                         const std::string& budget,
+                         int threads) {
+  return GridSetting(variant, {variant}, n, solver, tolerance, budget, threads);
 }
 
 // The grid of a set. The full grid: n = 1..4 over the six exponential variants (L = 1, 4, 8,
@@ -260,6 +288,46 @@ std::vector<BenchSetting> Presets(const std::string& dir) {
   return presets;
 }
 
+// The grid around each multi-variant preset: settings that fit the preset's variant set (so
+// deliver the same models), varying n, sample budget, solver, tolerance and threads, so that
+// the preset is judged on the front of its own variant set (a single-variant setting reaches
+// the best variant's error in a fraction of the time, and would dominate every multi-variant
+// preset). Presets of one variant are judged against the single-variant grid above. Call after
+// Probe(presets). The smoke set keeps one setting per set (n = 2), so that its fronts have two
+// points.
+std::vector<BenchSetting> VariantSetGrid(const std::string& set,
+                                         bool full,
+                                         const std::vector<BenchSetting>& presets) {
+  std::vector<BenchSetting> grid;
+  std::set<std::string> done;
+  for (const BenchSetting& p : presets) {
+    if (!p.skipped.empty() || p.variant_set.find(' ') == std::string::npos) continue;
+    if (!done.insert(p.variant_set).second) continue;
+    std::vector<std::string> variants;
+    std::istringstream in(p.variants);
+    for (std::string v; in >> v;) variants.push_back(v);
+    // "preset_default" -> "default_variants".
+    const std::string label = p.name.substr(p.name.find('_') + 1) + "_variants";
+    if (set == "smoke") {
+      grid.push_back(GridSetting(label, variants, 2, "tiny_solver", "default", "default", 2));
+      continue;
+    }
+    for (int n = full ? 1 : 2; n <= (full ? 4 : 3); ++n)
+      grid.push_back(GridSetting(label, variants, n, "tiny_solver", "default", "default", 2));
+    for (const char* tolerance : {"loose", "tight"})
+      grid.push_back(GridSetting(label, variants, 3, "tiny_solver", tolerance, "default", 2));
+    for (const char* budget : {"all", "radial32"})
+      grid.push_back(GridSetting(label, variants, 3, "tiny_solver", "default", budget, 2));
+    if (full) {
+      grid.push_back(GridSetting(label, variants, 3, "tiny_solver", "default", "subsample", 2));
+      grid.push_back(
+          GridSetting(label, variants, 3, "variable_projection", "default", "default", 2));
+      grid.push_back(GridSetting(label, variants, 3, "tiny_solver", "default", "default", 1));
+    }
+  }
+  return grid;
+}
+
 // Fills the descriptive fields of a preset from its parsed config and checks every setting's
 // text with the fit config parser: an unknown key marks the setting skipped.
 void Probe(std::vector<BenchSetting>* settings) {
@@ -270,6 +338,7 @@ void Probe(std::vector<BenchSetting>* settings) {
         s.variants.clear();
         for (const std::string& v : config.variants)
           s.variants += (s.variants.empty() ? "" : " ") + v;
+        s.variant_set = VariantSetOf(config.variants);
         s.max_terms = config.fitting.exp.max_terms;
         s.threads = config.pipeline.threads;
         const std::string canonical = config.CanonicalText();
@@ -547,6 +616,7 @@ struct BenchRow {
   RunMeasure measure;
   Score score;
   bool pareto = false;
+  bool pareto_any = false;
 };
 
 // The aggregate of one setting over the sweeps of one size group.
@@ -559,24 +629,42 @@ struct Aggregate {
   double heldout = 0.0;
   double mean_log_error = 0.0;
   int sweeps = 0;
+  // On the front of the settings with the same variant set (the comparison a preset gets).
   bool pareto = false;
-  // Names of the settings that dominate this one (faster or as fast, and more accurate).
-  std::vector<std::string> dominated_by;
+  // On the front of every setting of the group (best variant against best variant).
+  bool pareto_any = false;
+  // Settings of the group with the same variant set, this one included.
+  int set_size = 0;
+  // The settings of the same variant set that dominate this one (as fast or faster and as
+  // accurate or more, better in one), fastest first.
+  std::vector<const Aggregate*> dominated_by;
 };
 
-// Marks the Pareto front of (wall_s, heldout), lower is better in both; fills dominated_by.
+bool Dominates(const Aggregate& b, const Aggregate& a) {
+  return b.wall_s <= a.wall_s && b.heldout <= a.heldout &&
+         (b.wall_s < a.wall_s || b.heldout < a.heldout);
+}
+
+// Marks the Pareto fronts of (wall_s, heldout), lower is better in both: per variant set
+// (pareto, dominated_by) and over the whole group (pareto_any).
 void MarkPareto(std::vector<Aggregate>* points) {
   for (Aggregate& a : *points) {
-    a.pareto = true;
+    a.pareto = a.pareto_any = true;
+    a.set_size = 0;
+    a.dominated_by.clear();
     for (const Aggregate& b : *points) {
-      if (&a == &b) continue;
-      const bool dominates = b.wall_s <= a.wall_s && b.heldout <= a.heldout &&
-                             (b.wall_s < a.wall_s || b.heldout < a.heldout);
-      if (dominates) {
+      const bool same_set = b.setting->variant_set == a.setting->variant_set;
+      a.set_size += same_set;
+      if (&a == &b || !Dominates(b, a)) continue;
+      a.pareto_any = false;
+      if (same_set) {
         a.pareto = false;
-        a.dominated_by.push_back(b.setting->name);
+        a.dominated_by.push_back(&b);
       }
     }
+    std::sort(a.dominated_by.begin(),
+              a.dominated_by.end(),
+              [](const Aggregate* x, const Aggregate* y) { return x->wall_s < y->wall_s; });
   }
 }
 
@@ -619,12 +707,14 @@ std::string CsvRow(const std::string& set, const BenchRow& r) {
   return out.str();
 }
 
-// bench.png: held-out error against fit wall time (log axis) per setting of one size group;
-// the Pareto front joined by a line, presets drawn as large squares with their names.
+// bench.png: held-out error against fit wall time (log axes) per setting of one size group:
+// each preset's variant set in its own colour with its Pareto front joined by a line, the
+// presets as large squares with their names, the front over every setting as a thin black line.
 void WritePlot(const std::vector<Aggregate>& points,
                const std::string& title,
                const std::string& path) {
-  const int W = 900, H = 600, left = 80, right = 30, top = 50, bottom = 60;
+  // The legend (one line per preset variant set, one more) sits below the axis label.
+  const int W = 900, H = 680, left = 80, right = 30, top = 50, bottom = 140;
   cv::Mat img(H, W, CV_8UC3, cv::Scalar(255, 255, 255));
   double tmin = 1e30, tmax = 0, emin = 1e30, emax = 0;
   for (const Aggregate& a : points) {
@@ -665,7 +755,7 @@ void WritePlot(const std::vector<Aggregate>& points,
   }
   cv::putText(img,
               "fit wall time per sweep [s] (RunFit, log scale)",
-              {W / 2 - 140, H - 15},
+              {W / 2 - 140, H - bottom + 45},
               cv::FONT_HERSHEY_SIMPLEX,
               0.55,
               black,
@@ -673,18 +763,52 @@ void WritePlot(const std::vector<Aggregate>& points,
   cv::putText(
       img, "held-out log RMS (log)", {8, top - 12}, cv::FONT_HERSHEY_SIMPLEX, 0.55, black, 1);
   cv::putText(img, title, {left + 150, top - 15}, cv::FONT_HERSHEY_SIMPLEX, 0.55, black, 1);
-  std::vector<const Aggregate*> front;
+  // The variant sets that hold a preset, each with its colour; every other setting is grey.
+  const cv::Scalar palette[] = {red, cv::Scalar(40, 140, 40), cv::Scalar(170, 40, 170), blue};
+  std::vector<std::string> sets;
+  std::vector<std::string> set_presets;
   for (const Aggregate& a : points)
-    if (a.pareto) front.push_back(&a);
-  std::sort(front.begin(), front.end(), [](const Aggregate* a, const Aggregate* b) {
-    return a->wall_s < b->wall_s;
-  });
-  for (size_t i = 1; i < front.size(); ++i)
+    if (a.setting->kind == "preset") {
+      const auto it = std::find(sets.begin(), sets.end(), a.setting->variant_set);
+      if (it == sets.end()) {
+        sets.push_back(a.setting->variant_set);
+        set_presets.push_back(a.setting->name);
+      } else {
+        set_presets[it - sets.begin()] += ", " + a.setting->name;
+      }
+    }
+  auto set_index = [&](const Aggregate& a) {
+    const auto it = std::find(sets.begin(), sets.end(), a.setting->variant_set);
+    return it == sets.end() ? -1 : static_cast<int>(std::min<ptrdiff_t>(it - sets.begin(), 3));
+  };
+  auto by_time = [](const Aggregate* x, const Aggregate* y) { return x->wall_s < y->wall_s; };
+  auto finite = [](const Aggregate& a) {
+    return std::isfinite(a.heldout) && std::isfinite(a.wall_s) && a.wall_s > 0;
+  };
+  // The front over every setting (best variant against best variant): a thin black line.
+  std::vector<const Aggregate*> any_front;
+  for (const Aggregate& a : points)
+    if (a.pareto_any && finite(a)) any_front.push_back(&a);
+  std::sort(any_front.begin(), any_front.end(), by_time);
+  for (size_t i = 1; i < any_front.size(); ++i)
     cv::line(img,
-             px(front[i - 1]->wall_s, front[i - 1]->heldout),
-             px(front[i]->wall_s, front[i]->heldout),
-             red,
-             2);
+             px(any_front[i - 1]->wall_s, any_front[i - 1]->heldout),
+             px(any_front[i]->wall_s, any_front[i]->heldout),
+             black,
+             1);
+  // Each preset's variant set: its front as a line in the set's colour.
+  for (size_t k = 0; k < sets.size(); ++k) {
+    std::vector<const Aggregate*> front;
+    for (const Aggregate& a : points)
+      if (a.pareto && finite(a) && set_index(a) == static_cast<int>(k)) front.push_back(&a);
+    std::sort(front.begin(), front.end(), by_time);
+    for (size_t i = 1; i < front.size(); ++i)
+      cv::line(img,
+               px(front[i - 1]->wall_s, front[i - 1]->heldout),
+               px(front[i]->wall_s, front[i]->heldout),
+               palette[std::min<size_t>(k, 3)],
+               2);
+  }
   // Labels only where they do not pile onto the previous one.
   std::vector<cv::Point> labelled;
   auto free_at = [&](cv::Point q) {
@@ -700,33 +824,53 @@ void WritePlot(const std::vector<Aggregate>& points,
             : std::vector<cv::Point>{{9, 14}, {9, -8}, {-180, 14}, {-180, -8}, {9, 28}, {9, -22}};
     for (const cv::Point& offset : offsets) {
       cv::Point q = p + offset;
-      q.x = std::min(q.x, W - right - 150);
+      const int width = cv::getTextSize(text, cv::FONT_HERSHEY_SIMPLEX, scale, 1, nullptr).width;
+      q.x = std::max(left + 2, std::min(q.x, W - right - width - 2));
       if (!free_at(q)) continue;
       labelled.push_back(q);
       cv::putText(img, text, q, cv::FONT_HERSHEY_SIMPLEX, scale, colour, 1);
       return;
     }
   };
+  // Points: grey outside the presets' sets; in a set, small when dominated, large on its front.
   for (const Aggregate& a : points) {
-    if (!std::isfinite(a.heldout) || a.setting->kind == "preset" || a.pareto) continue;
-    cv::circle(img, px(a.wall_s, a.heldout), 4, grey, cv::FILLED);
+    if (!finite(a) || a.setting->kind == "preset") continue;
+    const int k = set_index(a);
+    if (k < 0)
+      cv::circle(img, px(a.wall_s, a.heldout), 3, grey, cv::FILLED);
+    else
+      cv::circle(img, px(a.wall_s, a.heldout), a.pareto ? 6 : 3, palette[k], cv::FILLED);
   }
-  for (const Aggregate* a : front)
-    if (a->setting->kind != "preset")
-      cv::circle(img, px(a->wall_s, a->heldout), 6, red, cv::FILLED);
   for (const Aggregate& a : points) {
-    if (!std::isfinite(a.heldout) || a.setting->kind != "preset") continue;
+    if (!finite(a) || a.setting->kind != "preset") continue;
     const cv::Point p = px(a.wall_s, a.heldout);
-    cv::rectangle(img, p - cv::Point(7, 7), p + cv::Point(7, 7), blue, cv::FILLED);
-    label(a.setting->name, p, blue, 0.5);
+    const cv::Scalar colour = palette[std::max(0, set_index(a))];
+    cv::rectangle(img, p - cv::Point(7, 7), p + cv::Point(7, 7), colour, cv::FILLED);
+    cv::rectangle(img, p - cv::Point(7, 7), p + cv::Point(7, 7), black, 1);
+    label(a.setting->name + (a.pareto ? "" : " (dominated)"), p, colour, 0.5);
   }
-  for (const Aggregate* a : front)
-    if (a->setting->kind != "preset") label(a->setting->name, px(a->wall_s, a->heldout), red, 0.4);
+  for (const Aggregate& a : points)
+    if (finite(a) && a.pareto && a.setting->kind != "preset" && set_index(a) >= 0)
+      label(a.setting->name, px(a.wall_s, a.heldout), palette[set_index(a)], 0.4);
+  int y = H - bottom + 70;
+  for (size_t k = 0; k < sets.size(); ++k, y += 16)
+    cv::putText(img,
+                "front of the variants of " + set_presets[k] + " (" +
+                    [&] {
+                      const auto v = std::count(sets[k].begin(), sets[k].end(), ' ') + 1;
+                      return std::to_string(v) + (v == 1 ? " variant)" : " variants)");
+                    }(),
+                {left + 10, y},
+                cv::FONT_HERSHEY_SIMPLEX,
+                0.45,
+                palette[std::min<size_t>(k, 3)],
+                1);
   cv::putText(img,
-              "red: Pareto front   blue squares: configs/fit presets   grey: dominated",
-              {left + 10, top + 18},
+              "squares: configs/fit presets   black line: front over every setting (best "
+              "variant)   grey: other variants",
+              {left + 10, y},
               cv::FONT_HERSHEY_SIMPLEX,
-              0.45,
+              0.4,
               black,
               1);
   if (!cv::imwrite(path, img)) throw DataError(path + ": cannot be written");
@@ -888,7 +1032,12 @@ int RunBenchSet(const BenchArgs& args) {
   // Settings: the grid(s) and the presets, probed against the fit config.
   std::vector<BenchSetting> full = Grid(args.set, true);
   std::vector<BenchSetting> reduced = Grid(args.set, false);
-  const std::vector<BenchSetting> presets = Presets(args.presets_dir);
+  std::vector<BenchSetting> presets = Presets(args.presets_dir);
+  Probe(&presets);
+  const std::vector<BenchSetting> full_sets = VariantSetGrid(args.set, true, presets);
+  const std::vector<BenchSetting> reduced_sets = VariantSetGrid(args.set, false, presets);
+  full.insert(full.end(), full_sets.begin(), full_sets.end());
+  reduced.insert(reduced.end(), reduced_sets.begin(), reduced_sets.end());
   full.insert(full.end(), presets.begin(), presets.end());
   reduced.insert(reduced.end(), presets.begin(), presets.end());
   Probe(&full);
@@ -984,7 +1133,10 @@ int RunBenchSet(const BenchArgs& args) {
     for (BenchRow& r : rows)
       if (r.sweep->scene.size_px == size)
         for (const Aggregate& a : group)
-          if (a.setting->name == r.setting->name) r.pareto = a.pareto;
+          if (a.setting->name == r.setting->name) {
+            r.pareto = a.pareto;
+            r.pareto_any = a.pareto_any;
+          }
     groups.push_back(group);
   }
 
@@ -1046,8 +1198,10 @@ int RunBenchSet(const BenchArgs& args) {
 
   // bench.csv, scaling.csv, scipy.csv.
   {
-    std::string csv = std::string(kCsvHeader) + ",pareto\n";
-    for (const BenchRow& r : rows) csv += CsvRow(args.set, r) + "," + (r.pareto ? "1" : "0") + "\n";
+    std::string csv = std::string(kCsvHeader) + ",pareto,pareto_any\n";
+    for (const BenchRow& r : rows)
+      csv += CsvRow(args.set, r) + "," + (r.pareto ? "1" : "0") + "," + (r.pareto_any ? "1" : "0") +
+             "\n";
     WriteText((out / "bench.csv").string(), csv);
     std::string sc = "curve,sweep,size_px,frames,wall_s,cpu_s,peak_mib,rate,note\n";
     for (const ScalingRow& s : scaling)
@@ -1076,16 +1230,25 @@ int RunBenchSet(const BenchArgs& args) {
         "fit (RunFit in a child process, its start-up left out), the child's peak RSS (wait4), "
         "mean logE of the best variant (SPEC.md "
         "§4, the run's summary) and its held-out log RMS against the noise-free truth. "
-        "`front` marks the Pareto front of (wall time, held-out error).\n\n";
+        "Settings are grouped by variant set (the models a run delivers): `front` marks the "
+        "Pareto front of (wall time, held-out error) among the settings of the same variant "
+        "set, which is where a preset is judged; `any` the front over every setting, best "
+        "variant against best variant (a single-variant setting reaches the best variant's "
+        "error in a fraction of a multi-variant run's time).\n\n";
   for (const std::vector<Aggregate>& group : groups) {
     if (group.empty()) continue;
     md << "## " << group.front().group << " px\n\n";
     md << "| setting | variants | n | solver | wall s | CPU s | peak MiB | logE | held-out | front "
-          "|\n";
-    md << "|---|---|---|---|---:|---:|---:|---:|---:|---|\n";
+          "| any |\n";
+    md << "|---|---|---|---|---:|---:|---:|---:|---:|---|---|\n";
     std::vector<const Aggregate*> sorted;
     for (const Aggregate& a : group) sorted.push_back(&a);
     std::sort(sorted.begin(), sorted.end(), [](const Aggregate* a, const Aggregate* b) {
+      const size_t na = std::count(a->setting->variant_set.begin(), a->setting->variant_set.end(), ' ');
+      const size_t nb = std::count(b->setting->variant_set.begin(), b->setting->variant_set.end(), ' ');
+      if (na != nb) return na < nb;
+      if (a->setting->variant_set != b->setting->variant_set)
+        return a->setting->variant_set < b->setting->variant_set;
       return a->wall_s < b->wall_s;
     });
     for (const Aggregate* a : sorted)
@@ -1093,15 +1256,20 @@ int RunBenchSet(const BenchArgs& args) {
          << a->setting->max_terms << " | " << a->setting->solver << " | " << Fixed(a->wall_s, 3)
          << " | " << Fixed(a->cpu_s, 3) << " | " << Fixed(a->peak_mib, 0) << " | "
          << Fixed(a->mean_log_error, 4) << " | " << Fixed(a->heldout, 4) << " | "
-         << (a->pareto ? "**front**" : "") << " |\n";
+         << (a->pareto ? "**front**" : "") << " | " << (a->pareto_any ? "any" : "") << " |\n";
     md << "\n";
     for (const Aggregate& a : group)
       if (a.setting->kind == "preset") {
-        md << "- " << a.setting->name << ": " << (a.pareto ? "on the front" : "NOT on the front");
+        md << "- " << a.setting->name << " (" << Fixed(a.wall_s, 3) << " s, "
+           << Fixed(a.heldout, 4) << "): "
+           << (a.pareto ? "on the front" : "NOT on the front") << " of its variant set ("
+           << a.set_size << " settings)";
         if (!a.pareto) {
           md << ", dominated by";
           for (size_t k = 0; k < a.dominated_by.size() && k < 6; ++k)
-            md << " " << a.dominated_by[k];
+            md << (k ? ", " : " ") << a.dominated_by[k]->setting->name << " ("
+               << Fixed(a.dominated_by[k]->wall_s, 3) << " s, "
+               << Fixed(a.dominated_by[k]->heldout, 4) << ")";
           if (a.dominated_by.size() > 6) md << " (+" << a.dominated_by.size() - 6 << " more)";
         }
         md << "\n";

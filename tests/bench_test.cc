@@ -8,6 +8,7 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdlib>
 #include <filesystem>
@@ -57,8 +58,18 @@ bool IsFiniteNumber(const std::string& text) {
   return *end == '\0' && std::isfinite(v);
 }
 
-// The smoke set's three grid settings and configs/fit's three presets (bench_command.cc).
-constexpr int kSmokeSettings = 6;
+// The smoke set's three grid settings, one setting for each multi-variant preset's variant set
+// (default and accurate) and configs/fit's three presets (bench_command.cc).
+constexpr int kSmokeSettings = 8;
+
+// The variants of a bench.csv cell (space-separated), sorted: the variant set.
+std::vector<std::string> VariantSet(const std::string& cell) {
+  std::vector<std::string> variants;
+  std::istringstream in(cell);
+  for (std::string v; in >> v;) variants.push_back(v);
+  std::sort(variants.begin(), variants.end());
+  return variants;
+}
 
 TEST(Bench, SmokeSetWritesFiniteRowsForEverySetting) {
   const auto dir = TempDir("smoke");
@@ -108,7 +119,8 @@ TEST(Bench, SmokeSetWritesFiniteRowsForEverySetting) {
                                              "mean_log_error",
                                              "heldout_log_rms",
                                              "heldout_scored",
-                                             "pareto"};
+                                             "pareto",
+                                             "pareto_any"};
   ASSERT_EQ(header, expected);
   const std::set<std::string> text_columns = {"set",
                                               "sweep",
@@ -121,7 +133,9 @@ TEST(Bench, SmokeSetWritesFiniteRowsForEverySetting) {
                                               "budget",
                                               "best_variant"};
   std::set<std::string> settings;
-  int on_front = 0, presets_seen = 0;
+  int on_front = 0, on_any_front = 0, presets_seen = 0;
+  // Per sweep, the variant sets of the grid settings and of the presets.
+  std::set<std::pair<std::string, std::vector<std::string>>> grid_sets, preset_sets;
   for (size_t i = 1; i < lines.size(); ++i) {
     const std::vector<std::string> cells = Cells(lines[i]);
     ASSERT_EQ(cells.size(), header.size()) << lines[i];
@@ -131,8 +145,12 @@ TEST(Bench, SmokeSetWritesFiniteRowsForEverySetting) {
           << header[c] << " = '" << cells[c] << "' in " << lines[i];
     }
     settings.insert(cells[5]);
-    on_front += cells.back() == "1";
+    on_front += cells[35] == "1";
+    on_any_front += cells[36] == "1";
     presets_seen += cells[6] == "preset";
+    (cells[6] == "preset" ? preset_sets : grid_sets).insert({cells[1], VariantSet(cells[7])});
+    // The front over every setting is a subset of the union of the variant sets' fronts.
+    if (cells[36] == "1") EXPECT_EQ(cells[35], "1") << lines[i];
     // Memory and time were measured, and the held-out error scored some pixels.
     EXPECT_GT(std::strtod(cells[16].c_str(), nullptr), 1.0) << lines[i];
     EXPECT_GT(std::strtod(cells[17].c_str(), nullptr), 0.0) << lines[i];
@@ -141,7 +159,12 @@ TEST(Bench, SmokeSetWritesFiniteRowsForEverySetting) {
   }
   EXPECT_EQ(static_cast<int>(settings.size()), kSmokeSettings);
   EXPECT_EQ(presets_seen, 3);
-  EXPECT_GE(on_front, 1);
+  EXPECT_GE(on_any_front, 1);
+  EXPECT_GE(on_front, on_any_front);
+  // Every preset is judged against grid settings of its own variant set on the same sweep.
+  for (const auto& preset : preset_sets)
+    EXPECT_TRUE(grid_sets.count(preset)) << "no grid setting with the variants of a preset on "
+                                         << preset.first;
 
   // The scaling curves: fit against size and frames, prediction, synth events per second.
   const std::vector<std::string> scaling = Lines(ReadFile(dir / "scaling.csv"));
