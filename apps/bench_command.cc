@@ -402,7 +402,9 @@ std::string RepeatedSweep(const BenchSweep& sweep, int repeats, const std::strin
   fs::copy(fs::path(sweep.dir) / "truth", dir / "truth", fs::copy_options::recursive);
   const SweepManifest manifest = LoadSweepManifest(sweep.dir);
   for (const std::string& frame : manifest.frames) {
-    const fs::path from = fs::path(sweep.dir) / frame;
+    // The manifest's frame paths already hold the sweep directory (joining it again doubled a
+    // relative one: scripts/bench.sh's `--out bench-out` failed here).
+    const fs::path from(frame);
     for (int r = 0; r < repeats; ++r) {
       const fs::path to =
           dir / "frames" /

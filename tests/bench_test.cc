@@ -76,8 +76,20 @@ TEST(Bench, SmokeSetWritesFiniteRowsForEverySetting) {
   const char* source = std::getenv("LUCENT_SOURCE_DIR");
   ASSERT_NE(source, nullptr) << "lucent_add_test sets LUCENT_SOURCE_DIR";
   const std::string presets = (std::filesystem::path(source) / "configs" / "fit").string();
-  const RunResult r = RunLucent(
-      {"bench", "--set", "smoke", "--out", dir.string(), "--presets", presets, "--scipy", ""});
+  // A relative --out, as scripts/bench.sh passes (the child inherits the working directory).
+  const std::filesystem::path cwd = std::filesystem::current_path();
+  std::filesystem::create_directories(dir.parent_path());
+  std::filesystem::current_path(dir.parent_path());
+  const RunResult r = RunLucent({"bench",
+                                 "--set",
+                                 "smoke",
+                                 "--out",
+                                 dir.filename().string(),
+                                 "--presets",
+                                 presets,
+                                 "--scipy",
+                                 ""});
+  std::filesystem::current_path(cwd);
   ASSERT_EQ(r.exit_code, 0) << r;
   EXPECT_TRUE(ErrorLines(r.err).empty()) << r;
 
