@@ -638,35 +638,53 @@ struct Aggregate {
   // Settings of the group with the same variant set, this one included.
   int set_size = 0;
   // The settings of the same variant set that dominate this one (as fast or faster and as
-  // accurate or more, better in one), fastest first.
-  std::vector<const Aggregate*> dominated_by;
+  // accurate or more, better in one), fastest first, as indices into the group (which is
+  // copied: pointers into it would dangle).
+  std::vector<size_t> dominated_by;
 };
 
+// What one bench run resolves. Held-out errors closer than kHeldoutResolution are the same
+// (the mean over 16 held-out Monte Carlo spots per field size; settings that differ only in
+// tolerances differ by up to 0.0007 at 0.13); fit times closer than kTimeResolution (relative)
+// are the same (two identical settings, preset_default and default_variants_n3_t2, differed by
+// 9 % and 51 % of their single wall times on the loaded machine; the best of two runs, which
+// the settings of a preset's variant set get, brings it down, see docs/performance.md).
+constexpr double kHeldoutResolution = 5e-4;
+constexpr double kTimeResolution = 0.1;
+
+// b dominates a: no slower and no less accurate beyond the resolution, and better in one by
+// more than it.
 bool Dominates(const Aggregate& b, const Aggregate& a) {
-  return b.wall_s <= a.wall_s && b.heldout <= a.heldout &&
-         (b.wall_s < a.wall_s || b.heldout < a.heldout);
+  const bool no_slower = b.wall_s <= a.wall_s * (1.0 + kTimeResolution);
+  const bool no_worse = b.heldout <= a.heldout + kHeldoutResolution;
+  const bool faster = b.wall_s < a.wall_s * (1.0 - kTimeResolution);
+  const bool better = b.heldout < a.heldout - kHeldoutResolution;
+  return no_slower && no_worse && (faster || better);
 }
 
 // Marks the Pareto fronts of (wall_s, heldout), lower is better in both: per variant set
 // (pareto, dominated_by) and over the whole group (pareto_any).
 void MarkPareto(std::vector<Aggregate>* points) {
-  for (Aggregate& a : *points) {
+  std::vector<Aggregate>& all = *points;
+  for (size_t i = 0; i < all.size(); ++i) {
+    Aggregate& a = all[i];
     a.pareto = a.pareto_any = true;
     a.set_size = 0;
     a.dominated_by.clear();
-    for (const Aggregate& b : *points) {
+    for (size_t j = 0; j < all.size(); ++j) {
+      const Aggregate& b = all[j];
       const bool same_set = b.setting->variant_set == a.setting->variant_set;
       a.set_size += same_set;
-      if (&a == &b || !Dominates(b, a)) continue;
+      if (i == j || !Dominates(b, a)) continue;
       a.pareto_any = false;
       if (same_set) {
         a.pareto = false;
-        a.dominated_by.push_back(&b);
+        a.dominated_by.push_back(j);
       }
     }
-    std::sort(a.dominated_by.begin(),
-              a.dominated_by.end(),
-              [](const Aggregate* x, const Aggregate* y) { return x->wall_s < y->wall_s; });
+    std::sort(a.dominated_by.begin(), a.dominated_by.end(), [&](size_t x, size_t y) {
+      return all[x].wall_s < all[y].wall_s;
+    });
   }
 }
 
@@ -999,6 +1017,9 @@ struct SetPlan {
   // Field sizes of the scaling curve (veins, or the first generator).
   std::vector<int> scaling_sizes;
   std::vector<int> repeats;
+  // Runs of each setting in a preset's variant set (the best wall time counts): the verdict
+  // on a preset should not be the machine's noise.
+  int front_repeats = 1;
   int paths = 20000;
   int heldout = 4;
 };
@@ -1019,6 +1040,7 @@ SetPlan PlanOf(const std::string& set) {
     p.repeats = {1, 2, 4};
     p.paths = 15000;
     p.heldout = 4;
+    p.front_repeats = 2;
   }
   return p;
 }
@@ -1062,6 +1084,9 @@ int RunBenchSet(const BenchArgs& args) {
       sweeps.push_back(EnsureSweep(MakeScene(g, plan.sizes[z], plan.paths, plan.heldout),
                                    (out / "sweeps").string(),
                                    args.threads));
+  std::set<std::string> preset_sets;
+  for (const BenchSetting& p : presets)
+    if (p.skipped.empty()) preset_sets.insert(p.variant_set);
   std::vector<BenchRow> rows;
   rows.reserve(sweeps.size() * (full.size() + reduced.size()));
   std::vector<ScipyRow> scipy;
@@ -1076,6 +1101,11 @@ int RunBenchSet(const BenchArgs& args) {
       const std::string run_path =
           (out / "runs" / (sweep.scene.name + "__" + s.name + ".h5")).string();
       row.measure = MeasureFit(sweep.dir, config_path(s), run_path);
+      const int repeats = preset_sets.count(s.variant_set) ? plan.front_repeats : 1;
+      for (int k = 1; k < repeats && row.measure.ok; ++k) {
+        const RunMeasure again = MeasureFit(sweep.dir, config_path(s), run_path);
+        if (again.ok && again.run_wall_s < row.measure.run_wall_s) row.measure = again;
+      }
       if (!row.measure.ok) {
         std::fprintf(stderr,
                      "bench: %s on %s failed: %s\n",
@@ -1236,7 +1266,12 @@ int RunBenchSet(const BenchArgs& args) {
         "Pareto front of (wall time, held-out error) among the settings of the same variant "
         "set, which is where a preset is judged; `any` the front over every setting, best "
         "variant against best variant (a single-variant setting reaches the best variant's "
-        "error in a fraction of a multi-variant run's time).\n\n";
+        "error in a fraction of a multi-variant run's time). A setting dominates another when "
+        "it is no slower and no less accurate and better in one, each beyond what a run "
+        "resolves (held-out "
+     << kHeldoutResolution << ", time " << 100 * kTimeResolution
+     << " %); the settings of a preset's variant set take the best wall time of "
+     << plan.front_repeats << " runs.\n\n";
   for (const std::vector<Aggregate>& group : groups) {
     if (group.empty()) continue;
     md << "## " << group.front().group << " px\n\n";
@@ -1268,10 +1303,11 @@ int RunBenchSet(const BenchArgs& args) {
            << a.set_size << " settings)";
         if (!a.pareto) {
           md << ", dominated by";
-          for (size_t k = 0; k < a.dominated_by.size() && k < 6; ++k)
-            md << (k ? ", " : " ") << a.dominated_by[k]->setting->name << " ("
-               << Fixed(a.dominated_by[k]->wall_s, 3) << " s, "
-               << Fixed(a.dominated_by[k]->heldout, 4) << ")";
+          for (size_t k = 0; k < a.dominated_by.size() && k < 6; ++k) {
+            const Aggregate& b = group[a.dominated_by[k]];
+            md << (k ? ", " : " ") << b.setting->name << " (" << Fixed(b.wall_s, 3) << " s, "
+               << Fixed(b.heldout, 4) << ")";
+          }
           if (a.dominated_by.size() > 6) md << " (+" << a.dominated_by.size() - 6 << " more)";
         }
         md << "\n";
