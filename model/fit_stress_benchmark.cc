@@ -211,9 +211,16 @@ Tally RunSolver(const ExpFitOptions& base,
       for (;;) {
         const int64_t begin = next.fetch_add(100);
         if (begin >= last) return;
-        if (std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count() >
-            max_seconds)
-          return;
+        const double elapsed =
+            std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+        if (elapsed > max_seconds) return;
+        // A sign of life on long runs (stderr, every 100,000 profiles).
+        if ((begin - first) % 100000 == 0 && begin > first)
+          std::fprintf(stderr,
+                       "%s: %lld profiles started after %.0f s\n",
+                       std::string(ToString(solver)).c_str(),
+                       static_cast<long long>(begin - first),
+                       elapsed);
         const int64_t end = std::min<int64_t>(last, begin + 100);
         for (int64_t i = begin; i < end; ++i) {
           if (trace) std::fprintf(stderr, "profile %lld\n", static_cast<long long>(i));
