@@ -646,11 +646,10 @@ struct Aggregate {
 // What one bench run resolves. Held-out errors closer than kHeldoutResolution are the same
 // (the mean over 16 held-out Monte Carlo spots per field size; settings that differ only in
 // tolerances differ by up to 0.0007 at 0.13); fit times closer than kTimeResolution (relative)
-// are the same (two identical settings, preset_default and default_variants_n3_t2, differed by
-// 9 % and 51 % of their single wall times on the loaded machine; the best of two runs, which
-// the settings of a preset's variant set get, brings it down, see docs/performance.md).
+// are the same: two identical settings, preset_default and default_variants_n3_t2, took 0.403
+// and 0.480 s (19 %) as the best of two runs each on the loaded machine (docs/performance.md).
 constexpr double kHeldoutResolution = 5e-4;
-constexpr double kTimeResolution = 0.1;
+constexpr double kTimeResolution = 0.2;
 
 // b dominates a: no slower and no less accurate beyond the resolution, and better in one by
 // more than it.
