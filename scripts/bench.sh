@@ -4,7 +4,8 @@
 # and configs/fit's presets over them, the scaling curves and the scipy baseline
 # (scripts/scipy_fit.py). Writes bench-out/bench.csv, scaling.csv, scipy.csv, bench.md and
 # bench.png (held-out error against fit time, Pareto front and presets marked); the tables also
-# go to stdout. About 15 minutes on 2 cores the first time (the sweeps are then cached).
+# go to stdout. 13 minutes on the shared 2-core machine at load 7-8 the first time (the sweeps
+# are then cached; docs/performance.md).
 # Arguments go to `lucent bench` (e.g. --out DIR, --threads N).
 # Environment: as scripts/setup.sh (LUCENT_BUILD_DIR, LUCENT_JOBS, LUCENT_SKIP_INSTALL);
 # LUCENT_BINARY runs that binary instead and skips the set-up.
