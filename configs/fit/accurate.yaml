@@ -1,12 +1,11 @@
-# Every variant of the paper's Table 1 plus both dipole baselines, with more sweeps over the
-# direction segments, a tighter stall rule, and every sample in every solve.
+# Every variant of the paper's Table 1 plus both dipole baselines, every sample in every solve.
+# `lucent bench --set standard` measured this setting (accurate_variants_n3_all_t2) on the Pareto
+# front of its eight variants at both sweep sizes; the earlier extra keys (five segment sweeps,
+# stall tolerance 1e-4, 200 iterations, the dipole on every sample) cost 28-40 % more time for no
+# held-out error the benchmark's sweeps resolve, and took this preset off its front
+# (docs/performance.md, "Presets").
 variants: [iso_channel, iso_shared, seg4_channel, seg4_shared, seg8_channel, seg8_shared,
            dipole_jensen, dipole_better]
 fitting:
   max_terms: 3
-  segment_sweeps: 5
-  stall_tolerance: 0.0001
-  max_iterations: 200
-  sample_budget: all          # every sample its own row (about 5x the time of radial bins)
-dipole:
-  radial_bins: 0
+  sample_budget: all          # every sample its own row (radial bins: ~4x faster fits, docs/fitters.md)
