@@ -522,6 +522,37 @@ CoreFit FitCore(const SolveData& all,
   fit.report.final_cost = out.converged && budget != SampleBudget::kAll
                               ? CostAt(Subset(all, rows), fit.params)
                               : out.cost;
+  // For the log objective a single term is a line in (r, ln s): its least-squares fit on the
+  // inliers, at the fit's channel scales, is the exact optimum of n = 1, so a converged fit that
+  // costs more is a solver's local failure (seen on 4-7 samples with outliers: 3.9e210 *
+  // exp(-35659 r) at cost 1e12, fit_stress_benchmark --show 703126). It gives way to the line,
+  // or, when the line does not decay, the data show no decay.
+  if (out.converged && log_objective) {
+    const SolveData inliers = Subset(all, rows);
+    const std::vector<double> log_scale = LogScales(fit.params);
+    double alpha = 0.0, beta = 0.0;
+    if (inliers.log_gain.size() == 0 && inliers.log_offset.size() == 0 &&
+        FitLine(inliers.r, CombinedTarget(inliers, log_scale), &alpha, &beta)) {
+      // Half the sum of squared log residuals of the line (as CostAt; the line may rise).
+      double line_cost = 0.0;
+      for (int i = 0; i < inliers.size(); ++i) {
+        const double w = inliers.sqrt_weight.size() > 0 ? inliers.sqrt_weight[i] : 1.0;
+        for (int ch = 0; ch < inliers.channels(); ++ch) {
+          const double e = inliers.target(i, ch) - log_scale[ch] - (alpha + beta * inliers.r[i]);
+          line_cost += 0.5 * w * w * e * e;
+        }
+      }
+      if (std::isfinite(line_cost) && line_cost < fit.report.final_cost * (1.0 - 1e-9)) {
+        if (beta < 0.0 && alpha < 700.0) {
+          fit.params = ToParams({std::exp(alpha)}, {-beta}, log_scale);
+          fit.report.final_cost = line_cost;
+        } else {
+          out.converged = false;
+          out.failure = FitFailure::kNoDecay;
+        }
+      }
+    }
+  }
   fit.report.num_terms = out.converged ? fit.params.n : 0;
   fit.report.num_samples = static_cast<int>(fit.inliers.size());
   fit.report.converged = out.converged;

@@ -5,6 +5,7 @@
 #include "model/exp_fitter.h"
 
 #include "model/fit_fixtures.h"
+#include "model/stress_profiles.h"
 
 #include <gtest/gtest.h>
 
@@ -519,6 +520,24 @@ TEST(ExpFitterBadInput, BorderPointSegmentsStayBounded) {
             << "seed " << seed << " segment " << l << " budget " << budget << ": "
             << fit.model.profiles[l] << " vs " << truth.profiles[l];
       }
+    }
+  }
+}
+
+TEST(ExpFitterBadInput, AFitWorseThanTheBestSingleTermIsNotConverged) {
+  // Stress profiles of 4-7 samples (outliers among them) on which TinySolver and variable
+  // projection "converged" to 3.9e210*exp(-35659 r) (cost 1e12), 4.9e6*exp(-1261 r) and
+  // 1.0e-6*exp(-530 r): the log-line fit of the same samples costs less and rises, so the data
+  // show no decay (Ceres failed them too). fit_stress_benchmark --show I prints them.
+  for (const uint64_t index : {703126u, 10664u, 39482u}) {
+    const StressProfile p = MakeStressProfile(/*seed=*/2026, index);  // the benchmark's default
+    for (const FitSolver solver : {FitSolver::kTinySolver, FitSolver::kVariableProjection}) {
+      ExpFitOptions options;
+      options.solver = solver;
+      const ProfileFit fit =
+          FitProfile(p.r_mm.data(), p.value.data(), static_cast<int>(p.r_mm.size()), options);
+      EXPECT_FALSE(fit.report.converged) << index << " " << solver << ": " << fit.profile;
+      EXPECT_EQ(fit.report.failure, FitFailure::kNoDecay) << index << " " << fit.report;
     }
   }
 }
