@@ -816,8 +816,11 @@ void WriteReport(const RunFile& run,
       if (truth.width != info.width || truth.height != info.height)
         throw DataError(truth_path.string() + ": not the run's size");
       for (const auto& variant : info.variants) {
+        // The best variant's render is the picture's, already made.
         json score = ScoreAgainstTruth(
-            RenderDiffuse(LoadFittedField(run, variant.name), RenderOptions{}, nullptr),
+            diffuse && variant.name == best
+                ? *diffuse
+                : RenderDiffuse(LoadFittedField(run, variant.name), RenderOptions{}, nullptr),
             truth,
             sweep.manifest.noise_floor);
         score["variant"] = variant.name;
