@@ -27,12 +27,27 @@ namespace lucent {
 // The only format string this version reads and writes.
 inline constexpr char kSweepFormat[] = "lucent-sweep/1";
 
+// What a sweep's frames are: camera images of a flat sample (SPEC.md §2), or vertex frames of a
+// mesh (docs/mesh.md: `kind: mesh` with `mesh` and `lights`, and no `pixel_pitch_mm`).
+enum class SweepKind { kPlanar, kMesh };
+
+// "planar" or "mesh".
+const char* ToString(SweepKind kind);
+
 // What sweep.yaml says, with the frame list resolved to paths.
 struct SweepManifest {
   // The format string; kSweepFormat.
   std::string format = kSweepFormat;
-  // Size of one camera pixel on the sample surface in mm.
+  // Planar (the default when the key is absent) or mesh.
+  SweepKind kind = SweepKind::kPlanar;
+  // Size of one camera pixel on the sample surface in mm (planar sweeps only; 0 for a mesh).
   double pixel_pitch_mm = 0.0;
+  // Mesh sweeps: the `mesh` and `lights` entries as written (relative to sweep.yaml) and their
+  // paths (sweep_dir joined with them; the files must exist). Empty for planar sweeps.
+  std::string mesh;
+  std::string lights;
+  std::string mesh_path;
+  std::string lights_path;
   // The EXR channels to use, 1-3 distinct names, e.g. {"R", "G", "B"}.
   std::vector<std::string> channels;
   // The `frames` glob as written, relative to sweep.yaml; empty when the file lists the frames.
