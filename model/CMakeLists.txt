@@ -9,6 +9,7 @@ lucent_add_library(lucent_model
     exp_solve.cc
     exp_solve_backends.cc
     fit_report.cc
+    mesh.cc
     texture.cc
   DEPS Ceres::ceres Eigen3::Eigen)
 
@@ -26,6 +27,7 @@ lucent_add_test(exp_fitter SRCS exp_fitter_test.cc DEPS lucent_model_fixtures)
 lucent_add_test(exp_fitter_stress SRCS exp_fitter_stress_test.cc DEPS lucent_model_fixtures)
 lucent_add_test(exp_profile SRCS exp_profile_test.cc DEPS lucent_model)
 lucent_add_test(exp_solve_backends SRCS exp_solve_backends_test.cc DEPS lucent_model_fixtures)
+lucent_add_test(mesh SRCS mesh_test.cc DEPS lucent_model)
 lucent_add_test(nist_lanczos SRCS nist_lanczos_test.cc DEPS lucent_model_fixtures)
 lucent_add_test(texture SRCS texture_test.cc DEPS lucent_model)
 

@@ -49,6 +49,11 @@ double Norm(const Vec3& a);
 // a / |a|; (0, 0, 1) for a zero vector.
 Vec3 Normalized(const Vec3& a);
 
+// A sphere of `subdivisions` loop subdivisions of an icosahedron (10 * 4^s + 2 vertices), centred
+// at the origin: the test mesh of the fit and render tests (synth builds its meshes from level
+// sets).
+TriangleMesh IcoSphere(double radius_mm, int subdivisions);
+
 // A_i: one third of the area of every triangle around vertex i, in mm^2.
 std::vector<double> VertexAreas(const TriangleMesh& mesh);
 // Area-weighted unit normals (outward); (0, 0, 1) for a vertex in no triangle.

@@ -14,12 +14,15 @@
 #include <set>
 #include <stdexcept>
 #include <system_error>
+#include <tuple>
 #include <unistd.h>
 
 namespace lucent {
 namespace {
 
 namespace fs = std::filesystem;
+
+constexpr char kPitchInMesh[] = "not used by a mesh sweep (positions are in mm): remove it";
 
 // Shortest text that reads back as the same double.
 std::string ShortestDouble(double v) {
@@ -33,9 +36,17 @@ std::pair<std::string, std::string> FirstProblem(const SweepManifest& m) {
   if (m.format != kSweepFormat) {
     return {"format", std::string("expected '") + kSweepFormat + "', got '" + m.format + "'"};
   }
-  if (!(std::isfinite(m.pixel_pitch_mm) && m.pixel_pitch_mm > 0.0)) {
+  if (m.kind == SweepKind::kPlanar &&
+      !(std::isfinite(m.pixel_pitch_mm) && m.pixel_pitch_mm > 0.0)) {
     return {"pixel_pitch_mm",
             "must be a finite number > 0, got " + ShortestDouble(m.pixel_pitch_mm)};
+  }
+  if (m.kind == SweepKind::kMesh) {
+    if (m.pixel_pitch_mm != 0.0) {
+      return {"pixel_pitch_mm", kPitchInMesh};
+    }
+    if (m.mesh.empty()) return {"mesh", "missing required key (the PLY file of a mesh sweep)"};
+    if (m.lights.empty()) return {"lights", "missing required key (the lights CSV of a mesh sweep)"};
   }
   if (m.channels.empty()) return {"channels", "the list is empty, give 1-3 channel names"};
   if (m.channels.size() > 3) {
@@ -94,7 +105,28 @@ SweepManifest Parse(const std::string& sweep_dir, const YamlMap& map) {
   SweepManifest m;
   map.Require("format", &m.format);
   if (m.format != kSweepFormat) map.Fail("format", FirstProblem(m).second);
-  map.Require("pixel_pitch_mm", &m.pixel_pitch_mm);
+  std::string kind;
+  if (map.Get("kind", &kind)) {
+    if (kind == "mesh") {
+      m.kind = SweepKind::kMesh;
+    } else if (kind != "planar") {
+      map.Fail("kind", "expected 'planar' or 'mesh', got '" + kind + "'");
+    }
+  }
+  if (m.kind == SweepKind::kPlanar) {
+    map.Require("pixel_pitch_mm", &m.pixel_pitch_mm);
+  } else {
+    if (map.Has("pixel_pitch_mm")) map.Fail("pixel_pitch_mm", kPitchInMesh);
+    map.Require("mesh", &m.mesh);
+    map.Require("lights", &m.lights);
+    for (const auto& [key, entry, path] :
+         {std::tuple{"mesh", &m.mesh, &m.mesh_path}, std::tuple{"lights", &m.lights, &m.lights_path}}) {
+      if (entry->empty()) map.Fail(key, "the path is empty");
+      *path = (fs::path(sweep_dir) / *entry).string();
+      std::error_code ec;
+      if (!fs::is_regular_file(*path, ec)) map.Fail(key, "'" + *entry + "' does not exist");
+    }
+  }
   map.Require("channels", &m.channels);
   double value = 0.0;
   if (map.Get("noise_floor", &value)) m.noise_floor = value;
@@ -133,8 +165,16 @@ SweepManifest Parse(const std::string& sweep_dir, const YamlMap& map) {
 
 }  // namespace
 
+const char* ToString(SweepKind kind) { return kind == SweepKind::kMesh ? "mesh" : "planar"; }
+
 std::ostream& operator<<(std::ostream& os, const SweepManifest& m) {
-  os << "SweepManifest{" << m.format << ", " << m.pixel_pitch_mm << " mm/px, channels";
+  os << "SweepManifest{" << m.format << ", ";
+  if (m.kind == SweepKind::kMesh) {
+    os << "mesh " << m.mesh << ", lights " << m.lights;
+  } else {
+    os << m.pixel_pitch_mm << " mm/px";
+  }
+  os << ", channels";
   for (const std::string& c : m.channels) os << " " << c;
   os << ", " << m.frames.size() << " frames";
   if (!m.frames_glob.empty()) os << " (" << m.frames_glob << ")";
@@ -168,7 +208,13 @@ void WriteSweepManifest(const std::string& sweep_dir, const SweepManifest& m) {
   YAML::Emitter out;
   out << YAML::BeginMap;
   out << YAML::Key << "format" << YAML::Value << m.format;
-  out << YAML::Key << "pixel_pitch_mm" << YAML::Value << ShortestDouble(m.pixel_pitch_mm);
+  if (m.kind == SweepKind::kMesh) {
+    out << YAML::Key << "kind" << YAML::Value << "mesh";
+    out << YAML::Key << "mesh" << YAML::Value << m.mesh;
+    out << YAML::Key << "lights" << YAML::Value << m.lights;
+  } else {
+    out << YAML::Key << "pixel_pitch_mm" << YAML::Value << ShortestDouble(m.pixel_pitch_mm);
+  }
   out << YAML::Key << "channels" << YAML::Value << YAML::Flow << YAML::BeginSeq;
   for (const std::string& c : m.channels) out << c;
   out << YAML::EndSeq;

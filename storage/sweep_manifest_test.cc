@@ -200,5 +200,53 @@ TEST_F(SweepManifestTest, OutOfRangeValues) {
             Where() + "key 'saturation': must be above noise_floor (5), got 2");
 }
 
+constexpr char kGoodMesh[] =
+    "format: lucent-sweep/1\n"
+    "kind: mesh\n"
+    "mesh: mesh.ply\n"
+    "lights: lights.csv\n"
+    "channels: [R, G, B]\n"
+    "frames: frames/*.exr\n";
+
+TEST_F(SweepManifestTest, MeshSweepsNameTheirMeshAndLights) {
+  std::ofstream(fs::path(dir_) / "mesh.ply") << "x";
+  std::ofstream(fs::path(dir_) / "lights.csv") << "x";
+  WriteYaml(kGoodMesh);
+  const SweepManifest m = LoadSweepManifest(dir_);
+  EXPECT_EQ(m.kind, SweepKind::kMesh);
+  EXPECT_EQ(m.mesh_path, (fs::path(dir_) / "mesh.ply").string());
+  EXPECT_EQ(m.lights_path, (fs::path(dir_) / "lights.csv").string());
+  EXPECT_EQ(m.pixel_pitch_mm, 0.0);
+  EXPECT_EQ(m.frames.size(), 3u);
+  // It writes back as it reads.
+  fs::remove(fs::path(dir_) / "sweep.yaml");
+  WriteSweepManifest(dir_, m);
+  const SweepManifest again = LoadSweepManifest(dir_);
+  EXPECT_EQ(again.kind, SweepKind::kMesh);
+  EXPECT_EQ(again.mesh, "mesh.ply");
+  EXPECT_EQ(again.lights, "lights.csv");
+  // A planar manifest stays planar.
+  WriteYaml(kGood);
+  EXPECT_EQ(LoadSweepManifest(dir_).kind, SweepKind::kPlanar);
+}
+
+TEST_F(SweepManifestTest, BadMeshManifestsNameTheKey) {
+  std::ofstream(fs::path(dir_) / "mesh.ply") << "x";
+  EXPECT_EQ(ErrorOf(kGoodMesh), Where() + "key 'lights': 'lights.csv' does not exist");
+  std::ofstream(fs::path(dir_) / "lights.csv") << "x";
+  EXPECT_EQ(ErrorOf(kGoodMesh), "no DataError");
+  EXPECT_EQ(ErrorOf(std::string(kGoodMesh) + "pixel_pitch_mm: 0.1\n"),
+            Where() + "key 'pixel_pitch_mm': not used by a mesh sweep (positions are in mm): "
+                      "remove it");
+  EXPECT_EQ(ErrorOf("format: lucent-sweep/1\nkind: mesh\nlights: lights.csv\nchannels: [R]\n"
+                    "frames: frames/*.exr\n"),
+            Where() + "key 'mesh': missing required key");
+  EXPECT_EQ(ErrorOf("format: lucent-sweep/1\nkind: sphere\nchannels: [R]\nframes: f\n"),
+            Where() + "key 'kind': expected 'planar' or 'mesh', got 'sphere'");
+  EXPECT_EQ(ErrorOf("format: lucent-sweep/1\nkind: planar\nmesh: mesh.ply\npixel_pitch_mm: 0.1\n"
+                    "channels: [R]\nframes: frames/*.exr\n"),
+            Where() + "key 'mesh': unknown key");
+}
+
 }  // namespace
 }  // namespace lucent
