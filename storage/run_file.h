@@ -24,6 +24,7 @@
 #include "model/dipole.h"
 #include "model/exp_fitter.h"
 #include "model/exp_profile.h"
+#include "model/mesh.h"
 #include "model/texture.h"
 #include "storage/errors.h"
 
@@ -213,6 +214,19 @@ struct VariantSummary {
 bool operator==(const VariantSummary& a, const VariantSummary& b);
 std::ostream& operator<<(std::ostream& os, const VariantSummary& summary);
 
+// The geometry of a mesh run (docs/mesh.md): the mesh whose vertices are the run's points
+// (field N x 1, point id = vertex index) and where the laser hit in each frame.
+struct MeshRunGeometry {
+  TriangleMesh mesh;
+  // Per frame of the sweep's sorted list: the lit vertex, -1 for a frame that lights.csv omits.
+  std::vector<int32_t> frame_vertex;
+  // Per frame: the laser spot in mm (NaN for a frame without a light).
+  std::vector<Vec3> frame_position_mm;
+};
+
+bool operator==(const MeshRunGeometry& a, const MeshRunGeometry& b);
+std::ostream& operator<<(std::ostream& os, const MeshRunGeometry& geometry);
+
 // The open run file. Move-only; closes (with a final flush, no commit) on destruction.
 class RunFile {
  public:
@@ -302,6 +316,15 @@ class RunFile {
   TextureMap ReadTexture(int variant) const;
   // ReadTexture(v) for every variant, in the order of info().variants.
   std::vector<TextureMap> ReadTextures() const;
+
+  // --- mesh runs: the geometry, written once right after Create (before the first Commit);
+  // its vertex count must be the field's width (height 1), its frame tables of equal length
+  // (std::invalid_argument otherwise). ---
+  void WriteMeshGeometry(const MeshRunGeometry& geometry);
+  // True for a mesh run (the geometry is stored).
+  bool IsMeshRun() const;
+  // DataError when the run is not a mesh run.
+  MeshRunGeometry ReadMeshGeometry() const;
 
   // --- counters (stored in each commit's progress record) and the summary ---
   // Sets a counter by name (std::invalid_argument for an unknown name); stored at Commit().
