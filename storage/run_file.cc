@@ -452,6 +452,16 @@ bool RunInfo::Check(std::string* why) const {
     if (c.empty() || c.size() > 16) return fail("bad channel name '" + c + "'");
   if (!(pixel_pitch_mm > 0.0) || !std::isfinite(pixel_pitch_mm))
     return fail("pixel_pitch_mm must be positive and finite");
+  if (mesh) {
+    std::string bad;
+    if (!mesh->mesh.Check(&bad)) return fail("mesh: " + bad);
+    if (mesh->mesh.num_vertices() != width || height != 1)
+      return fail("a mesh run's field must be its vertex count x 1");
+    if (mesh->frame_vertex.size() != mesh->frame_position_mm.size())
+      return fail("mesh: the frame tables differ in length");
+    for (int32_t v : mesh->frame_vertex)
+      if (v < -1 || v >= width) return fail("mesh: a frame's lit vertex is out of range");
+  }
   if (!(noise_floor >= 0.0) || !std::isfinite(noise_floor))
     return fail("noise_floor must be >= 0 and finite");
   if (!(saturation > noise_floor)) return fail("saturation must exceed the noise floor");
@@ -478,6 +488,25 @@ bool RunInfo::Check(std::string* why) const {
       if (counter_names[j] == c) return fail("duplicate counter '" + c + "'");
   }
   return true;
+}
+
+bool operator==(const MeshRunGeometry& a, const MeshRunGeometry& b) {
+  auto same_position = [](const Vec3& p, const Vec3& q) {
+    for (int k = 0; k < 3; ++k)
+      if (!(p[k] == q[k] || (std::isnan(p[k]) && std::isnan(q[k])))) return false;
+    return true;
+  };
+  if (a.mesh.positions != b.mesh.positions || a.mesh.triangles != b.mesh.triangles ||
+      a.frame_vertex != b.frame_vertex ||
+      a.frame_position_mm.size() != b.frame_position_mm.size())
+    return false;
+  for (size_t i = 0; i < a.frame_position_mm.size(); ++i)
+    if (!same_position(a.frame_position_mm[i], b.frame_position_mm[i])) return false;
+  return true;
+}
+
+std::ostream& operator<<(std::ostream& os, const MeshRunGeometry& g) {
+  return os << "MeshRunGeometry{" << g.mesh << ", " << g.frame_vertex.size() << " frames}";
 }
 
 std::ostream& operator<<(std::ostream& os, const RunInfo& info) {
@@ -781,6 +810,83 @@ struct RunFile::Impl {
     return dcpl;
   }
 
+  // The mesh run's geometry as /mesh/{positions, triangles, frame_vertex, frame_position_mm},
+  // contiguous and written with the skeleton (before SWMR; never changed after).
+  void WriteMeshGroup(hid_t f, const MeshRunGeometry& g, const std::string& w) const {
+    Hid group = MustId(H5Gcreate2(f, "mesh", H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT),
+                       H5Gclose,
+                       w,
+                       "cannot create group mesh");
+    auto write = [&](const char* name, hid_t type, std::vector<hsize_t> dims, const void* data) {
+      // HDF5 cannot make a contiguous dataset with a zero dimension: a run without lit frames
+      // stores one unused row and the count attribute below.
+      for (hsize_t& d : dims) d = std::max<hsize_t>(d, 1);
+      Hid dcpl = ContiguousDcpl(-1, nullptr);
+      Hid ds = CreateDataset(group.get(), name, type, dims, dims, dcpl.get(), w);
+      if (data != nullptr) WholeIo(true, ds.get(), type, const_cast<void*>(data), w, name);
+    };
+    const hsize_t V = g.mesh.positions.size(), F = g.mesh.triangles.size();
+    const hsize_t N = g.frame_vertex.size();
+    write("positions", H5T_NATIVE_DOUBLE, {V, 3}, g.mesh.positions.data());
+    write("triangles", H5T_NATIVE_INT32, {F, 3}, g.mesh.triangles.data());
+    std::vector<int32_t> vertex = g.frame_vertex;
+    std::vector<Vec3> position = g.frame_position_mm;
+    if (N == 0) {
+      vertex.push_back(-1);
+      position.push_back({0, 0, 0});
+    }
+    write("frame_vertex", H5T_NATIVE_INT32, {N}, vertex.data());
+    write("frame_position_mm", H5T_NATIVE_DOUBLE, {N, 3}, position.data());
+    WriteAttr(group.get(), "num_frames", static_cast<int64_t>(N), w);
+  }
+
+  static MeshRunGeometry ReadMeshGroup(hid_t f, const std::string& w) {
+    Hid group = MustId(H5Gopen2(f, "mesh", H5P_DEFAULT), H5Gclose, w, "cannot open group mesh");
+    auto read = [&](const char* name, hid_t type, int columns, size_t element_bytes) {
+      Hid ds = OpenDataset(group.get(), name, w);
+      Hid space(H5Dget_space(ds.get()), H5Sclose);
+      hsize_t dims[2] = {0, 0};
+      const int rank = H5Sget_simple_extent_ndims(space.get());
+      H5Sget_simple_extent_dims(space.get(), dims, nullptr);
+      if (rank != (columns > 1 ? 2 : 1) || (columns > 1 && dims[1] != hsize_t(columns)) ||
+          dims[0] > (hsize_t(1) << 28))
+        throw DataError(w + ": corrupt run file: dataset 'mesh/" + name + "' has a bad shape");
+      std::vector<unsigned char> bytes(dims[0] * columns * element_bytes);
+      WholeIo(false, ds.get(), type, bytes.data(), w, name);
+      return std::make_pair(static_cast<size_t>(dims[0]), bytes);
+    };
+    MeshRunGeometry g;
+    {
+      auto [n, bytes] = read("positions", H5T_NATIVE_DOUBLE, 3, sizeof(double));
+      g.mesh.positions.resize(n);
+      std::memcpy(g.mesh.positions.data(), bytes.data(), bytes.size());
+    }
+    {
+      auto [n, bytes] = read("triangles", H5T_NATIVE_INT32, 3, sizeof(int32_t));
+      g.mesh.triangles.resize(n);
+      std::memcpy(g.mesh.triangles.data(), bytes.data(), bytes.size());
+    }
+    const auto frames =
+        static_cast<size_t>(ReadNumberAttr<int64_t>(group.get(), "num_frames", H5T_NATIVE_INT64, w));
+    {
+      auto [n, bytes] = read("frame_vertex", H5T_NATIVE_INT32, 1, sizeof(int32_t));
+      if (n != std::max<size_t>(frames, 1))
+        throw DataError(w + ": corrupt run file: dataset 'mesh/frame_vertex' has a bad shape");
+      g.frame_vertex.resize(n);
+      std::memcpy(g.frame_vertex.data(), bytes.data(), bytes.size());
+      g.frame_vertex.resize(frames);
+    }
+    {
+      auto [n, bytes] = read("frame_position_mm", H5T_NATIVE_DOUBLE, 3, sizeof(double));
+      if (n != std::max<size_t>(frames, 1))
+        throw DataError(w + ": corrupt run file: dataset 'mesh/frame_position_mm' has a bad shape");
+      g.frame_position_mm.resize(n);
+      std::memcpy(g.frame_position_mm.data(), bytes.data(), bytes.size());
+      g.frame_position_mm.resize(frames);
+    }
+    return g;
+  }
+
   // Builds every dataset and attribute of a new file (before SWMR).
   void BuildSkeleton() {
     const std::string& w = where();
@@ -855,6 +961,7 @@ struct RunFile::Impl {
             vg.get(), "texture_count", H5T_NATIVE_INT32, {H, W, Ch}, {H, W, Ch}, d4.get(), w);
       }
     }
+    if (info.mesh) WriteMeshGroup(f, *info.mesh, w);
     {
       // One row per variant (one unused row when there are none: a dataset cannot be empty here).
       const hsize_t V = std::max<size_t>(1, info.variants.size());
@@ -941,6 +1048,11 @@ struct RunFile::Impl {
       spec.max_terms =
           static_cast<int>(ReadNumberAttr<int64_t>(vg.get(), "max_terms", H5T_NATIVE_INT64, w));
       info.variants.push_back(spec);
+    }
+    if (H5Lexists(f, "mesh", H5P_DEFAULT) > 0) {
+      info.mesh = ReadMeshGroup(f, w);
+    } else {
+      H5Eclear2(H5E_DEFAULT);
     }
     std::string why;
     if (!info.Check(&why)) throw DataError(w + ": corrupt run file: " + why);
@@ -1214,7 +1326,8 @@ void CheckSameRun(const std::string& path, const RunInfo& got, const RunInfo& ex
       got.counter_names != expected.counter_names ||
       !SameBits(got.noise_floor, expected.noise_floor) ||
       !SameBits(got.pixel_pitch_mm, expected.pixel_pitch_mm) ||
-      !SameBits(got.saturation, expected.saturation))
+      !SameBits(got.saturation, expected.saturation) || got.mesh.has_value() != expected.mesh.has_value() ||
+      (got.mesh && !(*got.mesh == *expected.mesh)))
     throw DataError(path +
                     ": the run file's field, channels, variants or counters differ from "
                     "this run's (" +

@@ -31,6 +31,7 @@
 #include <cstdint>
 #include <limits>
 #include <memory>
+#include <optional>
 #include <ostream>
 #include <string>
 #include <vector>
@@ -71,6 +72,19 @@ struct VariantSpec {
 
 std::ostream& operator<<(std::ostream& os, const VariantSpec& spec);
 
+// The geometry of a mesh run (docs/mesh.md): the mesh whose vertices are the run's points
+// (field N x 1, point id = vertex index) and where the laser hit in each frame.
+struct MeshRunGeometry {
+  TriangleMesh mesh;
+  // Per frame of the sweep's sorted list: the lit vertex, -1 for a frame that lights.csv omits.
+  std::vector<int32_t> frame_vertex;
+  // Per frame: the laser spot in mm (NaN for a frame without a light).
+  std::vector<Vec3> frame_position_mm;
+};
+
+bool operator==(const MeshRunGeometry& a, const MeshRunGeometry& b);
+std::ostream& operator<<(std::ostream& os, const MeshRunGeometry& geometry);
+
 // Everything fixed when a run starts; stored before SWMR begins and never changed.
 struct RunInfo {
   // Computed by the caller from the manifest, frame names and sizes; compared on resume.
@@ -82,8 +96,10 @@ struct RunInfo {
   int height = 0;
   // Channel names as in the EXR files ("R", "G", "B" or "Y").
   std::vector<std::string> channels;
-  // Size of one camera pixel on the sample surface in mm.
+  // Size of one camera pixel on the sample surface in mm (1 for a mesh run, where it is unused).
   double pixel_pitch_mm = 0.0;
+  // Mesh runs: the geometry (its vertex count is the width, the height 1); none for planar runs.
+  std::optional<MeshRunGeometry> mesh;
   // Camera noise floor in frame units (from the manifest or estimated before Create).
   double noise_floor = 0.0;
   // Values at or above this are unusable; infinity when the sweep has none.
@@ -214,19 +230,6 @@ struct VariantSummary {
 bool operator==(const VariantSummary& a, const VariantSummary& b);
 std::ostream& operator<<(std::ostream& os, const VariantSummary& summary);
 
-// The geometry of a mesh run (docs/mesh.md): the mesh whose vertices are the run's points
-// (field N x 1, point id = vertex index) and where the laser hit in each frame.
-struct MeshRunGeometry {
-  TriangleMesh mesh;
-  // Per frame of the sweep's sorted list: the lit vertex, -1 for a frame that lights.csv omits.
-  std::vector<int32_t> frame_vertex;
-  // Per frame: the laser spot in mm (NaN for a frame without a light).
-  std::vector<Vec3> frame_position_mm;
-};
-
-bool operator==(const MeshRunGeometry& a, const MeshRunGeometry& b);
-std::ostream& operator<<(std::ostream& os, const MeshRunGeometry& geometry);
-
 // The open run file. Move-only; closes (with a final flush, no commit) on destruction.
 class RunFile {
  public:
@@ -317,14 +320,8 @@ class RunFile {
   // ReadTexture(v) for every variant, in the order of info().variants.
   std::vector<TextureMap> ReadTextures() const;
 
-  // --- mesh runs: the geometry, written once right after Create (before the first Commit);
-  // its vertex count must be the field's width (height 1), its frame tables of equal length
-  // (std::invalid_argument otherwise). ---
-  void WriteMeshGeometry(const MeshRunGeometry& geometry);
-  // True for a mesh run (the geometry is stored).
-  bool IsMeshRun() const;
-  // DataError when the run is not a mesh run.
-  MeshRunGeometry ReadMeshGeometry() const;
+  // True for a mesh run (info().mesh holds its geometry, stored with the skeleton).
+  bool IsMeshRun() const { return info().mesh.has_value(); }
 
   // --- counters (stored in each commit's progress record) and the summary ---
   // Sets a counter by name (std::invalid_argument for an unknown name); stored at Commit().

@@ -226,6 +226,51 @@ TEST(RunFile, RoundTripsEverything) {
   EXPECT_EQ(summary[2].ms_per_point, 4.0);
 }
 
+TEST(RunFile, MeshRunsKeepTheirGeometry) {
+  const std::string path = TempPath("mesh");
+  RunInfo info = SmallInfo();
+  MeshRunGeometry geometry;
+  geometry.mesh = IcoSphere(2.0, 1);
+  info.width = geometry.mesh.num_vertices();
+  info.height = 1;
+  info.pixel_pitch_mm = 1.0;
+  geometry.frame_vertex = {3, -1, 7};
+  geometry.frame_position_mm = {geometry.mesh.positions[3], {kNaN, kNaN, kNaN},
+                                geometry.mesh.positions[7]};
+  info.mesh = geometry;
+  {
+    RunFile run = RunFile::Create(path, info);
+    EXPECT_TRUE(run.IsMeshRun());
+    run.WritePointSamples(41, MakeSamples(41, 10));
+    run.Commit();
+  }
+  {
+    const RunFile read = RunFile::OpenReadOnly(path);
+    ASSERT_TRUE(read.IsMeshRun());
+    EXPECT_EQ(*read.info().mesh, geometry) << *read.info().mesh;
+    EXPECT_EQ(read.ReadPointSamples(41).size(), 10);
+  }
+  // Resuming with another mesh is refused; with the same one it continues.
+  EXPECT_NO_THROW(RunFile::Resume(path, info));
+  RunInfo moved = info;
+  moved.mesh->mesh.positions[0][0] += 1e-6;
+  EXPECT_THAT([&] { RunFile::Resume(path, moved); },
+              ::testing::ThrowsMessage<DataError>(HasSubstr("differ from this run's")));
+  // A planar file is no mesh run; a mesh geometry that does not match the field is refused.
+  const std::string planar = TempPath("planar");
+  RunFile::Create(planar, SmallInfo());
+  EXPECT_FALSE(RunFile::OpenReadOnly(planar).IsMeshRun());
+  RunInfo bad = info;
+  bad.width += 1;
+  std::string why;
+  EXPECT_FALSE(bad.Check(&why));
+  EXPECT_EQ(why, "a mesh run's field must be its vertex count x 1");
+  bad = info;
+  bad.mesh->frame_vertex[0] = info.width;
+  EXPECT_FALSE(bad.Check(&why));
+  EXPECT_EQ(why, "mesh: a frame's lit vertex is out of range");
+}
+
 TEST(RunFile, ResumeKeepsCommittedWorkAndDropsTheRest) {
   const std::string path = TempPath("resume");
   const RunInfo info = SmallInfo();
