@@ -2,7 +2,7 @@
 # and the Monte Carlo sweep simulation join it with `lucent synth`.
 lucent_add_library(lucent_synth
   SRCS profile_set.cc volume.cc transport.cc camera.cc sweep_plan.cc sweep_writer.cc scene.cc
-    truth.cc level_set.cc mesh_transport.cc
+    truth.cc level_set.cc mesh_transport.cc mesh_scene.cc
   DEPS lucent_model lucent_storage)
 target_link_libraries(lucent_synth PRIVATE OpenVDB::openvdb TBB::tbb)
 
@@ -19,3 +19,4 @@ lucent_add_test(scene_configs SRCS scene_configs_test.cc DEPS lucent_synth)
 lucent_add_test(truth SRCS truth_test.cc DEPS lucent_synth lucent_storage)
 lucent_add_test(level_set SRCS level_set_test.cc DEPS lucent_synth)
 lucent_add_test(mesh_transport SRCS mesh_transport_test.cc DEPS lucent_synth)
+lucent_add_test(mesh_scene SRCS mesh_scene_test.cc DEPS lucent_synth lucent_storage)

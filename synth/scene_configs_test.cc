@@ -1,4 +1,4 @@
-// Every scene file in configs/scenes/ (found through LUCENT_SOURCE_DIR, which lucent_add_test
+// Every planar scene file in configs/scenes/ (found through LUCENT_SOURCE_DIR, which lucent_add_test
 // sets) parses, and a shrunken copy of it (6 x 6 px, 2 held-out spots, a few hundred paths)
 // simulates into a valid sweep directory: the manifest loads, every frame and held-out frame
 // reads back with the field's size and channels, and truth/spots.csv has one row per spot frame.
@@ -7,6 +7,7 @@
 #include "storage/errors.h"
 #include "storage/exr_io.h"
 #include "storage/sweep_manifest.h"
+#include "synth/mesh_scene.h"
 #include "synth/scene.h"
 
 #include <gtest/gtest.h>
@@ -31,12 +32,15 @@ constexpr int kHeldout = 2;
 constexpr uint64_t kPaths = 200;
 constexpr int kMaxBounces = 200;
 
+// The planar scene files (a file with a `geometry:` section is a mesh scene, which
+// mesh_scene_test covers).
 std::vector<fs::path> SceneFiles() {
   const char* root = std::getenv("LUCENT_SOURCE_DIR");
   if (root == nullptr) return {};
   std::vector<fs::path> files;
   for (const auto& entry : fs::directory_iterator(fs::path(root) / "configs" / "scenes")) {
-    if (entry.is_regular_file() && entry.path().extension() == ".yaml") {
+    if (entry.is_regular_file() && entry.path().extension() == ".yaml" &&
+        !IsMeshScene(YamlMap::LoadFile(entry.path().string()))) {
       files.push_back(entry.path());
     }
   }
