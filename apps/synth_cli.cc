@@ -22,7 +22,9 @@ Command RegisterSynth(CLI::App* app) {
       ->type_name("N")
       ->capture_default_str();
   sub->add_flag("--force", args->force, "Replace an existing sweep directory at --out");
-  sub->footer("Scenes: configs/scenes/*.yaml (homogeneous, veins, layered, inclusions, file).");
+  sub->footer(
+      "Scenes: configs/scenes/*.yaml (homogeneous, veins, layered, inclusions, file; mesh "
+      "scenes with a geometry: section: pig, mesh_test).");
   return {sub,
           "lucent synth [SCENE.yaml] --out DIR [--seed N]",
           CheckThenRun<SynthArgs>("synth", args, RunSynthCommand)};

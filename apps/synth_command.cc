@@ -16,6 +16,7 @@
 #include "storage/errors.h"
 #include "storage/yaml_config.h"
 #include "apps/default_scene.h"
+#include "synth/mesh_scene.h"
 #include "synth/scene.h"
 
 namespace lucent {
@@ -27,6 +28,96 @@ extern "C" void OnSynthInterrupt(int) {
   g_stop.store(true);
   std::signal(SIGINT, SIG_DFL);
   std::signal(SIGTERM, SIG_DFL);
+}
+
+// `lucent synth` of a mesh scene (synth/mesh_scene.h): the scene text is read and parses as YAML.
+int RunMeshSynth(const SynthArgs& args,
+                 const std::string& scene_text,
+                 const std::string& where,
+                 std::chrono::steady_clock::time_point start) {
+  MeshSceneOptions scene;
+  try {
+    scene = ParseMeshScene(YamlMap::LoadFile(args.scene_path));
+    if (args.seed >= 0) scene = WithSeed(scene, static_cast<uint64_t>(args.seed));
+    std::string why;
+    if (!scene.Check(&why)) {
+      PrintError("synth", where + ": " + why);
+      return kExitUsage;
+    }
+  } catch (const ConfigError& e) {
+    PrintError("synth", e.what());
+    return kExitUsage;
+  } catch (const DataError& e) {
+    PrintError("synth", e.what());
+    return kExitUsage;
+  }
+  SweepWriterOptions writer;
+  writer.threads = args.threads;
+  writer.overwrite = args.force;
+  g_stop.store(false);
+  writer.stop = &g_stop;
+  const bool tty = isatty(STDERR_FILENO) != 0;
+  auto last = std::chrono::steady_clock::time_point{};
+  const auto progress = [&](int done, int total) {
+    const auto now = std::chrono::steady_clock::now();
+    if (done < total && now - last < std::chrono::milliseconds(tty ? 200 : 5000)) return;
+    last = now;
+    const double s = std::chrono::duration<double>(now - start).count();
+    std::fprintf(stderr,
+                 "%ssynth: %d/%d vertex frames (%.1f s)%s",
+                 tty ? "\r" : "",
+                 done,
+                 total,
+                 s,
+                 tty ? (done >= total ? "\n" : "") : "\n");
+    std::fflush(stderr);
+  };
+  std::fprintf(stderr,
+               "synth: %s: mesh scene, %s level set at %.3g mm, %s volume, %llu paths per "
+               "frame, %llu per truth frame\n",
+               where.c_str(),
+               std::string(LevelSetShapeName(scene.geometry.shape)).c_str(),
+               scene.geometry.voxel_mm,
+               std::string(VolumeGeneratorName(scene.volume.generator)).c_str(),
+               static_cast<unsigned long long>(scene.transport.paths),
+               static_cast<unsigned long long>(scene.transport.truth_paths));
+  auto previous_int = std::signal(SIGINT, OnSynthInterrupt);
+  auto previous_term = std::signal(SIGTERM, OnSynthInterrupt);
+  int status = kExitOk;
+  MeshSweepSummary summary;
+  try {
+    summary = SynthesizeMeshSweep(scene, scene_text, args.out_dir, writer, progress);
+  } catch (const ConfigError& e) {
+    PrintError("synth", e.what());
+    status = kExitUsage;
+  } catch (const DataError& e) {
+    PrintError("synth", e.what());
+    status = kExitBadData;
+  }
+  std::signal(SIGINT, previous_int);
+  std::signal(SIGTERM, previous_term);
+  if (status != kExitOk) return status;
+  const double seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  if (summary.stopped) {
+    std::fprintf(stderr, "synth: interrupted after %.1f s; nothing was written\n", seconds);
+    return 130;
+  }
+  std::fprintf(stderr,
+               "synth: mesh of %d vertices (mean edge %.2f mm), %d vertex frames, %d held-out "
+               "and %d relit truth frames, %lld saturated values, %.3g events/s per thread, "
+               "%.1f s, peak memory %.0f MiB -> %s\n",
+               summary.vertices,
+               summary.mean_edge_mm,
+               summary.frames,
+               summary.heldout,
+               summary.relights,
+               static_cast<long long>(summary.saturated_values),
+               summary.transport_seconds > 0.0 ? summary.events / summary.transport_seconds : 0.0,
+               seconds,
+               PeakMemoryMiB(),
+               args.out_dir.c_str());
+  return kExitOk;
 }
 
 }  // namespace
@@ -49,6 +140,9 @@ int RunSynthCommand(const SynthArgs& args) {
       std::ostringstream text;
       text << in.rdbuf();
       scene_text = text.str();
+      if (IsMeshScene(YamlMap::LoadFile(args.scene_path))) {
+        return RunMeshSynth(args, scene_text, where, start);
+      }
       scene = LoadScene(args.scene_path);
     }
     if (args.seed >= 0) scene = WithSeed(scene, static_cast<uint64_t>(args.seed));

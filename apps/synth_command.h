@@ -4,7 +4,8 @@
 // simulates the laser sweep through it by Monte Carlo and writes the sweep directory of SPEC.md
 // §2 with its truth/ (synth/scene.h), including the diffuse and pattern truth images that the
 // scene's `truth:` section asks for (synth/truth.h). Without a scene file it uses the built-in
-// default (configs/scenes/default.yaml, compiled in).
+// default (configs/scenes/default.yaml, compiled in). A scene with a `geometry:` section is a
+// mesh scene (synth/mesh_scene.h): it writes the mesh sweep of docs/mesh.md instead.
 
 #include <string>
 

@@ -367,15 +367,29 @@ double LevelSet::Distance(const Vec3& p) const {
 }
 
 Vec3 LevelSet::Normal(const Vec3& p) const {
-  const double h = 0.5 * impl_->voxel;
-  Vec3 g;
-  for (int a = 0; a < 3; ++a) {
-    Vec3 q0 = p, q1 = p;
-    q0[a] -= h;
-    q1[a] += h;
-    g[a] = Distance(q1) - Distance(q0);
+  // The gradient of the trilinear interpolant in p's cell: one cell's 8 values, where central
+  // differences would need 6 lookups of 8 (the transport asks at every boundary hit).
+  const Impl& m = *impl_;
+  const double u = p[0] * m.inv_voxel - m.i0;
+  const double v = p[1] * m.inv_voxel - m.j0;
+  const double w = p[2] * m.inv_voxel - m.k0;
+  const double fu = std::floor(u), fv = std::floor(v), fw = std::floor(w);
+  const int i = static_cast<int>(fu), j = static_cast<int>(fv), k = static_cast<int>(fw);
+  if (!(u >= 0.0 && v >= 0.0 && w >= 0.0) || i + 1 >= m.nx || j + 1 >= m.ny || k + 1 >= m.nz) {
+    return Vec3{0.0, 0.0, 1.0};
   }
-  return Normalized(g);
+  const double a = u - fu, b = v - fv, c = w - fw;
+  const double v000 = m.At(i, j, k), v100 = m.At(i + 1, j, k);
+  const double v010 = m.At(i, j + 1, k), v110 = m.At(i + 1, j + 1, k);
+  const double v001 = m.At(i, j, k + 1), v101 = m.At(i + 1, j, k + 1);
+  const double v011 = m.At(i, j + 1, k + 1), v111 = m.At(i + 1, j + 1, k + 1);
+  const double gx = (v100 - v000) * (1 - b) * (1 - c) + (v110 - v010) * b * (1 - c) +
+                    (v101 - v001) * (1 - b) * c + (v111 - v011) * b * c;
+  const double gy = (v010 - v000) * (1 - a) * (1 - c) + (v110 - v100) * a * (1 - c) +
+                    (v011 - v001) * (1 - a) * c + (v111 - v101) * a * c;
+  const double gz = (v001 - v000) * (1 - a) * (1 - b) + (v101 - v100) * a * (1 - b) +
+                    (v011 - v010) * (1 - a) * b + (v111 - v110) * a * b;
+  return Normalized(Vec3{gx, gy, gz});
 }
 
 double LevelSet::voxel_mm() const { return impl_->voxel; }

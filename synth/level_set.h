@@ -78,8 +78,8 @@ class LevelSet {
   // Signed distance at p in mm (negative inside), trilinear between voxel centres; +band
   // outside the stored block.
   double Distance(const Vec3& p) const;
-  // The unit outward normal at p: the normalised gradient of Distance (central differences of
-  // half a voxel); (0, 0, 1) where it vanishes.
+  // The unit outward normal at p: the normalised gradient of Distance's trilinear interpolant
+  // in p's cell; (0, 0, 1) where it vanishes or p is outside the stored block.
   Vec3 Normal(const Vec3& p) const;
   // Edge of a voxel and half-width of the band in mm.
   double voxel_mm() const;

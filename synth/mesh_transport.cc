@@ -24,8 +24,8 @@ constexpr uint64_t kRoundBlocks = 64;
 // The smallest step of the boundary search, in voxels: a thin sliver of outside narrower than
 // this along a flight may be missed.
 constexpr double kMinStepVoxels = 0.05;
-// Bisection ends when the bracket is shorter than this, in voxels.
-constexpr double kBisectVoxels = 1e-5;
+// The search for the crossing ends when its bracket is shorter than this, in voxels.
+constexpr double kBisectVoxels = 1e-4;
 
 // A path mirrored at the surface leaves at least at this cosine to the inward normal (the
 // gradient of the trilinear distance and the flight can disagree at grazing incidence).
@@ -78,6 +78,11 @@ double SampleHg(double g, double u) {
   if (std::abs(g) < 1e-4) return 1.0 - 2.0 * u;
   const double q = (1.0 - g * g) / (1.0 - g + 2.0 * g * u);
   return std::clamp((1.0 + g * g - q * q) / (2.0 * g), -1.0, 1.0);
+}
+
+// p + s d, inline (the hot path of the boundary search).
+inline Vec3 Along(const Vec3& p, double s, const Vec3& d) {
+  return {p[0] + s * d[0], p[1] + s * d[1], p[2] + s * d[2]};
 }
 
 // The closest point to p on triangle abc (Ericson, Real-Time Collision Detection 5.1.5) and its
@@ -165,41 +170,82 @@ struct MeshTransport::Impl {
     }
   }
 
-  // The first point where the flight p + s d, s in (0, t_max], leaves the object: false when it
-  // stays inside; else *inside (the last point inside) and *outside bracket the crossing.
-  bool Crossing(const Vec3& p, const Vec3& d, double t_max, Vec3* inside, Vec3* outside) const {
-    const double min_step = kMinStepVoxels * voxel;
-    double s = 0.0;
-    double f = level_set->Distance(p);
+  // The first point where the flight p + s d, s in (0, t_max], leaves the object, given
+  // f0 = Distance(p): false when it stays inside (*f_end is then the distance at its end); else
+  // *inside (the last point inside) and *outside bracket the crossing. The distance changes by
+  // at most the distance travelled, so the flight cannot leave where s - t_max > ... : a stretch
+  // [s, t_max] is safe once t_max - s < -f(s) - f(t_max), and from s the next possible exit is
+  // -f(s) further (sphere tracing, at least kMinStepVoxels).
+  bool Crossing(const Vec3& p,
+                double f0,
+                const Vec3& d,
+                double t_max,
+                Vec3* inside,
+                Vec3* outside,
+                double* f_end) const {
     double lo = 0.0, hi = 0.0;
-    if (f >= 0.0) {
-      hi = 0.0;
-    } else {
-      while (true) {
-        double next = s + std::max(-f, min_step);
-        if (next >= t_max) next = t_max;
-        const double fn = level_set->Distance(p + next * d);
-        if (fn >= 0.0) {
-          lo = s;
-          hi = next;
-          break;
+    if (f0 < 0.0) {
+      const double fe = level_set->Distance(Along(p, t_max, d));
+      *f_end = fe;
+      const double min_step = kMinStepVoxels * voxel;
+      double s = 0.0, f = f0;
+      double f_hi = fe;
+      if (fe < 0.0) {
+        // Both ends inside: look for an excursion outside in between.
+        while (true) {
+          if (t_max - s < -f - fe) return false;
+          const double next = s + std::max(-f, min_step);
+          if (next >= t_max) return false;
+          const double fn = level_set->Distance(Along(p, next, d));
+          if (fn >= 0.0) {
+            hi = next;
+            f_hi = fn;
+            break;
+          }
+          s = next;
+          f = fn;
         }
-        if (next >= t_max) return false;
-        s = next;
-        f = fn;
+      } else {
+        // The end is outside: the first crossing, stepping up to it.
+        hi = t_max;
+        while (true) {
+          const double next = s + std::max(-f, min_step);
+          if (next >= t_max) break;
+          const double fn = level_set->Distance(Along(p, next, d));
+          if (fn >= 0.0) {
+            hi = next;
+            f_hi = fn;
+            break;
+          }
+          s = next;
+          f = fn;
+        }
       }
+      lo = s;
+      // Regula falsi with the Illinois modification: the distance is nearly linear across the
+      // bracket, so a few steps reach the tolerance that bisection needs ~17 for.
       const double tol = kBisectVoxels * voxel;
+      double f_lo = f;
+      int side = 0;
       for (int it = 0; it < 60 && hi - lo > tol; ++it) {
-        const double mid = 0.5 * (lo + hi);
-        if (level_set->Distance(p + mid * d) >= 0.0) {
+        double mid = lo + (hi - lo) * (-f_lo) / (f_hi - f_lo);
+        if (!(mid > lo && mid < hi)) mid = 0.5 * (lo + hi);
+        const double fm = level_set->Distance(Along(p, mid, d));
+        if (fm >= 0.0) {
           hi = mid;
+          f_hi = fm;
+          if (side > 0) f_lo *= 0.5;
+          side = 1;
         } else {
           lo = mid;
+          f_lo = fm;
+          if (side < 0) f_hi *= 0.5;
+          side = -1;
         }
       }
     }
-    *inside = p + lo * d;
-    *outside = p + hi * d;
+    *inside = Along(p, lo, d);
+    *outside = Along(p, hi, d);
     return true;
   }
 
@@ -225,6 +271,8 @@ struct MeshTransport::Impl {
       p = p + (f + 0.01 * voxel) * in;
     }
     Vec3 d = in;
+    // The distance at p (negative: inside).
+    double f_p = level_set->Distance(p);
     int scatterings = 0;
     int steps = 0;
     // Boundary hits since the last real collision (a path caught at grazing incidence).
@@ -237,7 +285,8 @@ struct MeshTransport::Impl {
       }
       const double t = -std::log(rng.NextOpen()) * inv_majorant;
       Vec3 inside, outside;
-      if (Crossing(p, d, t, &inside, &outside)) {
+      double f_end = 0.0;
+      if (Crossing(p, f_p, d, t, &inside, &outside, &f_end)) {
         ++out->boundary;
         if (++hits_in_a_row > kMaxHitsInARow) {
           out->lost += w;
@@ -268,9 +317,17 @@ struct MeshTransport::Impl {
         if (dn > -kMinInwardCos) d = Normalized(d - (dn + kMinInwardCos) * n);
         // Restart a little deeper (kInsetVoxels), where that is still inside.
         const Vec3 deeper = inside - (kInsetVoxels * voxel) * n;
-        p = level_set->Distance(deeper) < 0.0 ? deeper : inside;
+        const double f_deeper = level_set->Distance(deeper);
+        if (f_deeper < 0.0) {
+          p = deeper;
+          f_p = f_deeper;
+        } else {
+          p = inside;
+          f_p = level_set->Distance(inside);
+        }
       } else {
-        p = p + t * d;
+        p = Along(p, t, d);
+        f_p = f_end;
         double albedo, g;
         if (homogeneous) {
           const VolumeSample v = volume->Sample(channel, 0.0, 0.0, 0.0);
