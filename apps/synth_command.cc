@@ -105,15 +105,18 @@ int RunMeshSynth(const SynthArgs& args,
   }
   std::fprintf(stderr,
                "synth: mesh of %d vertices (mean edge %.2f mm), %d vertex frames, %d held-out "
-               "and %d relit truth frames, %lld saturated values, %.3g events/s per thread, "
-               "%.1f s, peak memory %.0f MiB -> %s\n",
+               "and %d relit truth frames, %lld saturated values, %.3g M events in the "
+               "vertex frames at %.3g M/s per thread, %.1f s, peak memory %.0f MiB -> %s\n",
                summary.vertices,
                summary.mean_edge_mm,
                summary.frames,
                summary.heldout,
                summary.relights,
                static_cast<long long>(summary.saturated_values),
-               summary.transport_seconds > 0.0 ? summary.events / summary.transport_seconds : 0.0,
+               summary.events * 1e-6,
+               summary.transport_seconds > 0.0
+                   ? summary.events * 1e-6 / summary.transport_seconds
+                   : 0.0,
                seconds,
                PeakMemoryMiB(),
                args.out_dir.c_str());

@@ -161,8 +161,9 @@ bool LevelSetOptions::Check(std::string* why) const {
       break;
     case LevelSetShape::kPig:
       if (!positive(length_mm)) return fail("length_mm must be > 0");
-      // Its thinnest part, the tail, is 3 units of length / 40 across.
-      size = 1.5 * length_mm / 40.0;
+      // Its ears have a radius of 2.2 units of length / 40 (the tail, 1.5 units, may come out
+      // as a stub at coarse voxels).
+      size = 2.2 * length_mm / 40.0;
       break;
     case LevelSetShape::kFile:
       if (path.empty()) return fail("path is required for shape 'file'");

@@ -1,14 +1,18 @@
 #include "synth/level_set.h"
 
 #include "storage/errors.h"
+#include "storage/ply.h"
 
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <filesystem>
 #include <map>
 #include <numbers>
 #include <string>
 #include <utility>
+
+#include <unistd.h>
 
 namespace lucent {
 namespace {
@@ -133,6 +137,25 @@ TEST(LevelSetTest, AdaptivityKeepsTheShapeWithFewerVertices) {
   // 6 % bounds the chord loss of polygons up to 4 voxels across, (4 h)^2 / (4 r^2) ~ 6 %.
   EXPECT_NEAR(SurfaceArea(coarse) / (4.0 * kPi * 25.0), 1.0, /*max_rel_error=*/0.06);
   EXPECT_GT(SignedVolume(coarse), 0.0);
+}
+
+TEST(LevelSetTest, AFileMeshRoundTripsThroughMeshToLevelSet) {
+  const TriangleMesh sphere = LevelSet::Build(Sphere(4.0, 0.4)).ExtractMesh(0.0);
+  const std::string path =
+      (std::filesystem::temp_directory_path() / ("lucent_level_set_" + std::to_string(getpid()) +
+                                                 ".ply"))
+          .string();
+  WritePly(path, sphere);
+  LevelSetOptions o;
+  o.shape = LevelSetShape::kFile;
+  o.path = path;
+  o.voxel_mm = 0.4;
+  const TriangleMesh again = LevelSet::Build(o).ExtractMesh(0.0);
+  std::filesystem::remove(path);
+  // Two chord losses of voxel-scale facets on a 10-voxel radius, ~0.5 % each: within 3 %.
+  EXPECT_NEAR(SurfaceArea(again) / (4.0 * kPi * 16.0), 1.0, /*max_rel_error=*/0.03);
+  EXPECT_GT(SignedVolume(again), 0.0);
+  EXPECT_EQ(EdgeDefects(again), std::make_pair(0, 0));
 }
 
 TEST(LevelSetTest, ParseNamesTheBadKey) {

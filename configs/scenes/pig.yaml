@@ -1,17 +1,18 @@
 # A veined pig (issue 7, the paper's alabaster pig of Section 5): the blobby pig of
-# synth/level_set.h, 40 mm long, at 1 mm voxels with adaptivity 0.1 (~1100 vertices, irregular
-# triangles as a scanned mesh has), filled with skin1 crossed by veins of ketchup. Every vertex
-# but the 8 held out is lit; the relight truth puts a point light behind the pig (-z) and one
-# beside it (+x). synth takes a few minutes on 2 cores (docs/performance.md "Mesh scenes").
+# synth/level_set.h, 40 mm long, at 1.3 mm voxels (1686 vertices, edges ~1.2 mm; adaptivity
+# would thin it further but leaves a few open seams on the pig, docs/mesh.md). The medium is
+# skin1's scattering with less absorption, so that the diffusion lengths, R 3.7, G 2.4,
+# B 1.7 mm, span 1.5-3 edges in every channel, crossed by veins of ketchup. Every vertex but the
+# 8 held out is lit; the relight truth puts a point light behind the pig (-z) and one beside it
+# (+x). synth takes a few minutes on 2 cores (docs/performance.md "Mesh scenes").
 seed: 3
 geometry:
   shape: pig
   length_mm: 40
-  voxel_mm: 1.0
-  adaptivity: 0.1
+  voxel_mm: 1.3
 volume:
   generator: veins
-  medium: skin1
+  medium: {sigma_s: [0.74, 0.88, 1.01], sigma_a: [0.032, 0.06, 0.1], g: 0}
   second_medium: ketchup
   eta: 1.3
   voxel_mm: 0.25
