@@ -106,7 +106,7 @@ int RunMeshSynth(const SynthArgs& args,
   std::fprintf(stderr,
                "synth: mesh of %d vertices (mean edge %.2f mm), %d vertex frames, %d held-out "
                "and %d relit truth frames, %lld saturated values, %.3g M events in the "
-               "vertex frames at %.3g M/s per thread, %.1f s, peak memory %.0f MiB -> %s\n",
+               "vertex frames at %.3g M per CPU-second, %.1f s, peak memory %.0f MiB -> %s\n",
                summary.vertices,
                summary.mean_edge_mm,
                summary.frames,
@@ -114,8 +114,8 @@ int RunMeshSynth(const SynthArgs& args,
                summary.relights,
                static_cast<long long>(summary.saturated_values),
                summary.events * 1e-6,
-               summary.transport_seconds > 0.0
-                   ? summary.events * 1e-6 / summary.transport_seconds
+               summary.transport_cpu_seconds > 0.0
+                   ? summary.events * 1e-6 / summary.transport_cpu_seconds
                    : 0.0,
                seconds,
                PeakMemoryMiB(),

@@ -204,7 +204,7 @@ std::ostream& operator<<(std::ostream& os, const MeshSweepSummary& s) {
   return os << "MeshSweepSummary{" << s.vertices << " vertices, " << s.triangles
             << " triangles, mean edge " << s.mean_edge_mm << " mm; " << s.frames << " frames, "
             << s.heldout << " held out, " << s.relights << " relit; " << s.saturated_values
-            << " saturated; " << s.events << " events in " << s.transport_seconds << " s"
+            << " saturated; " << s.events << " events in " << s.transport_cpu_seconds << " CPU s"
             << (s.stopped ? ", stopped" : "") << "}";
 }
 
@@ -332,7 +332,7 @@ MeshSweepSummary SynthesizeMeshSweep(const MeshSceneOptions& scene,
           radiance, reflection(v), scene.camera, SeedOf(scene.seed, kFrameCamera, f), &camera_stats);
       saturated[f] = camera_stats.saturated;
       events[f] = stats.scattering_events;
-      seconds[f] = stats.seconds;
+      seconds[f] = stats.cpu_seconds;
       WriteExrFrame((temp / "frames" / (Padded(f, 6) + ".exr")).string(), frame,
                     scene.camera.output);
     }
@@ -415,7 +415,7 @@ MeshSweepSummary SynthesizeMeshSweep(const MeshSceneOptions& scene,
   for (int f = 0; f < num_frames; ++f) {
     summary.saturated_values += saturated[f];
     summary.events += events[f];
-    summary.transport_seconds += seconds[f];
+    summary.transport_cpu_seconds += seconds[f];
   }
   return summary;
 }

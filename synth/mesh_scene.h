@@ -107,9 +107,10 @@ struct MeshSweepSummary {
   int relights = 0;
   // Values the camera clipped at saturation, over all sweep frames.
   int64_t saturated_values = 0;
-  // Scattering events and seconds of the sweep frames' transport (summed over frames).
+  // Scattering events and thread CPU seconds of the sweep frames' transport (summed over
+  // frames).
   uint64_t events = 0;
-  double transport_seconds = 0.0;
+  double transport_cpu_seconds = 0.0;
   // True when the stop flag ended the run (and nothing was left behind).
   bool stopped = false;
 };

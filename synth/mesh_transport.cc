@@ -13,6 +13,7 @@
 #include <cmath>
 #include <stdexcept>
 #include <string>
+#include <time.h>
 
 namespace lucent {
 
@@ -78,6 +79,13 @@ double SampleHg(double g, double u) {
   if (std::abs(g) < 1e-4) return 1.0 - 2.0 * u;
   const double q = (1.0 - g * g) / (1.0 - g + 2.0 * g * u);
   return std::clamp((1.0 + g * g - q * q) / (2.0 * g), -1.0, 1.0);
+}
+
+// CPU time of the calling thread in seconds.
+double ThreadCpuSeconds() {
+  timespec ts{};
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
 }
 
 // p + s d, inline (the hot path of the boundary search).
@@ -425,6 +433,7 @@ struct MeshTransport::Impl {
                uint64_t seed,
                MeshTransportStats* stats) const {
     const auto t0 = std::chrono::steady_clock::now();
+    const double cpu0 = ThreadCpuSeconds();
     std::string why;
     if (!o.Check(&why)) throw ConfigError("transport: " + why);
     const int n = mesh->num_vertices();
@@ -512,6 +521,7 @@ struct MeshTransport::Impl {
       stats->lost = total.lost / walks;
       stats->seconds =
           std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+      stats->cpu_seconds = o.threads == 1 ? ThreadCpuSeconds() - cpu0 : 0.0;
     }
     return frame;
   }
@@ -563,7 +573,8 @@ MeshTransportOptions ParseMeshTransportOptions(const YamlMap& section) {
 std::ostream& operator<<(std::ostream& os, const MeshTransportStats& s) {
   return os << "MeshTransportStats{" << s.paths << " paths, " << s.walks << " walks, "
             << s.scattering_events << " events, " << s.null_collisions << " null, "
-            << s.boundary_hits << " boundary hits, " << s.seconds << " s; specular "
+            << s.boundary_hits << " boundary hits, " << s.seconds << " s (" << s.cpu_seconds
+            << " CPU s); specular "
             << s.specular << ", exited " << s.exited << ", dropped " << s.dropped << ", absorbed "
             << s.absorbed << ", lost " << s.lost << "}";
 }

@@ -86,7 +86,10 @@ struct MeshTransportStats {
   uint64_t null_collisions = 0;
   // Boundary crossings (exits and internal reflections).
   uint64_t boundary_hits = 0;
+  // Wall-clock seconds, and CPU seconds of the calling thread (threads = 1 only, else 0): on a
+  // shared machine the rate per CPU-second is the one to compare.
   double seconds = 0.0;
+  double cpu_seconds = 0.0;
   // First-surface reflection at the entry (not in the frame), light that left and was scored,
   // light that left after one scattering and was dropped (single_scattering off), absorbed,
   // ended by max_bounces.
