@@ -6,3 +6,4 @@ lucent_add_library(lucent_graph
 
 lucent_add_benchmark(fit_pipeline_benchmark SRCS fit_pipeline_benchmark.cc
   DEPS lucent_graph lucent_synth lucent_nodes_fixtures)
+lucent_add_test(mesh_fit SRCS mesh_fit_test.cc DEPS lucent_graph lucent_nodes_fixtures)

@@ -18,12 +18,15 @@
 #include "model/error_metric.h"
 #include "model/texture.h"
 #include "nodes/fit_variants.h"
+#include "nodes/mesh_samples.h"
 #include "nodes/noise_floor.h"
 #include "nodes/sample_binning.h"
 #include "nodes/selection.h"
 #include "nodes/spot_detector.h"
 #include "storage/errors.h"
 #include "storage/exr_io.h"
+#include "storage/mesh_sweep.h"
+#include "storage/ply.h"
 
 namespace lucent {
 namespace {
@@ -160,7 +163,12 @@ struct StoredPoint {
   double spot_y = 0.0;
   PointSamples samples;
   std::vector<PointResult> results;
+  // The exit pixel (planar) or vertex (mesh) of every sample; -1 where it is unknown.
+  std::vector<int32_t> exit;
 };
+
+// The exit pixels or vertices of a stored point's samples (computed in the worker threads).
+using ExitLocator = std::function<std::vector<int32_t>(const StoredPoint&)>;
 
 // Runs `work` over every lit point with samples: the reads happen in one thread (the run file
 // is single-threaded), the work in parallel, at most `in_flight` points alive at once.
@@ -170,6 +178,7 @@ void ForEachStoredPoint(const RunFile& run,
                         const std::vector<int32_t>& selection,
                         int in_flight,
                         const std::atomic<bool>* stop,
+                        const ExitLocator& locate,
                         const std::function<void(const StoredPoint&)>& work) {
   flow::graph g;
   size_t next = 0;
@@ -195,6 +204,7 @@ void ForEachStoredPoint(const RunFile& run,
   flow::limiter_node<std::shared_ptr<StoredPoint>> limiter(g, in_flight);
   flow::function_node<std::shared_ptr<StoredPoint>, flow::continue_msg> worker(
       g, flow::unlimited, [&](const std::shared_ptr<StoredPoint>& item) {
+        item->exit = locate(*item);
         work(*item);
         return flow::continue_msg();
       });
@@ -227,11 +237,18 @@ class Progress {
 std::string SweepFingerprint(const std::string& sweep_dir, const SweepManifest& manifest) {
   std::ostringstream out;
   out.precision(17);
-  out << manifest.format << "\npixel_pitch_mm " << manifest.pixel_pitch_mm << "\nchannels";
+  out << manifest.format << "\nkind " << ToString(manifest.kind) << "\npixel_pitch_mm "
+      << manifest.pixel_pitch_mm << "\nchannels";
   for (const std::string& c : manifest.channels) out << " " << c;
   out << "\nnoise_floor " << (manifest.noise_floor ? std::to_string(*manifest.noise_floor) : "-")
       << "\nsaturation " << (manifest.saturation ? std::to_string(*manifest.saturation) : "-")
       << "\nframes " << manifest.frames.size() << "\n";
+  for (const std::string& f : {manifest.mesh_path, manifest.lights_path}) {
+    if (f.empty()) continue;
+    std::error_code ec;
+    const auto size = std::filesystem::file_size(f, ec);
+    out << FrameName(sweep_dir, f) << " " << (ec ? -1 : static_cast<int64_t>(size)) << "\n";
+  }
   for (const std::string& f : manifest.frames) {
     std::error_code ec;
     const auto size = std::filesystem::file_size(f, ec);
@@ -262,6 +279,25 @@ FitRunSummary RunFit(const FitRunOptions& options) {
   const std::vector<std::string>& paths = manifest.frames;
   const std::string sweep_yaml = SweepManifestPath(options.sweep_dir);
   if (paths.empty()) throw DataError(sweep_yaml + ": the frame list is empty");
+  // A mesh sweep (docs/mesh.md): the surface, and where each frame's laser hit.
+  const bool is_mesh = manifest.kind == SweepKind::kMesh;
+  std::optional<MeshSurface> surface;
+  MeshRunGeometry geometry;
+  if (is_mesh) {
+    surface = MeshSurface::Of(ReadPly(manifest.mesh_path).mesh);
+    geometry.mesh = surface->mesh;
+    const double nan = std::numeric_limits<double>::quiet_NaN();
+    geometry.frame_vertex.assign(paths.size(), -1);
+    geometry.frame_position_mm.assign(paths.size(), Vec3{nan, nan, nan});
+    for (const MeshLightRow& row :
+         ReadMeshLightsCsv(manifest.lights_path, "frame", surface->num_vertices())) {
+      if (row.frame >= static_cast<int>(paths.size()))
+        throw DataError(manifest.lights_path + ": frame " + std::to_string(row.frame) +
+                        " is not in the sweep (" + std::to_string(paths.size()) + " frames)");
+      geometry.frame_vertex[row.frame] = row.vertex;
+      geometry.frame_position_mm[row.frame] = row.position_mm;
+    }
+  }
   std::unique_ptr<tbb::global_control> threads;
   if (config.pipeline.threads > 0)
     threads = std::make_unique<tbb::global_control>(tbb::global_control::max_allowed_parallelism,
@@ -290,7 +326,9 @@ FitRunSummary RunFit(const FitRunOptions& options) {
     if (first_problem.empty()) first_problem = missing;
   }
   if (!first_problem.empty()) throw DataError(first_problem);
-  const Field field{header.width, header.height, header.origin_x, header.origin_y};
+  // A mesh's vertex frames are N x 1 whatever the first frame says: one of another size is bad.
+  const Field field = is_mesh ? Field{surface->num_vertices(), 1, header.origin_x, header.origin_y}
+                              : Field{header.width, header.height, header.origin_x, header.origin_y};
   const double saturation =
       manifest.saturation ? *manifest.saturation : std::numeric_limits<double>::infinity();
 
@@ -315,9 +353,17 @@ FitRunSummary RunFit(const FitRunOptions& options) {
       FrameStatus status;
       const std::optional<Frame> frame = DecodeFrame(paths[i], manifest.channels, field, &status);
       if (!frame) continue;
-      const SpotDetection spot = DetectSpot(*frame, detect);
-      const double nan = std::numeric_limits<double>::quiet_NaN();
-      estimator.Add(*frame, spot.found() ? spot.x_px : nan, spot.found() ? spot.y_px : nan);
+      double spot_x = std::numeric_limits<double>::quiet_NaN(), spot_y = spot_x;
+      if (is_mesh) {
+        if (geometry.frame_vertex[i] >= 0) {
+          spot_x = MeshSpotX(geometry.frame_vertex[i]);
+          spot_y = kMeshSpotY;
+        }
+      } else if (const SpotDetection spot = DetectSpot(*frame, detect); spot.found()) {
+        spot_x = spot.x_px;
+        spot_y = spot.y_px;
+      }
+      estimator.Add(*frame, spot_x, spot_y);
     }
     noise_floor = estimator.Estimate().noise_floor;
     summary.noise_floor_estimated = true;
@@ -335,7 +381,8 @@ FitRunSummary RunFit(const FitRunOptions& options) {
   info.width = field.width;
   info.height = field.height;
   info.channels = manifest.channels;
-  info.pixel_pitch_mm = manifest.pixel_pitch_mm;
+  info.pixel_pitch_mm = is_mesh ? 1.0 : manifest.pixel_pitch_mm;
+  if (is_mesh) info.mesh = geometry;
   info.noise_floor = noise_floor;
   info.saturation = saturation;
   info.variants = config.VariantSpecs();
@@ -376,6 +423,17 @@ FitRunSummary RunFit(const FitRunOptions& options) {
       const std::optional<Frame> frame = DecodeFrame(paths[i], manifest.channels, field, &status);
       if (!frame) {
         record.status = status;
+        return record;
+      }
+      if (is_mesh) {
+        // The spot of a vertex frame is given, not detected: its lit vertex.
+        const int v = geometry.frame_vertex[i];
+        record.status = v >= 0 ? FrameStatus::kSpot : FrameStatus::kNoSpot;
+        if (v >= 0) {
+          record.spot_x_px = MeshSpotX(v);
+          record.spot_y_px = kMeshSpotY;
+          record.quality = 1.0;
+        }
         return record;
       }
       const SpotDetection spot = DetectSpot(*frame, detect);
@@ -443,16 +501,24 @@ FitRunSummary RunFit(const FitRunOptions& options) {
                                    summary.frames_saturated_blob) +
                     " otherwise unusable)");
 
-  // 2. Selection: offered in frame order, so the winners do not depend on decode order.
-  SelectionTable table(field.width, field.height);
-  for (const FrameRecord& f : frames) {
-    if (f.status != FrameStatus::kSpot) continue;
-    const SelectionUpdate u = table.Offer(f.index, f.spot_x_px, f.spot_y_px);
-    if (u.outcome == SelectionOutcome::kOutside) ++summary.frames_outside;
+  // 2. Selection: offered in frame order, so the winners do not depend on decode order. A mesh
+  // vertex takes the frame of the closest light.
+  std::vector<int32_t> selection;
+  if (is_mesh) {
+    std::vector<bool> usable(frames.size(), false);
+    for (const FrameRecord& f : frames) usable[f.index] = f.status == FrameStatus::kSpot;
+    selection = SelectClosestLights(*surface, usable, geometry.frame_position_mm);
+  } else {
+    SelectionTable table(field.width, field.height);
+    for (const FrameRecord& f : frames) {
+      if (f.status != FrameStatus::kSpot) continue;
+      const SelectionUpdate u = table.Offer(f.index, f.spot_x_px, f.spot_y_px);
+      if (u.outcome == SelectionOutcome::kOutside) ++summary.frames_outside;
+    }
+    selection.resize(table.frame().size());
+    for (size_t p = 0; p < selection.size(); ++p)
+      selection[p] = static_cast<int32_t>(table.frame()[p]);
   }
-  std::vector<int32_t> selection(table.frame().size());
-  for (size_t p = 0; p < selection.size(); ++p)
-    selection[p] = static_cast<int32_t>(table.frame()[p]);
   if (run.HasSelection()) {
     if (run.ReadSelection() != selection)
       throw DataError(options.run_path + ": its selection differs from the sweep's frames");
@@ -465,6 +531,13 @@ FitRunSummary RunFit(const FitRunOptions& options) {
     if (selection[p] >= 0) lit.push_back(static_cast<int>(p));
   summary.points = static_cast<int64_t>(lit.size());
   summary.frames_used = summary.points;
+  if (is_mesh) {
+    // Vertices share a light where lights are sparser than vertices.
+    std::vector<int32_t> used(selection.begin(), selection.end());
+    std::sort(used.begin(), used.end());
+    used.erase(std::unique(used.begin(), used.end()), used.end());
+    summary.frames_used = static_cast<int64_t>(used.size()) - (used.front() < 0 ? 1 : 0);
+  }
   summary.frames_superseded = summary.frames_spot - summary.frames_used - summary.frames_outside;
 
   // 3. Fitting: the lit points the run file does not hold yet.
@@ -484,7 +557,7 @@ FitRunSummary RunFit(const FitRunOptions& options) {
     }
   }
   SampleBinningOptions binning = config.binning;
-  binning.pixel_pitch_mm = manifest.pixel_pitch_mm;
+  binning.pixel_pitch_mm = is_mesh ? 1.0 : manifest.pixel_pitch_mm;
   binning.noise_floor = noise_floor;
   binning.saturation = saturation;
   binning.num_segments = 1;
@@ -526,15 +599,31 @@ FitRunSummary RunFit(const FitRunOptions& options) {
           const std::optional<Frame> frame =
               DecodeFrame(paths[f.index], manifest.channels, field, &status);
           if (frame) {
-            BinnedSamples binned = BinSamples(*frame, f.spot_x_px, f.spot_y_px, x, y, binning);
+            BinnedSamples binned =
+                is_mesh ? BinMeshSamples(*frame,
+                                         *surface,
+                                         MeshSpotVertex(f.spot_x_px),
+                                         geometry.frame_position_mm[f.index],
+                                         binning)
+                        : BinSamples(*frame, f.spot_x_px, f.spot_y_px, x, y, binning);
             out->samples = std::move(binned.samples);
           } else {
             out->samples.num_channels = channels;
           }
           RunFile::RoundToStored(&out->samples);
           out->variant_seconds.assign(info.variants.size(), 0.0);
-          out->results = FitVariants(
-              out->samples, info.variants, config.fitting, &out->counters, &out->variant_seconds);
+          out->results = is_mesh ? FitMeshVariants(out->samples,
+                                                   info.variants,
+                                                   config.fitting,
+                                                   surface->mean_edge_mm,
+                                                   config.mesh,
+                                                   &out->counters,
+                                                   &out->variant_seconds)
+                                 : FitVariants(out->samples,
+                                               info.variants,
+                                               config.fitting,
+                                               &out->counters,
+                                               &out->variant_seconds);
           // A "converged" exponential fit with non-finite parameters or without a scale per
           // channel (seen for Eq. 5 with 8 segments on a border point whose segment has no
           // samples) would poison the texture and the errors: it is a failed fit, interpolated.
@@ -617,7 +706,15 @@ FitRunSummary RunFit(const FitRunOptions& options) {
       if (statuses[p] != PointStatus::kFailed) continue;
       const int px = p % field.width, py = p / field.width;
       int best = -1, best_d2 = std::numeric_limits<int>::max();
-      for (int dy = -kMaxInterpolationPx; dy <= kMaxInterpolationPx; ++dy)
+      if (is_mesh) {
+        // The nearest fitted vertex through the mesh, at most as many edges away as the planar
+        // search reaches pixels.
+        std::vector<bool> fitted(statuses.size());
+        for (size_t q = 0; q < statuses.size(); ++q)
+          fitted[q] = statuses[q] == PointStatus::kFitted;
+        best = NearestFittedVertex(*surface, fitted, p, kMaxInterpolationPx);
+      }
+      for (int dy = -kMaxInterpolationPx; dy <= kMaxInterpolationPx && !is_mesh; ++dy)
         for (int dx = -kMaxInterpolationPx; dx <= kMaxInterpolationPx; ++dx) {
           const int x = px + dx, y = py + dy;
           if (x < 0 || y < 0 || x >= field.width || y >= field.height) continue;
@@ -653,7 +750,29 @@ FitRunSummary RunFit(const FitRunOptions& options) {
                                   ? config.texture.max_saturation_fraction * saturation
                                   : std::numeric_limits<double>::max();
   const double pitch = manifest.pixel_pitch_mm;
-  const double min_radius_mm = config.texture.min_radius_px * pitch;
+  // On a mesh the texture's inner radius is in mean edge lengths.
+  const double min_radius_mm =
+      config.texture.min_radius_px * (is_mesh ? surface->mean_edge_mm : pitch);
+  const ExitLocator locate = [&](const StoredPoint& p) {
+    std::vector<int32_t> exit(p.samples.size(), -1);
+    if (!is_mesh) {
+      for (int i = 0; i < p.samples.size(); ++i)
+        exit[i] = SamplePixel(p.spot_x, p.spot_y, p.samples.r_mm[i], p.samples.theta[i], pitch,
+                              field.width, field.height);
+      return exit;
+    }
+    // The stored samples of a vertex keep no vertex index: binning the frame again gives the
+    // same samples in the same order, and with them their exit vertices.
+    const FrameRecord& f = frames[selection[p.point]];
+    FrameStatus status;
+    const std::optional<Frame> frame =
+        DecodeFrame(paths[f.index], manifest.channels, field, &status);
+    if (!frame) return exit;
+    BinnedSamples b = BinMeshSamples(*frame, *surface, MeshSpotVertex(f.spot_x_px),
+                                     geometry.frame_position_mm[f.index], binning);
+    if (b.size() == p.samples.size()) exit = std::move(b.pixel);
+    return exit;
+  };
   auto make_estimators = [&] {
     std::vector<TextureEstimator> e;
     for (int v = 0; v < num_variants; ++v)
@@ -661,13 +780,13 @@ FitRunSummary RunFit(const FitRunOptions& options) {
     return e;
   };
   tbb::enumerable_thread_specific<std::vector<TextureEstimator>> partial(make_estimators);
-  ForEachStoredPoint(run, lit, frames, selection, in_flight, stop, [&](const StoredPoint& p) {
+  ForEachStoredPoint(run, lit, frames, selection, in_flight, stop, locate,
+                     [&](const StoredPoint& p) {
     std::vector<TextureEstimator>& est = partial.local();
     const PointSamples& s = p.samples;
     for (int i = 0; i < s.size(); ++i) {
       if (s.r_mm[i] < min_radius_mm) continue;
-      const int xo = SamplePixel(p.spot_x, p.spot_y, s.r_mm[i], s.theta[i], pitch, field.width,
-                                 field.height);
+      const int xo = p.exit[i];
       if (xo < 0) continue;
       for (int v = 0; v < num_variants; ++v)
         for (int ch = 0; ch < channels; ++ch) {
@@ -693,13 +812,11 @@ FitRunSummary RunFit(const FitRunOptions& options) {
   // Terms per profile of each variant and point (0 for dipoles and points without a fit).
   std::vector<std::vector<double>> mean_terms(num_variants,
                                               std::vector<double>(field.width * field.height, 0.0));
-  ForEachStoredPoint(run, lit, frames, selection, in_flight, stop, [&](const StoredPoint& p) {
+  ForEachStoredPoint(run, lit, frames, selection, in_flight, stop, locate,
+                     [&](const StoredPoint& p) {
     const PointSamples& s = p.samples;
     std::vector<double> predicted(s.size()), measured(s.size());
-    std::vector<int> pixel(s.size());
-    for (int i = 0; i < s.size(); ++i)
-      pixel[i] =
-          SamplePixel(p.spot_x, p.spot_y, s.r_mm[i], s.theta[i], pitch, field.width, field.height);
+    const std::vector<int32_t>& pixel = p.exit;
     for (int v = 0; v < num_variants; ++v) {
       if (p.results[v].status != PointStatus::kFitted &&
           p.results[v].status != PointStatus::kInterpolated)

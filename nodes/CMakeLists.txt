@@ -4,6 +4,7 @@ lucent_add_library(lucent_nodes
   SRCS
     fit_config.cc
     fit_variants.cc
+    mesh_samples.cc
     noise_floor.cc
     predict.cc
     render.cc
@@ -16,7 +17,7 @@ target_link_libraries(lucent_nodes PRIVATE OpenCV::imgproc TBB::tbb)
 
 # Synthetic spot frames with known truth for the tests of nodes/ and graph/; never in the product.
 lucent_add_library(lucent_nodes_fixtures
-  SRCS spot_accuracy.cc test_frames.cc
+  SRCS spot_accuracy.cc test_frames.cc test_mesh_sweep.cc
   DEPS lucent_nodes lucent_model)
 
 lucent_add_test(spot_detector SRCS spot_detector_test.cc DEPS lucent_nodes_fixtures)
@@ -29,3 +30,4 @@ lucent_add_test(fit_config SRCS fit_config_test.cc DEPS lucent_nodes)
 lucent_add_test(render SRCS render_test.cc DEPS lucent_nodes)
 lucent_add_test(report_figures SRCS report_figures_test.cc DEPS lucent_nodes)
 lucent_add_benchmark(render_benchmark SRCS render_benchmark.cc DEPS lucent_nodes)
+lucent_add_test(mesh_samples SRCS mesh_samples_test.cc DEPS lucent_nodes_fixtures)

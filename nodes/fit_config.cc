@@ -81,6 +81,9 @@ std::vector<Section> Sections(FitConfig& c) {
        {{"min_noise_multiple", &c.texture.min_noise_multiple},
         {"max_saturation_fraction", &c.texture.max_saturation_fraction},
         {"min_radius_px", &c.texture.min_radius_px}}},
+      {"mesh",
+       {{"max_falloff_edges", &c.mesh.max_falloff_edges},
+        {"max_log_error", &c.mesh.max_log_error}}},
       {"pipeline",
        {{"frames_in_flight", &c.pipeline.frames_in_flight},
         {"threads", &c.pipeline.threads},
@@ -212,6 +215,10 @@ bool FitConfig::Check(std::string* why) const {
     return false;
   }
   if (!texture.Check(why)) return false;
+  if (!mesh.Check(&inner)) {
+    if (why) *why = "mesh: " + inner;
+    return false;
+  }
   if (!pipeline.Check(why)) return false;
   return true;
 }

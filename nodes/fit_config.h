@@ -19,6 +19,7 @@
 // config fingerprint.
 
 #include "nodes/fit_variants.h"
+#include "nodes/mesh_samples.h"
 #include "nodes/noise_floor.h"
 #include "nodes/sample_binning.h"
 #include "nodes/spot_detector.h"
@@ -62,6 +63,8 @@ struct FitConfig {
   SampleBinningOptions binning;
   FitStageOptions fitting;
   TextureStageOptions texture;
+  // Mesh sweeps only: when a per-vertex fit counts as stable (nodes/mesh_samples.h).
+  MeshStabilityOptions mesh;
   PipelineOptions pipeline;
 
   // The variants as specs (ConfigError for an unknown name).
