@@ -121,6 +121,9 @@ int RunFitCommand(const FitArgs& args) {
   if (args.threads > 0) options.config.pipeline.threads = args.threads;
   try {
     options.manifest = LoadSweepManifest(args.sweep_dir);
+    // Without a config a mesh sweep gets the paper's Section 5 variants (docs/mesh.md).
+    if (args.config_path.empty() && options.manifest.kind == SweepKind::kMesh)
+      options.config.variants = MeshDefaultVariants();
   } catch (const ConfigError& e) {
     PrintError("fit", e.what());
     return kExitBadData;
@@ -165,7 +168,7 @@ int RunFitCommand(const FitArgs& args) {
   std::fprintf(stderr,
                "fit: %lld frames (%lld used, %lld superseded, %lld skipped: %lld no spot, %lld "
                "several spots, %lld saturated blob, %lld unreadable, %lld bad data, %lld "
-               "outside); %lld of %lld pixels lit, %lld samples; %lld fits (%lld failed, %lld "
+               "outside); %lld of %lld %s lit, %lld samples; %lld fits (%lld failed, %lld "
                "anisotropic skipped as isotropic, %lld channel fits merged); noise floor %.4g%s; "
                "%.1f s, peak memory %.0f MiB -> %s\n",
                static_cast<long long>(summary.frames),
@@ -180,6 +183,7 @@ int RunFitCommand(const FitArgs& args) {
                static_cast<long long>(summary.frames_outside),
                static_cast<long long>(summary.points),
                static_cast<long long>(summary.pixels),
+               options.manifest.kind == SweepKind::kMesh ? "vertices" : "pixels",
                static_cast<long long>(summary.samples),
                static_cast<long long>(summary.fitting.fits),
                static_cast<long long>(summary.fitting.fits_failed),

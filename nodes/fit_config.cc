@@ -274,6 +274,10 @@ FitConfig Parse(const YamlMap& map) {
 
 }  // namespace
 
+std::vector<std::string> MeshDefaultVariants() {
+  return {"iso_shared", "seg8_shared", "dipole_jensen"};
+}
+
 FitConfig LoadFitConfig(const std::string& path) { return Parse(YamlMap::LoadFile(path)); }
 
 FitConfig ParseFitConfig(const std::string& text, const std::string& where) {

@@ -77,6 +77,11 @@ struct FitConfig {
 
 // Reads a fit config file; ConfigError naming the file and key for unknown or mistyped keys and
 // for values that fail Check().
+// The variants a mesh sweep is fitted with when no config is given (configs/fit/mesh.yaml):
+// Eq. 9 (iso_shared, the paper's Section 5 model), the tangent-frame 8-segment variant and the
+// dipole baseline.
+std::vector<std::string> MeshDefaultVariants();
+
 FitConfig LoadFitConfig(const std::string& path);
 // As LoadFitConfig from text; `where` names it in messages.
 FitConfig ParseFitConfig(const std::string& text, const std::string& where);
