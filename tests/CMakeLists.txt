@@ -53,3 +53,8 @@ set_tests_properties(tests/synth_render PROPERTIES TIMEOUT 300)
 
 # The spot detector's accuracy against truth/spots.csv on whole sweeps (docs/performance.md).
 lucent_add_benchmark(spot_accuracy_benchmark SRCS spot_accuracy_benchmark.cc DEPS lucent_test_sweeps)
+
+lucent_add_test(mesh_bad_input SRCS mesh_bad_input_test.cc
+  DEPS lucent_test_run lucent_nodes_fixtures lucent_storage)
+add_dependencies(tests_mesh_bad_input lucent)
+set_tests_properties(tests/mesh_bad_input PROPERTIES TIMEOUT 300)
