@@ -4,6 +4,7 @@ lucent_add_library(lucent_nodes
   SRCS
     fit_config.cc
     fit_variants.cc
+    mesh_render.cc
     noise_floor.cc
     predict.cc
     render.cc
@@ -26,6 +27,7 @@ lucent_add_test(noise_floor SRCS noise_floor_test.cc DEPS lucent_nodes_fixtures)
 lucent_add_test(test_frames SRCS test_frames_test.cc DEPS lucent_nodes_fixtures)
 lucent_add_test(fit_variants SRCS fit_variants_test.cc DEPS lucent_nodes lucent_model_fixtures)
 lucent_add_test(fit_config SRCS fit_config_test.cc DEPS lucent_nodes)
+lucent_add_test(mesh_render SRCS mesh_render_test.cc DEPS lucent_nodes)
 lucent_add_test(render SRCS render_test.cc DEPS lucent_nodes)
 lucent_add_test(report_figures SRCS report_figures_test.cc DEPS lucent_nodes)
 lucent_add_benchmark(render_benchmark SRCS render_benchmark.cc DEPS lucent_nodes)
