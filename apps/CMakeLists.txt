@@ -10,8 +10,10 @@ add_executable(lucent
   fit_command.cc
   render_cli.cc
   render_command.cc
+  render_mesh.cc
   report_cli.cc
   report_command.cc
+  report_mesh.cc
   synth_cli.cc
   synth_command.cc)
 target_include_directories(lucent PRIVATE ${PROJECT_SOURCE_DIR} ${CMAKE_CURRENT_BINARY_DIR}/generated)

@@ -31,8 +31,32 @@ Command RegisterRender(CLI::App* app) {
                   "Predict the response to an incident irradiance image (the field's size; one "
                   "channel, or the field's channels; in beam powers per pixel area)")
       ->type_name("IRR.exr");
-  sub->add_option("--out", args->out_path, "Image to write, or directory with --spots")
-      ->type_name("IMG.exr|DIR")
+  sub->add_option("--light",
+                  args->light,
+                  "Mesh runs: a point light at X,Y,Z mm of POWER laser powers (default 1); --out "
+                  "is the picture (EXR) or the coloured mesh (.ply)")
+      ->type_name("X,Y,Z[,POWER]");
+  sub->add_option("--relight",
+                  args->relight_path,
+                  "Mesh runs: CSV id,x_mm,y_mm,z_mm,power (as truth/relight.csv); --out is a dir "
+                  "of NNNN.exr vertex frames, NNNN_image.exr pictures and NNNN.ply meshes")
+      ->type_name("LIST.csv");
+  sub->add_option("--view",
+                  args->view,
+                  "Mesh runs: camera position (and target) in mm; default from +z, framing the "
+                  "mesh, looking at the centre of its bounds")
+      ->type_name("EX,EY,EZ[,TX,TY,TZ]");
+  sub->add_option("--up", args->up, "Mesh runs: the picture's up direction")
+      ->type_name("X,Y,Z")
+      ->capture_default_str();
+  sub->add_option("--fov", args->fov_deg, "Mesh runs: vertical field of view in degrees")
+      ->type_name("DEG")
+      ->capture_default_str();
+  sub->add_option("--size", args->size, "Mesh runs: picture size in pixels")
+      ->type_name("WxH")
+      ->capture_default_str();
+  sub->add_option("--out", args->out_path, "Image to write, or directory with --spots/--relight")
+      ->type_name("IMG.exr|OBJ.ply|DIR")
       ->required();
   sub->add_option(
          "--variant", args->variant, "Model variant; default: the one with the lowest error")
@@ -40,16 +64,20 @@ Command RegisterRender(CLI::App* app) {
   sub->add_option("--cutoff",
                   args->cutoff,
                   "--diffuse/--pattern: skip pairs where a point's model fell below this fraction "
-                  "of its value at the smallest sampled distance (1 px); 0 keeps every pair")
+                  "of its value at the smallest sampled distance (1 px); mesh runs: of its value "
+                  "at r = 0; 0 keeps every pair")
       ->type_name("FRACTION")
       ->capture_default_str();
   sub->add_option("--threads", args->threads, "--diffuse/--pattern: worker threads; 0 = every core")
       ->type_name("N")
       ->capture_default_str();
-  sub->footer("Give exactly one of --spot, --spots, --diffuse, --pattern.");
+  sub->footer(
+      "Give exactly one of --spot, --spots, --diffuse, --pattern (planar runs) or --spots,\n"
+      "--light, --relight (mesh runs; --spots then reads id,vertex,x_mm,y_mm,z_mm rows).");
   return {sub,
-          "lucent render RUN.h5 (--spot X,Y | --spots LIST.csv | --diffuse | --pattern IRR.exr)\n"
-          "                --out IMG.exr|DIR [--variant NAME] [--cutoff FRACTION]",
+          "lucent render RUN.h5 (--spot X,Y | --spots LIST.csv | --diffuse | --pattern IRR.exr |\n"
+          "                --light X,Y,Z[,P] | --relight LIST.csv) --out IMG.exr|DIR\n"
+          "                [--variant NAME] [--cutoff FRACTION] [--view EX,EY,EZ[,TX,TY,TZ]]",
           CheckThenRun<RenderArgs>("render", args, RunRenderCommand)};
 }
 

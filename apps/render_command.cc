@@ -11,10 +11,12 @@
 #include <limits>
 #include <set>
 #include <sstream>
+#include <stdexcept>
 #include <utility>
 #include <vector>
 
 #include "apps/commands.h"
+#include "apps/render_mesh.h"
 #include "nodes/predict.h"
 #include "nodes/render.h"
 #include "storage/errors.h"
@@ -243,6 +245,19 @@ int RunRenderCommand(const RenderArgs& args) {
                       "' (has: " + has + ")",
                   kExitUsage);
     }
+    if (run.IsMeshRun()) {
+      try {
+        return RunMeshRender(args, run);
+      } catch (const std::invalid_argument& e) {
+        throw DataError(args.run_path + ": " + e.what());
+      }
+    }
+    std::string mesh_option;
+    if (HasMeshOnlyOption(args, &mesh_option))
+      return Fail("render",
+                  mesh_option + ": only for a mesh run; " + args.run_path +
+                      " is planar (use --spot, --spots, --diffuse or --pattern)",
+                  kExitUsage);
     const FittedField field = LoadFittedField(run, args.variant);
     if (args.diffuse || !args.pattern_path.empty()) return RenderLight(args, field);
     if (!args.spot_px.empty()) {

@@ -4,9 +4,13 @@
 // fitted model predicts for a laser spot (nodes/predict.h), in the sweep's frame units, size and
 // channels. `--diffuse` and `--pattern IRR.exr`: the response to uniform unit irradiance or to an
 // irradiance image (nodes/render.h), with a relative cut-off (`--cutoff`).
+// A mesh run (docs/mesh.md "Render and report", apps/render_mesh.h): `--light X,Y,Z[,POWER]
+// --out IMG.exr|OBJ.ply`, `--relight LIST.csv --out DIR` and `--spots heldout.csv --out DIR`.
 // `lucent export RUN.h5 spots|params|texture`: the run file's contents as CSV and EXR maps.
 
+#include <cmath>
 #include <string>
+#include <vector>
 
 #include "apps/cli_util.h"
 
@@ -24,6 +28,19 @@ struct RenderArgs {
   bool diffuse = false;
   // Incident irradiance image to predict the response to.
   std::string pattern_path;
+  // Mesh runs: a point light "X,Y,Z[,POWER]" in mm (power in laser powers, default 1).
+  std::string light;
+  // Mesh runs: point lights as truth/relight.csv (id,x_mm,y_mm,z_mm,power) into a directory.
+  std::string relight_path;
+  // Mesh runs, the camera of the pictures: "EYE_X,EYE_Y,EYE_Z[,TARGET_X,TARGET_Y,TARGET_Z]" in mm
+  // (default: from +z framing the mesh; target default: the centre of its bounds).
+  std::string view;
+  // Mesh runs: the picture's up direction "X,Y,Z".
+  std::string up = "0,1,0";
+  // Mesh runs: vertical field of view in degrees.
+  double fov_deg = 30.0;
+  // Mesh runs: picture size "WIDTHxHEIGHT" in pixels.
+  std::string size = "320x240";
   // Output image, or directory with --spots.
   std::string out_path;
   // Model variant; empty picks the one with the lowest error.
@@ -47,9 +64,36 @@ struct RenderArgs {
       *why = "--threads: must be 0 (every core) or more, got " + std::to_string(threads);
       return false;
     }
-    const int lights = !spot_px.empty() + !spots_path.empty() + diffuse + !pattern_path.empty();
+    const int lights = !spot_px.empty() + !spots_path.empty() + diffuse + !pattern_path.empty() +
+                       !light.empty() + !relight_path.empty();
     if (lights != 1) {
-      *why = "give exactly one of --spot, --spots, --diffuse, --pattern";
+      *why = "give exactly one of --spot, --spots, --diffuse, --pattern, --light, --relight";
+      return false;
+    }
+    std::vector<double> numbers;
+    if (!light.empty() && (!ParseNumberList(light, 3, 4, &numbers) ||
+                           (numbers.size() == 4 && !(numbers[3] > 0.0)))) {
+      *why = "--light: expected X,Y,Z[,POWER] in mm with POWER > 0 (e.g. 0,0,-60,2), got '" +
+             light + "'";
+      return false;
+    }
+    if (!view.empty() && (!ParseNumberList(view, 3, 6, &numbers) ||
+                          (numbers.size() != 3 && numbers.size() != 6))) {
+      *why = "--view: expected EYE_X,EYE_Y,EYE_Z[,TARGET_X,TARGET_Y,TARGET_Z] in mm, got '" +
+             view + "'";
+      return false;
+    }
+    if (!ParseNumberList(up, 3, 3, &numbers)) {
+      *why = "--up: expected X,Y,Z, got '" + up + "'";
+      return false;
+    }
+    if (!(fov_deg > 0.0 && fov_deg < 179.0)) {
+      *why = "--fov: must be in (0, 179) degrees, got " + std::to_string(fov_deg);
+      return false;
+    }
+    int width = 0, height = 0;
+    if (!ParseImageSize(size, &width, &height)) {
+      *why = "--size: expected WIDTHxHEIGHT, each 1..8192 (e.g. 320x240), got '" + size + "'";
       return false;
     }
     double x_px = 0.0;

@@ -8,6 +8,7 @@
 #include "apps/report_command.h"
 
 #include "apps/commands.h"
+#include "apps/report_draw.h"
 #include "graph/fit_run.h"
 #include "nodes/predict.h"
 #include "nodes/render.h"
@@ -38,7 +39,9 @@
 #endif
 
 namespace lucent {
-namespace {
+// Named (not anonymous) so that the mesh report (apps/report_mesh.cc) shares the drawing helpers
+// of apps/report_draw.h.
+namespace report {
 
 namespace fs = std::filesystem;
 using nlohmann::json;
@@ -58,7 +61,7 @@ const cv::Scalar kNoValue(190, 190, 190);
 constexpr int kFont = cv::FONT_HERSHEY_SIMPLEX;
 
 // "%.3g" of a number; "-" for NaN.
-std::string Num(double v, const char* format = "%.3g") {
+std::string Num(double v, const char* format) {
   if (!std::isfinite(v)) return "-";
   char text[32];
   std::snprintf(text, sizeof text, format, v);
@@ -69,12 +72,12 @@ void Text(cv::Mat& img,
           const std::string& text,
           int x,
           int y,
-          double scale = 0.4,
-          const cv::Scalar& colour = kBlack) {
+          double scale,
+          const cv::Scalar& colour) {
   cv::putText(img, text, {x, y}, kFont, scale, colour, 1, cv::LINE_AA);
 }
 
-int TextWidth(const std::string& text, double scale = 0.4) {
+int TextWidth(const std::string& text, double scale) {
   int baseline = 0;
   return cv::getTextSize(text, kFont, scale, 1, &baseline).width;
 }
@@ -120,7 +123,7 @@ void DrawColourBar(cv::Mat& img,
                    double lo,
                    double hi,
                    bool clipped_top,
-                   bool clipped_bottom = false) {
+                   bool clipped_bottom) {
   cv::Mat ramp(h, 1, CV_8UC1);
   for (int i = 0; i < h; ++i)
     ramp.at<uint8_t>(i, 0) =
@@ -445,13 +448,6 @@ json MapJson(const FieldMap& map,
           {"values", map.value}};
 }
 
-// The state of the optional sweep: usable, or why not.
-struct SweepState {
-  bool usable = false;
-  std::string note;
-  SweepManifest manifest;
-};
-
 SweepState CheckSweep(const std::string& sweep_dir, const RunInfo& info) {
   SweepState s;
   if (sweep_dir.empty()) {
@@ -535,6 +531,10 @@ void WriteReport(const RunFile& run,
                  const ReportArgs& args,
                  const fs::path& dir,
                  std::vector<std::string>* files) {
+  if (run.IsMeshRun()) {
+    WriteMeshReport(run, args, dir, files);
+    return;
+  }
   const RunInfo& info = run.info();
   const std::vector<VariantSummary> summary = run.ReadSummary();
   const int nv = static_cast<int>(info.variants.size());
@@ -1007,9 +1007,10 @@ void WriteReport(const RunFile& run,
   if (!out) throw DataError((dir / "report.html").string() + ": cannot be written");
 }
 
-}  // namespace
+}  // namespace report
 
 int RunReportCommand(const ReportArgs& args) {
+  namespace fs = std::filesystem;
   fs::path tmp;
   try {
     const RunFile run = RunFile::OpenReadOnly(args.run_path);
@@ -1018,15 +1019,15 @@ int RunReportCommand(const ReportArgs& args) {
                       ": the run is not finished (no summary); finish it with lucent fit --resume");
     const fs::path dir = fs::absolute(args.out_dir).lexically_normal();
     const fs::path target = dir.filename().empty() ? dir.parent_path() : dir;
-    const std::vector<std::string> previous = PreviousReportFiles(target);
+    const std::vector<std::string> previous = report::PreviousReportFiles(target);
     fs::create_directories(target.parent_path());
     tmp = target.parent_path() /
           ("." + target.filename().string() + ".partial-" + std::to_string(::getpid()));
     fs::remove_all(tmp);
     fs::create_directory(tmp);
     std::vector<std::string> files;
-    WriteReport(run, args, tmp, &files);
-    MoveIntoPlace(tmp, target, previous);
+    report::WriteReport(run, args, tmp, &files);
+    report::MoveIntoPlace(tmp, target, previous);
     std::printf("Report: %s\n", (target / "report.html").string().c_str());
     std::fflush(stdout);
     return kExitOk;

@@ -53,3 +53,7 @@ set_tests_properties(tests/synth_render PROPERTIES TIMEOUT 300)
 
 # The spot detector's accuracy against truth/spots.csv on whole sweeps (docs/performance.md).
 lucent_add_benchmark(spot_accuracy_benchmark SRCS spot_accuracy_benchmark.cc DEPS lucent_test_sweeps)
+
+lucent_add_test(mesh_render_cli SRCS mesh_render_cli_test.cc
+  DEPS lucent_test_sweeps lucent_test_run lucent_graph nlohmann_json::nlohmann_json)
+add_dependencies(tests_mesh_render_cli lucent)

@@ -1,0 +1,65 @@
+#pragma once
+
+// The drawing and file helpers of `lucent report` (defined in apps/report_command.cc) that the
+// mesh report (apps/report_mesh.cc) shares, so both pages look and behave alike.
+
+#include "apps/report_command.h"
+#include "storage/run_file.h"
+#include "storage/sweep_manifest.h"
+
+#include <opencv2/core.hpp>
+
+#include <filesystem>
+#include <string>
+#include <vector>
+
+namespace lucent::report {
+
+// "%.3g" of a number; "-" for NaN.
+std::string Num(double v, const char* format = "%.3g");
+// Text at (x, y) (baseline) in the report's font.
+void Text(cv::Mat& img,
+          const std::string& text,
+          int x,
+          int y,
+          double scale = 0.4,
+          const cv::Scalar& colour = cv::Scalar(0, 0, 0));
+int TextWidth(const std::string& text, double scale = 0.4);
+// The q-quantile of the finite values (NaN when none).
+double Quantile(std::vector<double> values, double q);
+// A vertical colour bar of `colormap` (top = high) with its low, middle and high labels.
+void DrawColourBar(cv::Mat& img,
+                   int x,
+                   int y,
+                   int h,
+                   int colormap,
+                   double lo,
+                   double hi,
+                   bool clipped_top,
+                   bool clipped_bottom = false);
+// Writes a picture into dir/name and appends name to files; DataError when it cannot.
+void WritePng(const std::filesystem::path& dir,
+              const std::string& name,
+              const cv::Mat& img,
+              std::vector<std::string>* files);
+// Text escaped for HTML.
+std::string Html(const std::string& text);
+
+// The state of the optional --sweep: usable (readable and the run's own), or why not.
+struct SweepState {
+  bool usable = false;
+  std::string note;
+  SweepManifest manifest;
+};
+
+SweepState CheckSweep(const std::string& sweep_dir, const RunInfo& info);
+
+// The whole report of a mesh run (tables, maps drawn on the mesh, relit pictures against the
+// sweep's truth, held-out errors), report.json and report.html, into `dir`
+// (apps/report_mesh.cc).
+void WriteMeshReport(const RunFile& run,
+                     const ReportArgs& args,
+                     const std::filesystem::path& dir,
+                     std::vector<std::string>* files);
+
+}  // namespace lucent::report
