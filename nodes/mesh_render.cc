@@ -404,7 +404,9 @@ std::ostream& operator<<(std::ostream& os, const MeshView& v) {
 MeshView DefaultMeshView(const TriangleMesh& mesh, int width, int height) {
   const std::array<Vec3, 2> b = Bounds(mesh);
   const Vec3 centre = 0.5 * (b[0] + b[1]);
-  const double radius = std::max(0.5 * Norm(b[1] - b[0]), 1e-6);
+  // The smallest sphere about the bounds' centre that holds every vertex.
+  double radius = 1e-6;
+  for (const Vec3& p : mesh.positions) radius = std::max(radius, Norm(p - centre));
   MeshView view;
   view.width = width;
   view.height = height;

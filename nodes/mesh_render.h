@@ -151,7 +151,8 @@ struct MeshView {
 
 std::ostream& operator<<(std::ostream& os, const MeshView& view);
 
-// A view from +z (up +y) that frames the mesh's bounding sphere with a margin.
+// A view from +z (up +y) at the centre of the mesh's bounds, far enough that the sphere about it
+// through the farthest vertex spans 80 % of the picture's shorter half-side.
 MeshView DefaultMeshView(const TriangleMesh& mesh, int width = 320, int height = 240);
 
 // What the camera sees per pixel: the front triangle (-1: background) and the perspective-

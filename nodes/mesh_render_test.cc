@@ -438,17 +438,13 @@ TEST(MeshRender, DefaultViewFramesTheMesh) {
   std::string why;
   ASSERT_TRUE(view.Check(&why)) << why;
   const MeshFragments f = RasteriseFragments(mesh, view);
-  // The whole object is in the picture (no covered pixel on the border); the bounding box's
-  // sphere (radius 5 sqrt 3) spans 0.8 of the half height, so the sphere itself, at the same
-  // distance, covers a disc of radius focal tan(asin(5 / D)) with tan(asin(5 sqrt 3 / D)) =
-  // 0.8 tan(15 deg).
+  // The whole object is in the picture (no covered pixel on the border), and the sphere through
+  // the farthest vertex spans 0.8 of the half height: a disc of radius 0.8 * 60 px.
   for (int x = 0; x < f.width; ++x) {
     EXPECT_LT(f.triangle[x], 0);
     EXPECT_LT(f.triangle[(f.height - 1) * f.width + x], 0);
   }
-  const double focal = 60.0 / std::tan(15.0 * kPi / 180.0);
-  const double distance = 5.0 * std::sqrt(3.0) / std::sin(std::atan(0.8 * 60.0 / focal));
-  const double disc = focal * std::tan(std::asin(5.0 / distance));
+  const double disc = 0.8 * 60.0;
   // 162 vertices: the polyhedron's silhouette is a few per cent smaller than the sphere's.
   EXPECT_NEAR(f.NumCovered(), kPi * disc * disc, 0.06 * kPi * disc * disc);
 }
