@@ -157,9 +157,8 @@ cv::Mat MeshStatusPicture(const TriangleMesh& mesh,
   return img;
 }
 
-// A picture of a vertex frame: linear RGB from 0 to `high`, white background.
-cv::Mat LinearMeshPicture(const TriangleMesh& mesh, const MeshCanvas& canvas, const Frame& vertex, double high) {
-  const Frame img = ShadeFragments(mesh, canvas.fragments, vertex);
+// A picture (ShadeFragments of a vertex frame) as linear RGB from 0 to `high`, white background.
+cv::Mat LinearMeshPicture(const MeshCanvas& canvas, const Frame& img, double high) {
   cv::Mat out(img.height, img.width, CV_8UC3, cv::Scalar(255, 255, 255));
   for (int y = 0; y < img.height; ++y)
     for (int x = 0; x < img.width; ++x) {
@@ -173,23 +172,29 @@ cv::Mat LinearMeshPicture(const TriangleMesh& mesh, const MeshCanvas& canvas, co
   return out;
 }
 
-// Model and truth of one light side by side on one linear scale.
+// Model and truth of one light side by side on one linear scale: the 99th percentile of what
+// the camera sees of both (a light behind the object leaves only the dim scattered light in
+// view, which a scale from every vertex would show black).
 cv::Mat RelitPairPicture(const TriangleMesh& mesh,
                          const MeshCanvas& canvas,
                          const Frame& model,
                          const Frame& truth,
                          const std::string& left_title,
-                         const std::string& right_title) {
+                         const std::string& right_title,
+                         const std::string& note) {
+  const Frame model_img = ShadeFragments(mesh, canvas.fragments, model);
+  const Frame truth_img = ShadeFragments(mesh, canvas.fragments, truth);
   std::vector<double> values;
-  for (const Frame* f : {&model, &truth})
+  for (const Frame* f : {&model_img, &truth_img})
     for (float v : f->pixels)
       if (v > 0.0f && std::isfinite(v)) values.push_back(v);
   const double high = values.empty() ? 1.0 : Quantile(values, 0.99);
-  const cv::Mat a = LinearMeshPicture(mesh, canvas, model, high);
-  const cv::Mat b = LinearMeshPicture(mesh, canvas, truth, high);
+  const cv::Mat a = LinearMeshPicture(canvas, model_img, high);
+  const cv::Mat b = LinearMeshPicture(canvas, truth_img, high);
   const int top = 30, gap = 14;
   cv::Mat img(top + a.rows + 28,
-              std::max(10 + a.cols + gap + b.cols + 100, 10 + a.cols + gap + TextWidth(right_title, 0.45) + 10),
+              std::max(10 + a.cols + gap + b.cols + 100,
+                       10 + a.cols + gap + TextWidth(right_title, 0.45) + 10),
               CV_8UC3,
               cv::Scalar(255, 255, 255));
   a.copyTo(img(cv::Rect(10, top, a.cols, a.rows)));
@@ -197,10 +202,11 @@ cv::Mat RelitPairPicture(const TriangleMesh& mesh,
   Text(img, left_title, 10, 18, 0.45);
   Text(img, right_title, 10 + a.cols + gap, 18, 0.45);
   cv::rectangle(img, cv::Rect(10, top, a.cols, a.rows), cv::Scalar(200, 200, 200), 1);
-  cv::rectangle(img, cv::Rect(10 + a.cols + gap, top, b.cols, b.rows), cv::Scalar(200, 200, 200), 1);
-  DrawColourBar(img, 10 + a.cols + gap + b.cols + 10, top, a.rows, cv::COLORMAP_BONE, 0.0, high, true);
-  Text(img, "vertex values (frame units), one linear scale for both, view from +z", 10,
-       top + a.rows + 18, 0.38, {90, 90, 90});
+  cv::rectangle(
+      img, cv::Rect(10 + a.cols + gap, top, b.cols, b.rows), cv::Scalar(200, 200, 200), 1);
+  DrawColourBar(
+      img, 10 + a.cols + gap + b.cols + 10, top, a.rows, cv::COLORMAP_BONE, 0.0, high, true);
+  Text(img, note, 10, top + a.rows + 18, 0.38, {90, 90, 90});
   return img;
 }
 
@@ -438,12 +444,18 @@ void WriteMeshReport(const RunFile& run,
           }
         }
         const std::string file = "relight_" + std::string(name) + ".png";
-        WritePng(dir, file,
-                 RelitPairPicture(mesh, canvas, best_frame, truth,
-                                  "model " + best + ", light " + std::string(name) + " (" +
-                                      (behind ? "behind" : "front/side") + "): log RMS " +
-                                      JsonNum(light["log_rms"]),
-                                  "truth/relight/" + std::string(name) + ".exr"),
+        WritePng(dir,
+                 file,
+                 RelitPairPicture(mesh,
+                                  canvas,
+                                  best_frame,
+                                  truth,
+                                  "model " + best + ", light " + std::to_string(row.id) + " (" +
+                                      (behind ? "behind" : "front/side") + ")",
+                                  "truth/relight/" + std::string(name) + ".exr",
+                                  "log RMS " + JsonNum(light["log_rms"]) +
+                                      " over the vertices; frame units, one linear scale, view "
+                                      "from +z"),
                  files);
         light["file"] = file;
         out.push_back(light);
