@@ -146,6 +146,52 @@ TEST(MeshRender, RelightEqualsBruteForceSum) {
     }
 }
 
+TEST(MeshRender, SegmentedModelsTakeTheDirectionInTheSourceTangentFrame) {
+  const TriangleMesh mesh = IcoSphere(10.0, 2);
+  const int n = mesh.num_vertices();
+  // Four segments of different strength (the tangent-frame attempt of docs/mesh.md).
+  FittedField field = MakeField(
+      n, {"Y"}, [](int) { return ExpProfile{{1.0}, {0.4}}; }, [](int, int) { return 1.0; });
+  field.variant = {"seg4_shared", VariantKind::kExponential, 4, true, 3};
+  for (PointResult& p : field.points) {
+    p.model.num_segments = 4;
+    p.model.profiles = {ExpProfile{{1.0}, {0.4}}, ExpProfile{{3.0}, {0.4}},
+                        ExpProfile{{0.5}, {0.3}}, ExpProfile{{2.0}, {0.5}}};
+  }
+  const PointLight light{{20.0, 25.0, 10.0}, 1.0};
+  MeshRenderOptions exact;
+  exact.relative_cutoff = 0.0;
+  const Frame out = RelightMesh(mesh, field, light, exact);
+  const std::vector<double> areas = VertexAreas(mesh);
+  const std::vector<Vec3> normals = VertexNormals(mesh);
+  const std::vector<TangentFrame> frames = VertexTangentFrames(normals);
+  const std::vector<double> power =
+      PointLightPower(mesh, normals, areas, MeshRayCaster(mesh), light);
+  double worst = 0.0;
+  for (int o = 0; o < n; ++o) {
+    double sum = 0.0;
+    for (int i = 0; i < n; ++i) {
+      if (!(power[i] > 0.0)) continue;
+      const Vec3 d = mesh.positions[o] - mesh.positions[i];
+      sum += power[i] * (i == o ? MeshSelfResponse(field, i, 0, areas[i], MeshSelfTerm::kDiscMean)
+                                : field.points[i].model.Eval(0, Norm(d), TangentAngle(frames[i], d)));
+    }
+    worst = std::max(worst, std::abs(out.at(o, 0) - sum) / sum);
+  }
+  EXPECT_LT(worst, 1e-6);  // float32 output
+  // Isotropic with the segments' mean would differ: the direction matters.
+  FittedField iso = field;
+  iso.variant.num_segments = 1;
+  for (PointResult& p : iso.points) {
+    p.model.num_segments = 1;
+    p.model.profiles = {ExpProfile{{1.625}, {0.4}}};
+  }
+  const Frame flat = RelightMesh(mesh, iso, light, exact);
+  double differ = 0.0;
+  for (int o = 0; o < n; ++o) differ = std::max(differ, std::abs(flat.at(o, 0) / out.at(o, 0) - 1.0));
+  EXPECT_GT(differ, 0.1);
+}
+
 TEST(MeshRender, SelfTermDiscMeanAgainstZeroDistance) {
   const TriangleMesh mesh = IcoSphere(10.0, 2);
   const int n = mesh.num_vertices();

@@ -294,6 +294,15 @@ TEST_F(RenderCliTest, BadInputFailsCleanly) {
                      out);
   ExpectCleanFailure(
       RunLucent({"render", run, "--diffuse", "--variant", "nope", "--out", out}), 2, "nope", out);
+  // The mesh options on a planar run.
+  ExpectCleanFailure(RunLucent({"render", run, "--light", "0,0,50", "--out", out}),
+                     2,
+                     "render: --light: only for a mesh run",
+                     out);
+  ExpectCleanFailure(RunLucent({"render", run, "--diffuse", "--view", "0,0,50", "--out", out}),
+                     2,
+                     "render: --view: only for a mesh run",
+                     out);
   // export params.
   const std::string dir = Path("bad_params");
   ExpectCleanFailure(
