@@ -4,6 +4,7 @@
 // mesh report (apps/report_mesh.cc) shares, so both pages look and behave alike.
 
 #include "apps/report_command.h"
+#include "nodes/report_figures.h"
 #include "storage/run_file.h"
 #include "storage/sweep_manifest.h"
 
@@ -42,6 +43,11 @@ void WritePng(const std::filesystem::path& dir,
               const std::string& name,
               const cv::Mat& img,
               std::vector<std::string>* files);
+// The paper's Fig. 3: samples against distance on a log scale, the chosen model solid and the
+// dipoles dashed over them.
+cv::Mat Fig3Picture(const Fig3Point& f,
+                    const std::vector<std::string>& channels,
+                    const std::string& title);
 // Text escaped for HTML.
 std::string Html(const std::string& text);
 

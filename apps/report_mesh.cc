@@ -1,5 +1,5 @@
 // `lucent report` for a mesh run (docs/mesh.md "Render and report"): the planar report's tables
-// (Table 1 per variant, outcomes, held-out error) with its maps drawn on the mesh by the
+// (Table 1 per variant, outcomes, held-out error, Fig. 3) with its maps drawn on the mesh by the
 // rasteriser of nodes/mesh_render.h (logE, the texture rho, model order, slowest fall-off, the
 // interpolated vertices), and the relit object against the sweep's truth/relight frames.
 //
@@ -402,6 +402,33 @@ void WriteMeshReport(const RunFile& run,
   }
   report["statuses"] = {{"file", "status.png"}, {"variant", best}, {"counts", statuses}};
 
+  // Fig. 3 of the best variant: the samples of the best, median and worst vertex against the
+  // chord distance from their light.
+  json fig3 = json::array();
+  for (const Fig3Choice& choice : ChooseFig3Points(LogErrorMap(points[best_index], -1))) {
+    const Fig3Point f =
+        ComputeFig3Point(choice, run.ReadPointSamples(choice.point), points, best_index);
+    Fig3Point shown = f;
+    shown.curves.clear();
+    for (const Fig3Curve& c : f.curves)
+      if (c.variant == best || c.dipole) shown.curves.push_back(c);
+    const std::string file = "fig3_" + choice.label + ".png";
+    WritePng(dir,
+             file,
+             Fig3Picture(shown,
+                         info.channels,
+                         "Fig. 3, " + choice.label + " vertex of " + best + ": vertex " +
+                             std::to_string(f.point)),
+             files);
+    fig3.push_back({{"label", choice.label},
+                    {"variant", best},
+                    {"vertex", f.point},
+                    {"log_error", f.log_error},
+                    {"file", file},
+                    {"samples", {{"r_mm", f.samples.r_mm}, {"value", f.samples.value}}}});
+  }
+  report["fig3"] = fig3;
+
   // The sweep's truth: relit frames and held-out lasers.
   const SweepState sweep = CheckSweep(args.sweep_dir, info);
   const fs::path truth_dir = fs::path(args.sweep_dir) / "truth";
@@ -598,6 +625,10 @@ void WriteMeshReport(const RunFile& run,
   figure("status.png",
          "vertex outcomes of " + best + " (interpolated: filtered out and interpolated from its "
                                         "mesh neighbours)");
+  h << "<h2>Fig. 3: samples and models at chosen vertices</h2>\n<p class=\"note\">The samples "
+       "of the vertex (dots) against the chord distance from its light, the fitted model of "
+    << Html(best) << " (solid) and the dipoles (dashed).</p>\n";
+  for (const json& f : fig3) figure(f["file"], f["label"].get<std::string>() + " logE vertex");
   h << "<h2>Provenance</h2>\n<table>";
   for (const auto& [name, value] : counters.items())
     h << "<tr><td>" << Html(name) << "</td><td>" << value.get<int64_t>() << "</td></tr>";

@@ -253,8 +253,10 @@ TEST_F(MeshRenderCliTest, ReportShowsTablesMapsRelightsAndHeldOut) {
   }
   // 642 / 50 rounded up: vertices 7, 57, ... are marked interpolated.
   EXPECT_EQ(j["statuses"]["counts"]["iso_shared"]["interpolated"], 13);
+  // The samples of the fixture are not stored (no mesh fit ran): Fig. 3 shows the models alone.
+  EXPECT_EQ(j["fig3"].size(), 3u);
   for (const char* f : {"logE_iso_shared.png", "texture.png", "order.png", "falloff.png",
-                        "status.png", "report.html"})
+                        "status.png", "fig3_best.png", "report.html"})
     EXPECT_TRUE(fs::exists(Path(std::string("report/") + f))) << f;
 }
 
