@@ -260,6 +260,17 @@ TEST_F(MeshRenderCliTest, ReportShowsTablesMapsRelightsAndHeldOut) {
     EXPECT_TRUE(fs::exists(Path(std::string("report/") + f))) << f;
 }
 
+TEST_F(MeshRenderCliTest, ReportWithoutTheSweepSaysSo) {
+  const RunResult r = RunLucent({"report", RunPath(), "--out", Path("report_nosweep")});
+  ASSERT_EQ(r.exit_code, 0) << r;
+  std::ifstream in(Path("report_nosweep/report.json"));
+  const nlohmann::json j = nlohmann::json::parse(in);
+  EXPECT_FALSE(j["heldout"]["available"].get<bool>());
+  EXPECT_FALSE(j["relight"]["available"].get<bool>());
+  EXPECT_THAT(j["relight"]["note"].get<std::string>(), HasSubstr("no sweep given"));
+  EXPECT_TRUE(fs::exists(Path("report_nosweep/logE_iso_shared.png")));
+}
+
 TEST_F(MeshRenderCliTest, BadInputFailsCleanly) {
   const auto expect_fail = [&](const std::vector<std::string>& args, int code,
                                const std::string& what, const std::string& out) {
