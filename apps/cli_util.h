@@ -71,7 +71,8 @@ inline bool ParseImageSize(const std::string& text, int* width, int* height) {
   const std::string::size_type x = text.find('x');
   if (x == std::string::npos) return false;
   std::vector<double> w, h;
-  if (!ParseNumberList(text.substr(0, x), 1, 1, &w) || !ParseNumberList(text.substr(x + 1), 1, 1, &h))
+  if (!ParseNumberList(text.substr(0, x), 1, 1, &w) ||
+      !ParseNumberList(text.substr(x + 1), 1, 1, &h))
     return false;
   if (w[0] != std::floor(w[0]) || h[0] != std::floor(h[0]) || w[0] < 1 || h[0] < 1 ||
       w[0] > 8192 || h[0] > 8192)

@@ -26,7 +26,8 @@ namespace {
 namespace fs = std::filesystem;
 
 bool EndsWith(const std::string& s, const std::string& suffix) {
-  return s.size() >= suffix.size() && s.compare(s.size() - suffix.size(), suffix.size(), suffix) == 0;
+  return s.size() >= suffix.size() &&
+         s.compare(s.size() - suffix.size(), suffix.size(), suffix) == 0;
 }
 
 // The camera of the options: --view's eye (and target, default the centre of the bounds), --up,
@@ -99,7 +100,10 @@ bool HasMeshOnlyOption(const RenderArgs& args, std::string* option) {
 }
 
 int RunMeshRender(const RenderArgs& args, const RunFile& run) {
-  if (!args.spot_px.empty()) return Usage("--spot: " + args.run_path + " is a mesh run; use --spots with vertex rows (id,vertex,x_mm,y_mm,z_mm) or --light");
+  if (!args.spot_px.empty())
+    return Usage(
+        "--spot: " + args.run_path +
+        " is a mesh run; use --spots with vertex rows (id,vertex,x_mm,y_mm,z_mm) or --light");
   if (args.diffuse || !args.pattern_path.empty())
     return Usage(std::string(args.diffuse ? "--diffuse" : "--pattern") + ": " + args.run_path +
                  " is a mesh run, which has no image field to light; use --light X,Y,Z[,POWER] or "
@@ -186,9 +190,8 @@ int RunMeshRender(const RenderArgs& args, const RunFile& run) {
     frames.emplace_back(row.frame, PredictMeshHeldOut(mesh, field, row.vertex, options));
   MakeDirectory(args.out_path);
   for (const auto& [id, frame] : frames)
-    WriteExrFrame((fs::path(args.out_path) / Numbered(id, ".exr")).string(),
-                  frame,
-                  ExrPixelType::kFloat);
+    WriteExrFrame(
+        (fs::path(args.out_path) / Numbered(id, ".exr")).string(), frame, ExrPixelType::kFloat);
   std::fprintf(stderr,
                "render: %zu held-out vertex frames with variant %s -> %s/\n",
                frames.size(),

@@ -11,7 +11,6 @@
 // floors and saturation, as docs/mesh.md's held-out error without the distance mask.
 
 #include "apps/report_draw.h"
-
 #include "nodes/mesh_render.h"
 #include "nodes/predict.h"
 #include "nodes/report_figures.h"
@@ -64,7 +63,8 @@ MeshCanvas MakeCanvas(const TriangleMesh& mesh) {
     const int t = c.fragments.triangle[k];
     if (t < 0) continue;
     Vec3 n{0, 0, 0};
-    for (int j = 0; j < 3; ++j) n = n + double(c.fragments.weight[k][j]) * normals[mesh.triangles[t][j]];
+    for (int j = 0; j < 3; ++j)
+      n = n + double(c.fragments.weight[k][j]) * normals[mesh.triangles[t][j]];
     c.shade[k] = static_cast<float>(0.55 + 0.45 * std::abs(Dot(Normalized(n), to_eye)));
   }
   return c;
@@ -108,7 +108,8 @@ cv::Mat MeshMapPicture(const TriangleMesh& mesh,
         p = cv::Vec3b(255, 255, 255);
       } else {
         const cv::Scalar base = state[k] == 2 ? kGrey : cv::Scalar(p[0], p[1], p[2]);
-        for (int c = 0; c < 3; ++c) p[c] = static_cast<uint8_t>(std::lround(base[c] * canvas.shade[k]));
+        for (int c = 0; c < 3; ++c)
+          p[c] = static_cast<uint8_t>(std::lround(base[c] * canvas.shade[k]));
       }
     }
   const int top = 30, left = 10;
@@ -119,7 +120,8 @@ cv::Mat MeshMapPicture(const TriangleMesh& mesh,
   Text(img, title, left, 18, 0.45);
   colour.copyTo(img(cv::Rect(left, top, f.width, f.height)));
   DrawColourBar(img, left + f.width + 10, top, f.height, colormap, lo, hi, false);
-  Text(img, unit + "   grey: no value; view from +z", left, top + f.height + 18, 0.38, {90, 90, 90});
+  Text(
+      img, unit + "   grey: no value; view from +z", left, top + f.height + 18, 0.38, {90, 90, 90});
   return img;
 }
 
@@ -134,7 +136,9 @@ cv::Mat MeshStatusPicture(const TriangleMesh& mesh,
   const std::vector<int64_t> counts = CountStatuses(points);
   const MeshFragments& f = canvas.fragments;
   const int top = 30, left = 10;
-  cv::Mat img(top + std::max(f.height, 5 * 20) + 12, left + f.width + 170, CV_8UC3,
+  cv::Mat img(top + std::max(f.height, 5 * 20) + 12,
+              left + f.width + 170,
+              CV_8UC3,
               cv::Scalar(255, 255, 255));
   Text(img, title, left, 18, 0.45);
   for (int y = 0; y < f.height; ++y)
@@ -146,13 +150,15 @@ cv::Mat MeshStatusPicture(const TriangleMesh& mesh,
       const int j = static_cast<int>(std::max_element(w.begin(), w.end()) - w.begin());
       const int s = std::clamp(static_cast<int>(points.status[mesh.triangles[t][j]]), 0, 4);
       cv::Vec3b& p = img.at<cv::Vec3b>(top + y, left + x);
-      for (int c = 0; c < 3; ++c) p[c] = static_cast<uint8_t>(std::lround(kColours[s][c] * canvas.shade[k]));
+      for (int c = 0; c < 3; ++c)
+        p[c] = static_cast<uint8_t>(std::lround(kColours[s][c] * canvas.shade[k]));
     }
   for (int s = 0; s < 5; ++s) {
     const int y = top + 20 * s;
     cv::rectangle(img, cv::Rect(left + f.width + 10, y, 14, 14), kColours[s], cv::FILLED);
     cv::rectangle(img, cv::Rect(left + f.width + 10, y, 14, 14), cv::Scalar(0, 0, 0), 1);
-    Text(img, std::string(kNames[s]) + " " + std::to_string(counts[s]), left + f.width + 30, y + 11);
+    Text(
+        img, std::string(kNames[s]) + " " + std::to_string(counts[s]), left + f.width + 30, y + 11);
   }
   return img;
 }
@@ -363,30 +369,57 @@ void WriteMeshReport(const RunFile& run,
   }
   const double error_hi = std::max(Quantile(all_errors, kMeshScaleQuantile), 1e-6);
   for (int v = 0; v < nv; ++v)
-    add_map("log_error", "logE_" + info.variants[v].name + ".png",
-            "logE per vertex of " + info.variants[v].name + " (mean over channels)", "logE",
-            info.variants[v].name, errors[v], 0.0, std::isfinite(error_hi) ? error_hi : 1.0,
+    add_map("log_error",
+            "logE_" + info.variants[v].name + ".png",
+            "logE per vertex of " + info.variants[v].name + " (mean over channels)",
+            "logE",
+            info.variants[v].name,
+            errors[v],
+            0.0,
+            std::isfinite(error_hi) ? error_hi : 1.0,
             cv::COLORMAP_INFERNO);
   if (run.HasTexture(best_index)) {
     const std::vector<double> rho = Values(TextureMeanMap(run.ReadTexture(best_index)));
     const auto [lo, hi] = ScaleOf(rho);
-    add_map("texture", "texture.png", "modulation texture rho per vertex of " + best + " (Eq. 6)",
-            "rho", best, rho, lo, hi, cv::COLORMAP_VIRIDIS);
+    add_map("texture",
+            "texture.png",
+            "modulation texture rho per vertex of " + best + " (Eq. 6)",
+            "rho",
+            best,
+            rho,
+            lo,
+            hi,
+            cv::COLORMAP_VIRIDIS);
   }
   if (best_exp >= 0) {
     const std::string& name = info.variants[best_exp].name;
-    add_map("model_order", "order.png", "model order n of " + name + " (terms per profile)",
-            "terms", name, Values(ModelOrderMap(points[best_exp])), 0.0,
-            info.variants[best_exp].max_terms, cv::COLORMAP_VIRIDIS);
+    add_map("model_order",
+            "order.png",
+            "model order n of " + name + " (terms per profile)",
+            "terms",
+            name,
+            Values(ModelOrderMap(points[best_exp])),
+            0.0,
+            info.variants[best_exp].max_terms,
+            cv::COLORMAP_VIRIDIS);
     const std::vector<double> falloff = Values(SlowestFalloffMap(points[best_exp]));
     const auto [lo, hi] = ScaleOf(falloff);
-    add_map("slowest_falloff", "falloff.png", "slowest fall-off min d_k of " + name, "1/mm", name,
-            falloff, lo, hi, cv::COLORMAP_VIRIDIS);
+    add_map("slowest_falloff",
+            "falloff.png",
+            "slowest fall-off min d_k of " + name,
+            "1/mm",
+            name,
+            falloff,
+            lo,
+            hi,
+            cv::COLORMAP_VIRIDIS);
   }
   report["maps"] = maps;
 
-  WritePng(dir, "status.png",
-           MeshStatusPicture(mesh, canvas, points[best_index], "vertex outcomes of " + best), files);
+  WritePng(dir,
+           "status.png",
+           MeshStatusPicture(mesh, canvas, points[best_index], "vertex outcomes of " + best),
+           files);
   json statuses = json::object();
   for (int v = 0; v < nv; ++v) {
     const std::vector<int64_t> c = CountStatuses(points[v]);
@@ -559,9 +592,9 @@ void WriteMeshReport(const RunFile& run,
     << "padding:2px 8px;text-align:right}th{background:#eee}td:first-child{text-align:left}"
     << "figure{display:inline-block;margin:6px;vertical-align:top}pre{background:#f4f4f4;"
     << "padding:6px;white-space:pre-wrap}.note{color:#555}</style></head><body>\n";
-  h << "<h1>Lucent report (mesh run)</h1>\n<p>Run file <code>" << Html(run.path()) << "</code>: "
-    << mesh.num_vertices() << " vertices, " << mesh.num_triangles() << " triangles, mean edge "
-    << Num(MeanEdgeLength(mesh)) << " mm, channels";
+  h << "<h1>Lucent report (mesh run)</h1>\n<p>Run file <code>" << Html(run.path())
+    << "</code>: " << mesh.num_vertices() << " vertices, " << mesh.num_triangles()
+    << " triangles, mean edge " << Num(MeanEdgeLength(mesh)) << " mm, channels";
   for (const std::string& c : info.channels) h << " " << Html(c);
   h << ", noise floor " << Num(info.noise_floor) << ". Best variant: <b>" << Html(best)
     << "</b>. Lucent " << LUCENT_VERSION << ". The same numbers are in "
@@ -614,17 +647,18 @@ void WriteMeshReport(const RunFile& run,
           << v["scored"].get<int64_t>() << "</td></tr>\n";
     h << "</table>\n";
     for (const json& l : relight["lights"])
-      figure(l["file"], "left: the relight of " + best + "; right: truth (light " +
-                            std::to_string(l["id"].get<int>()) + ", " +
-                            l["where"].get<std::string>() + ")");
+      figure(l["file"],
+             "left: the relight of " + best + "; right: truth (light " +
+                 std::to_string(l["id"].get<int>()) + ", " + l["where"].get<std::string>() + ")");
   } else {
     h << "<p class=\"note\">None: " << Html(relight["note"].get<std::string>()) << ".</p>\n";
   }
   h << "<h2>Maps on the mesh</h2>\n";
   for (const json& m : maps) figure(m["file"], m["title"]);
   figure("status.png",
-         "vertex outcomes of " + best + " (interpolated: filtered out and interpolated from its "
-                                        "mesh neighbours)");
+         "vertex outcomes of " + best +
+             " (interpolated: filtered out and interpolated from its "
+             "mesh neighbours)");
   h << "<h2>Fig. 3: samples and models at chosen vertices</h2>\n<p class=\"note\">The samples "
        "of the vertex (dots) against the chord distance from its light, the fitted model of "
     << Html(best) << " (solid) and the dipoles (dashed).</p>\n";

@@ -28,9 +28,9 @@ int NumChannels(const FittedField& field) { return static_cast<int>(field.channe
 void CheckField(const TriangleMesh& mesh, const FittedField& field, const char* who) {
   if (field.height != 1 || field.width != mesh.num_vertices() ||
       static_cast<int>(field.points.size()) != mesh.num_vertices())
-    throw std::invalid_argument(std::string(who) + ": the field is " +
-                                std::to_string(field.width) + "x" + std::to_string(field.height) +
-                                ", the mesh has " + std::to_string(mesh.num_vertices()) +
+    throw std::invalid_argument(std::string(who) + ": the field is " + std::to_string(field.width) +
+                                "x" + std::to_string(field.height) + ", the mesh has " +
+                                std::to_string(mesh.num_vertices()) +
                                 " vertices (a mesh run's field is N x 1)");
   if (NumChannels(field) < 1 || NumChannels(field) > 3)
     throw std::invalid_argument(std::string(who) + ": 1 to 3 channels expected");
@@ -83,8 +83,7 @@ void Response(const FittedField& field,
     for (int ch = 0; ch < channels; ++ch) rd[ch] = m.channel_scale[ch] * base;
     return;
   }
-  for (int ch = 0; ch < channels; ++ch)
-    rd[ch] = EvalVariant(field.variant, point, ch, r_mm, theta);
+  for (int ch = 0; ch < channels; ++ch) rd[ch] = EvalVariant(field.variant, point, ch, r_mm, theta);
 }
 
 }  // namespace
@@ -108,18 +107,16 @@ std::ostream& operator<<(std::ostream& os, const MeshRenderOptions& o) {
 }
 
 std::ostream& operator<<(std::ostream& os, const MeshRenderStats& s) {
-  return os << "MeshRenderStats{sources=" << s.sources << ", lit_without_model="
-            << s.lit_without_model << ", vertices_without_model=" << s.vertices_without_model
+  return os << "MeshRenderStats{sources=" << s.sources
+            << ", lit_without_model=" << s.lit_without_model
+            << ", vertices_without_model=" << s.vertices_without_model
             << ", pairs_evaluated=" << s.pairs_evaluated << ", pairs_skipped=" << s.pairs_skipped
             << ", self_fraction=" << s.self_fraction << ", received_power=" << s.received_power
             << "}";
 }
 
-double MeshSelfResponse(const FittedField& field,
-                        int vertex,
-                        int channel,
-                        double area_mm2,
-                        MeshSelfTerm self_term) {
+double MeshSelfResponse(
+    const FittedField& field, int vertex, int channel, double area_mm2, MeshSelfTerm self_term) {
   const PointResult& point = field.points[vertex];
   if (!HasModel(point)) return std::numeric_limits<double>::quiet_NaN();
   if (self_term == MeshSelfTerm::kZeroDistance || !(area_mm2 > 0.0))
@@ -369,7 +366,8 @@ HeldOutSummary EvaluateMeshHeldOut(const TriangleMesh& mesh,
                       std::to_string(true_frame.height) + " frame, the mesh has " +
                       std::to_string(field.width) + " vertices (N x 1 expected)");
     const Frame predicted = PredictMeshHeldOut(mesh, field, row.vertex);
-    const HeldOutError e = ComputeMeshHeldOutError(mesh, predicted, true_frame, row.vertex, options);
+    const HeldOutError e =
+        ComputeMeshHeldOutError(mesh, predicted, true_frame, row.vertex, options);
     for (int ch = 0; ch <= channels; ++ch) {
       const HeldOutChannelError& c = ch < channels ? e.channel[ch] : e.overall;
       if (c.num_scored == 0) continue;

@@ -83,11 +83,8 @@ std::ostream& operator<<(std::ostream& os, const MeshRenderStats& stats);
 
 // The self term of vertex `vertex`'s model for channel ch (the header comment), for a disc of
 // area area_mm2; NaN when the vertex holds no model.
-double MeshSelfResponse(const FittedField& field,
-                        int vertex,
-                        int channel,
-                        double area_mm2,
-                        MeshSelfTerm self_term);
+double MeshSelfResponse(
+    const FittedField& field, int vertex, int channel, double area_mm2, MeshSelfTerm self_term);
 
 // The relit vertex frame (N x 1, the field's channels, frame units) of the object lit by
 // `light`. Throws std::invalid_argument when the field is not N x 1 for the mesh's N vertices or

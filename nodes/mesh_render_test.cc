@@ -16,7 +16,10 @@ constexpr double kPi = 3.14159265358979323846;
 // A field of N x 1 vertices, each with a single-segment, shared-fall-off model (Eq. 9) made by
 // `model_of(v)`, and rho from `rho_of(v, ch)`.
 template <typename ModelOf, typename RhoOf>
-FittedField MakeField(int n, const std::vector<std::string>& channels, ModelOf model_of, RhoOf rho_of) {
+FittedField MakeField(int n,
+                      const std::vector<std::string>& channels,
+                      ModelOf model_of,
+                      RhoOf rho_of) {
   FittedField f;
   f.width = n;
   f.height = 1;
@@ -131,13 +134,13 @@ TEST(MeshRender, RelightEqualsBruteForceSum) {
   MeshRenderStats cut_stats;
   const Frame cut = RelightMesh(mesh, field, light, cutoff, &cut_stats);
   EXPECT_GT(cut_stats.pairs_skipped, 0) << cut_stats;
-  const std::vector<double> power = PointLightPower(
-      mesh, VertexNormals(mesh), VertexAreas(mesh), MeshRayCaster(mesh), light);
+  const std::vector<double> power =
+      PointLightPower(mesh, VertexNormals(mesh), VertexAreas(mesh), MeshRayCaster(mesh), light);
   double bound = 0.0;
   for (int i = 0; i < n; ++i)
     if (power[i] > 0.0)
-      bound += power[i] * 1e-3 * (field.points[i].model.profiles[0].c[0] +
-                                  field.points[i].model.profiles[0].c[1]);
+      bound += power[i] * 1e-3 *
+               (field.points[i].model.profiles[0].c[0] + field.points[i].model.profiles[0].c[1]);
   for (int v = 0; v < n; ++v)
     for (int ch = 0; ch < 3; ++ch) {
       const double dropped = out.at(v, 0, ch) - cut.at(v, 0, ch);
@@ -151,12 +154,19 @@ TEST(MeshRender, SegmentedModelsTakeTheDirectionInTheSourceTangentFrame) {
   const int n = mesh.num_vertices();
   // Four segments of different strength (the tangent-frame attempt of docs/mesh.md).
   FittedField field = MakeField(
-      n, {"Y"}, [](int) { return ExpProfile{{1.0}, {0.4}}; }, [](int, int) { return 1.0; });
+      n,
+      {"Y"},
+      [](int) {
+        return ExpProfile{{1.0}, {0.4}};
+      },
+      [](int, int) { return 1.0; });
   field.variant = {"seg4_shared", VariantKind::kExponential, 4, true, 3};
   for (PointResult& p : field.points) {
     p.model.num_segments = 4;
-    p.model.profiles = {ExpProfile{{1.0}, {0.4}}, ExpProfile{{3.0}, {0.4}},
-                        ExpProfile{{0.5}, {0.3}}, ExpProfile{{2.0}, {0.5}}};
+    p.model.profiles = {ExpProfile{{1.0}, {0.4}},
+                        ExpProfile{{3.0}, {0.4}},
+                        ExpProfile{{0.5}, {0.3}},
+                        ExpProfile{{2.0}, {0.5}}};
   }
   const PointLight light{{20.0, 25.0, 10.0}, 1.0};
   MeshRenderOptions exact;
@@ -173,8 +183,9 @@ TEST(MeshRender, SegmentedModelsTakeTheDirectionInTheSourceTangentFrame) {
     for (int i = 0; i < n; ++i) {
       if (!(power[i] > 0.0)) continue;
       const Vec3 d = mesh.positions[o] - mesh.positions[i];
-      sum += power[i] * (i == o ? MeshSelfResponse(field, i, 0, areas[i], MeshSelfTerm::kDiscMean)
-                                : field.points[i].model.Eval(0, Norm(d), TangentAngle(frames[i], d)));
+      sum +=
+          power[i] * (i == o ? MeshSelfResponse(field, i, 0, areas[i], MeshSelfTerm::kDiscMean)
+                             : field.points[i].model.Eval(0, Norm(d), TangentAngle(frames[i], d)));
     }
     worst = std::max(worst, std::abs(out.at(o, 0) - sum) / sum);
   }
@@ -188,7 +199,8 @@ TEST(MeshRender, SegmentedModelsTakeTheDirectionInTheSourceTangentFrame) {
   }
   const Frame flat = RelightMesh(mesh, iso, light, exact);
   double differ = 0.0;
-  for (int o = 0; o < n; ++o) differ = std::max(differ, std::abs(flat.at(o, 0) / out.at(o, 0) - 1.0));
+  for (int o = 0; o < n; ++o)
+    differ = std::max(differ, std::abs(flat.at(o, 0) / out.at(o, 0) - 1.0));
   EXPECT_GT(differ, 0.1);
 }
 
@@ -229,10 +241,15 @@ TEST(MeshRender, SelfTermDiscMeanAgainstZeroDistance) {
     diff_expected += d;
   }
   const double ratio = Total(b) / Total(a);
-  std::printf("self term: disc mean %.4f vs Rd(0) %.4f at R = %.3f mm; relit total x%.3f with "
-              "Rd(0); self share %.1f %% (disc) vs %.1f %% (r -> 0)\n",
-              disc, 5.3, radius, ratio, 100 * disc_stats.self_fraction,
-              100 * zero_stats.self_fraction);
+  std::printf(
+      "self term: disc mean %.4f vs Rd(0) %.4f at R = %.3f mm; relit total x%.3f with "
+      "Rd(0); self share %.1f %% (disc) vs %.1f %% (r -> 0)\n",
+      disc,
+      5.3,
+      radius,
+      ratio,
+      100 * disc_stats.self_fraction,
+      100 * zero_stats.self_fraction);
   EXPECT_NEAR(Total(b) - Total(a), diff_expected, 1e-4 * Total(b));
   EXPECT_GT(ratio, 1.2);  // the extrapolation would brighten this object by more than 20 %
 }
@@ -319,16 +336,19 @@ TEST(MeshRender, HeldOutPredictionAndBorrowedModel) {
   const TriangleMesh mesh = IcoSphere(10.0, 2);
   const int n = mesh.num_vertices();
   FittedField field = MakeField(
-      n, {"Y"},
-      [](int v) { return ExpProfile{{1.0 + v}, {0.5}}; },
+      n,
+      {"Y"},
+      [](int v) {
+        return ExpProfile{{1.0 + v}, {0.5}};
+      },
       [](int v, int) { return 1.0 + 0.01 * v; });
   const int h = 7;
   const Frame p = PredictMeshHeldOut(mesh, field, h);
   for (int o : {0, 20, 100})
-    EXPECT_NEAR(p.at(o, 0),
-                (1.0 + 0.01 * o) * (1.0 + h) *
-                    std::exp(-0.5 * Norm(mesh.positions[o] - mesh.positions[h])),
-                1e-6 * p.at(o, 0));
+    EXPECT_NEAR(
+        p.at(o, 0),
+        (1.0 + 0.01 * o) * (1.0 + h) * std::exp(-0.5 * Norm(mesh.positions[o] - mesh.positions[h])),
+        1e-6 * p.at(o, 0));
   // Without its own model the laser at h uses its nearest vertex's, at distances from h.
   field.points[h].status = PointStatus::kFailed;
   const int m = MeshModelVertex(mesh, field, h);
@@ -501,7 +521,7 @@ TEST(MeshRender, VertexColoursAndBadOptions) {
   const auto c = VertexColours(v, 1.0);
   EXPECT_EQ(c[0][0], 0);
   EXPECT_EQ(c[2][0], 255);
-  EXPECT_EQ(c[3][0], 255);  // clipped
+  EXPECT_EQ(c[3][0], 255);      // clipped
   EXPECT_EQ(c[1][0], c[1][2]);  // grey
   EXPECT_EQ(c[1][0], static_cast<int>(std::lround(255 * std::pow(0.25, 1 / 2.2))));
 

@@ -31,8 +31,8 @@ namespace lucent {
 namespace {
 
 namespace fs = std::filesystem;
-using ::testing::HasSubstr;
 using testing::ErrorLines;
+using ::testing::HasSubstr;
 using testing::RunLucent;
 using testing::RunResult;
 
@@ -111,8 +111,8 @@ class MeshRenderCliTest : public ::testing::Test {
       WriteExrFrame((sweep / "truth" / "heldout" / Numbered(h.frame)).string(),
                     PredictMeshHeldOut(mesh, truth, h.vertex));
     // Behind the sphere (seen from +z) and beside it.
-    lights_ = new std::vector<RelightRow>{{0, {{0.0, 0.0, -40.0}, 2.0}},
-                                          {1, {{45.0, 5.0, 10.0}, 1.0}}};
+    lights_ =
+        new std::vector<RelightRow>{{0, {{0.0, 0.0, -40.0}, 2.0}}, {1, {{45.0, 5.0, 10.0}, 1.0}}};
     WriteRelightCsv((sweep / "truth" / "relight.csv").string(), *lights_);
     for (const RelightRow& r : *lights_)
       WriteExrFrame((sweep / "truth" / "relight" / Numbered(r.id)).string(),
@@ -172,8 +172,14 @@ TriangleMesh* MeshRenderCliTest::mesh_ = nullptr;
 std::vector<RelightRow>* MeshRenderCliTest::lights_ = nullptr;
 
 TEST_F(MeshRenderCliTest, LightWritesAPictureAndAColouredMesh) {
-  const RunResult r = RunLucent({"render", RunPath(), "--light", "0,0,-40,2", "--out",
-                                 Path("behind.exr"), "--size", "160x120"});
+  const RunResult r = RunLucent({"render",
+                                 RunPath(),
+                                 "--light",
+                                 "0,0,-40,2",
+                                 "--out",
+                                 Path("behind.exr"),
+                                 "--size",
+                                 "160x120"});
   ASSERT_EQ(r.exit_code, 0) << r;
   const Frame img = ReadExrFrame(Path("behind.exr"), {"R", "G", "B"});
   EXPECT_EQ(img.width, 160);
@@ -200,8 +206,11 @@ TEST_F(MeshRenderCliTest, LightWritesAPictureAndAColouredMesh) {
 }
 
 TEST_F(MeshRenderCliTest, RelightAndSpotsMatchTheTruthWithinTheKnownFactor) {
-  const RunResult r = RunLucent({"render", RunPath(), "--relight",
-                                 (Sweep() / "truth" / "relight.csv").string(), "--out",
+  const RunResult r = RunLucent({"render",
+                                 RunPath(),
+                                 "--relight",
+                                 (Sweep() / "truth" / "relight.csv").string(),
+                                 "--out",
                                  Path("relit")});
   ASSERT_EQ(r.exit_code, 0) << r;
   for (const RelightRow& row : *lights_) {
@@ -219,8 +228,11 @@ TEST_F(MeshRenderCliTest, RelightAndSpotsMatchTheTruthWithinTheKnownFactor) {
     EXPECT_EQ(ReadPly(Path("relit/" + id + ".ply")).colours.size(), mesh_->positions.size());
   }
 
-  const RunResult s = RunLucent({"render", RunPath(), "--spots",
-                                 (Sweep() / "truth" / "heldout.csv").string(), "--out",
+  const RunResult s = RunLucent({"render",
+                                 RunPath(),
+                                 "--spots",
+                                 (Sweep() / "truth" / "heldout.csv").string(),
+                                 "--out",
                                  Path("heldout")});
   ASSERT_EQ(s.exit_code, 0) << s;
   const Frame model = ReadExrFrame(Path("heldout/0001.exr"), {"R", "G", "B"});
@@ -241,7 +253,8 @@ TEST_F(MeshRenderCliTest, ReportShowsTablesMapsRelightsAndHeldOut) {
   EXPECT_EQ(j["kind"], "mesh");
   EXPECT_EQ(j["mesh"]["vertices"], mesh_->num_vertices());
   ASSERT_TRUE(j["heldout"]["available"].get<bool>()) << j["heldout"];
-  EXPECT_NEAR(j["heldout"]["variants"][0]["log_rms"].get<double>(), std::log(kTruthFactor),
+  EXPECT_NEAR(j["heldout"]["variants"][0]["log_rms"].get<double>(),
+              std::log(kTruthFactor),
               kLogRmsTolerance);
   ASSERT_TRUE(j["relight"]["available"].get<bool>()) << j["relight"];
   ASSERT_EQ(j["relight"]["lights"].size(), 2u);
@@ -255,8 +268,13 @@ TEST_F(MeshRenderCliTest, ReportShowsTablesMapsRelightsAndHeldOut) {
   EXPECT_EQ(j["statuses"]["counts"]["iso_shared"]["interpolated"], 13);
   // The samples of the fixture are not stored (no mesh fit ran): Fig. 3 shows the models alone.
   EXPECT_EQ(j["fig3"].size(), 3u);
-  for (const char* f : {"logE_iso_shared.png", "texture.png", "order.png", "falloff.png",
-                        "status.png", "fig3_best.png", "report.html"})
+  for (const char* f : {"logE_iso_shared.png",
+                        "texture.png",
+                        "order.png",
+                        "falloff.png",
+                        "status.png",
+                        "fig3_best.png",
+                        "report.html"})
     EXPECT_TRUE(fs::exists(Path(std::string("report/") + f))) << f;
 }
 
@@ -272,28 +290,37 @@ TEST_F(MeshRenderCliTest, ReportWithoutTheSweepSaysSo) {
 }
 
 TEST_F(MeshRenderCliTest, BadInputFailsCleanly) {
-  const auto expect_fail = [&](const std::vector<std::string>& args, int code,
-                               const std::string& what, const std::string& out) {
+  const auto expect_fail = [&](const std::vector<std::string>& args,
+                               int code,
+                               const std::string& what,
+                               const std::string& out) {
     const RunResult r = RunLucent(args);
     EXPECT_EQ(r.exit_code, code) << r;
     ASSERT_EQ(ErrorLines(r.err).size(), 1u) << r;
     EXPECT_THAT(r.err, HasSubstr(what)) << r;
     EXPECT_FALSE(fs::exists(out)) << out;
   };
-  expect_fail({"render", RunPath(), "--diffuse", "--out", Path("d.exr")}, 2, "mesh run",
-              Path("d.exr"));
-  expect_fail({"render", RunPath(), "--spot", "1,2", "--out", Path("s.exr")}, 2, "mesh run",
-              Path("s.exr"));
-  expect_fail({"render", RunPath(), "--light", "0,0", "--out", Path("l.exr")}, 2, "--light",
-              Path("l.exr"));
-  expect_fail({"render", RunPath(), "--light", "0,0,50", "--view", "1,2,3,1,2,3", "--out",
-               Path("v.exr")}, 2, "view", Path("v.exr"));
-  expect_fail({"render", RunPath(), "--relight", Path("missing.csv"), "--out", Path("rdir")}, 1,
-              "missing.csv", Path("rdir"));
+  expect_fail(
+      {"render", RunPath(), "--diffuse", "--out", Path("d.exr")}, 2, "mesh run", Path("d.exr"));
+  expect_fail(
+      {"render", RunPath(), "--spot", "1,2", "--out", Path("s.exr")}, 2, "mesh run", Path("s.exr"));
+  expect_fail(
+      {"render", RunPath(), "--light", "0,0", "--out", Path("l.exr")}, 2, "--light", Path("l.exr"));
+  expect_fail(
+      {"render", RunPath(), "--light", "0,0,50", "--view", "1,2,3,1,2,3", "--out", Path("v.exr")},
+      2,
+      "view",
+      Path("v.exr"));
+  expect_fail({"render", RunPath(), "--relight", Path("missing.csv"), "--out", Path("rdir")},
+              1,
+              "missing.csv",
+              Path("rdir"));
   // A planar held-out list on a mesh run: the header names what is wrong.
   std::ofstream(Path("planar.csv")) << "id,x_px,y_px\n0,1,2\n";
-  expect_fail({"render", RunPath(), "--spots", Path("planar.csv"), "--out", Path("pdir")}, 1,
-              "planar.csv", Path("pdir"));
+  expect_fail({"render", RunPath(), "--spots", Path("planar.csv"), "--out", Path("pdir")},
+              1,
+              "planar.csv",
+              Path("pdir"));
 }
 
 }  // namespace
