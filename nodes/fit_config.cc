@@ -275,7 +275,7 @@ FitConfig Parse(const YamlMap& map) {
 }  // namespace
 
 std::vector<std::string> MeshDefaultVariants() {
-  return {"iso_shared", "seg8_shared", "dipole_jensen"};
+  return {"iso_shared", "iso_channel", "seg8_shared", "dipole_jensen"};
 }
 
 FitConfig LoadFitConfig(const std::string& path) { return Parse(YamlMap::LoadFile(path)); }

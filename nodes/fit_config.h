@@ -78,8 +78,8 @@ struct FitConfig {
 // Reads a fit config file; ConfigError naming the file and key for unknown or mistyped keys and
 // for values that fail Check().
 // The variants a mesh sweep is fitted with when no config is given (configs/fit/mesh.yaml):
-// Eq. 9 (iso_shared, the paper's Section 5 model), the tangent-frame 8-segment variant and the
-// dipole baseline.
+// Eq. 9 (iso_shared, the paper's Section 5 model), its per-channel twin, the tangent-frame
+// 8-segment variant and the dipole baseline.
 std::vector<std::string> MeshDefaultVariants();
 
 FitConfig LoadFitConfig(const std::string& path);

@@ -62,3 +62,8 @@ lucent_add_test(mesh_bad_input SRCS mesh_bad_input_test.cc
   DEPS lucent_test_run lucent_nodes_fixtures lucent_storage)
 add_dependencies(tests_mesh_bad_input lucent)
 set_tests_properties(tests/mesh_bad_input PROPERTIES TIMEOUT 300)
+
+lucent_add_test(mesh_pipeline SRCS mesh_pipeline_test.cc
+  DEPS lucent_test_run lucent_storage nlohmann_json::nlohmann_json)
+add_dependencies(tests_mesh_pipeline lucent)
+set_tests_properties(tests/mesh_pipeline PROPERTIES TIMEOUT 600)

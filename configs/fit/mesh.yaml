@@ -1,7 +1,8 @@
 # What `lucent fit` does on a mesh sweep (docs/mesh.md) without --config, spelled out: the
-# paper's Section 5 model, Eq. 9 (isotropic, one fall-off for all channels, n = 3), the
-# tangent-frame 8-segment variant and the dipole baseline; the other keys as configs/fit/default.
-variants: [iso_shared, seg8_shared, dipole_jensen]
+# paper's Section 5 model, Eq. 9 (isotropic, one fall-off for all channels, n = 3), the same
+# with a fall-off per channel, the tangent-frame 8-segment variant and the dipole baseline; the
+# other keys as configs/fit/default.
+variants: [iso_shared, iso_channel, seg8_shared, dipole_jensen]
 fitting:
   max_terms: 3                # n of Eq. 9, reduced where a fit is unstable
 texture:
