@@ -20,6 +20,7 @@
 #include "apps/fit_command.h"
 #include "apps/report_command.h"
 #include "apps/synth_command.h"
+#include "nodes/mesh_render.h"
 #include "nodes/predict.h"
 #include "storage/errors.h"
 #include "storage/exr_io.h"
@@ -145,7 +146,10 @@ int RunDemo(const DemoArgs& args) {
     std::printf("%s|\n", std::string(9, '-').c_str());
     for (size_t v = 0; v < info.variants.size(); ++v) {
       const FittedField field = LoadFittedField(run, info.variants[v].name);
-      const HeldOutSummary held = EvaluateHeldOut(field, sweep, options);
+      // A mesh scene's held-out lasers are vertex frames (docs/mesh.md).
+      const HeldOutSummary held =
+          run.IsMeshRun() ? EvaluateMeshHeldOut(info.mesh->mesh, field, sweep, options)
+                          : EvaluateHeldOut(field, sweep, options);
       std::printf("| %-14s | %9.4f |", info.variants[v].name.c_str(), held.log_rms);
       for (double e : held.channel_log_rms) std::printf(" %8.4f |", e);
       std::printf(" %7lld |\n", static_cast<long long>(held.num_scored));
@@ -162,10 +166,12 @@ int RunDemo(const DemoArgs& args) {
     std::printf("\n");
     std::fflush(stdout);
     const std::string picture = (std::filesystem::path(args.out_dir) / "demo.png").string();
-    WritePicture(LoadFittedField(run, ""), sweep, info.noise_floor, picture);
-    std::printf("Picture: %s (held-out spot: truth | prediction of %s | |ln ratio| 0..0.3)\n",
-                picture.c_str(),
-                BestVariant(run).c_str());
+    if (!run.IsMeshRun()) {
+      WritePicture(LoadFittedField(run, ""), sweep, info.noise_floor, picture);
+      std::printf("Picture: %s (held-out spot: truth | prediction of %s | |ln ratio| 0..0.3)\n",
+                  picture.c_str(),
+                  BestVariant(run).c_str());
+    }
     const double seconds =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     const std::filesystem::path json_path =
@@ -192,6 +198,14 @@ int RunDemo(const DemoArgs& args) {
     report.out_dir = (std::filesystem::path(args.out_dir) / "report").string();
     report.sweep_dir = sweep;
     if (const int status = RunReportCommand(report); status != kExitOk) return status;
+    if (run.IsMeshRun()) {
+      // The mesh's picture is the report's: the object relit from behind, model | truth.
+      std::filesystem::copy_file(std::filesystem::path(report.out_dir) / "relight_0000.png",
+                                 picture,
+                                 std::filesystem::copy_options::overwrite_existing);
+      std::printf("Picture: %s (the object lit from behind: model | Monte Carlo truth)\n",
+                  picture.c_str());
+    }
     std::fprintf(stderr,
                  "demo: synth + fit + held-out check + report in %.1f s -> %s\n",
                  std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count(),
