@@ -4,7 +4,6 @@
 #include <chrono>
 #include <cmath>
 #include <deque>
-#include <numeric>
 
 #include "model/error_metric.h"
 #include "storage/errors.h"
@@ -67,74 +66,25 @@ BinnedSamples BinMeshSamples(const Frame& frame,
   for (int k = 0; k < 3; ++k)
     if (!std::isfinite(spot_mm[k])) throw DataError("mesh sample binning: spot is not finite");
 
-  const float saturation = static_cast<float>(std::min(options.saturation, 3.0e38));
-  const double threshold = options.noise_threshold * options.noise_floor;
-  const int num_segments = options.num_segments;
   const TangentFrame& tangent = surface.frames[lit_vertex];
-
   BinnedSamples out;
   out.samples.num_channels = channels;
-  std::vector<double> r_mm, theta, value;
-  std::vector<int32_t> pixel;
-  std::vector<int16_t> segment;
+  SampleCollector collector(channels, options);
   for (int v = 0; v < n; ++v) {
     const Vec3 d = surface.mesh.positions[v] - spot_mm;
     const double r = Norm(d);
     if (r > options.max_radius_mm) continue;
     ++out.considered;
-    if (options.exclude_lit_pixel && v == lit_vertex) {
+    // The lit vertex, and any other vertex at the spot itself (a duplicate position: no
+    // distance to fit).
+    if ((options.exclude_lit_pixel && v == lit_vertex) || !(r > 0.0)) {
       ++out.excluded;
       continue;
     }
-    const float* p = &frame.pixels[static_cast<size_t>(v) * channels];
-    bool non_finite = false, saturated = false, below = false;
-    for (int ch = 0; ch < channels; ++ch) {
-      if (!std::isfinite(p[ch])) {
-        non_finite = true;
-      } else if (p[ch] >= saturation) {
-        saturated = true;
-      } else if (!(p[ch] > threshold) || !(p[ch] > 0.0f)) {
-        below = true;
-      }
-    }
-    if (non_finite) {
-      ++out.non_finite;
-    } else if (saturated) {
-      ++out.saturated;
-    } else if (below) {
-      ++out.below_noise;
-    } else if (!(r > 0.0)) {
-      // Another vertex at the spot itself (a duplicate position): no distance to fit.
-      ++out.excluded;
-    } else {
-      const double t = TangentAngle(tangent, d);
-      r_mm.push_back(r);
-      theta.push_back(t);
-      for (int ch = 0; ch < channels; ++ch) value.push_back(p[ch]);
-      pixel.push_back(v);
-      segment.push_back(static_cast<int16_t>(
-          std::min(num_segments - 1, static_cast<int>(t * num_segments / kTwoPi))));
-    }
+    collector.Offer(&frame.pixels[static_cast<size_t>(v) * channels], r, TangentAngle(tangent, d),
+                    v, &out);
   }
-  // Stable counting sort by segment, as BinSamples.
-  const size_t count = r_mm.size();
-  out.segment_begin.assign(num_segments + 1, 0);
-  for (int16_t l : segment) ++out.segment_begin[l + 1];
-  std::partial_sum(out.segment_begin.begin(), out.segment_begin.end(), out.segment_begin.begin());
-  std::vector<int32_t> next(out.segment_begin.begin(), out.segment_begin.end() - 1);
-  out.samples.r_mm.resize(count);
-  out.samples.theta.resize(count);
-  out.samples.value.resize(count * channels);
-  out.pixel.resize(count);
-  out.segment.resize(count);
-  for (size_t i = 0; i < count; ++i) {
-    const int32_t j = next[segment[i]]++;
-    out.samples.r_mm[j] = r_mm[i];
-    out.samples.theta[j] = theta[i];
-    std::copy_n(&value[i * channels], channels, &out.samples.value[j * channels]);
-    out.pixel[j] = pixel[i];
-    out.segment[j] = segment[i];
-  }
+  collector.Finish(&out);
   return out;
 }
 

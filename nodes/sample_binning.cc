@@ -48,6 +48,66 @@ std::ostream& operator<<(std::ostream& os, const BinnedSamples& b) {
   return os << "}";
 }
 
+SampleCollector::SampleCollector(int channels, const SampleBinningOptions& options)
+    : channels_(channels),
+      num_segments_(options.num_segments),
+      saturation_(static_cast<float>(std::min(options.saturation, 3.0e38))),
+      threshold_(options.noise_threshold * options.noise_floor) {}
+
+bool SampleCollector::Offer(
+    const float* p, double r_mm, double theta, int32_t pixel, BinnedSamples* out) {
+  bool non_finite = false, saturated = false, below = false;
+  for (int ch = 0; ch < channels_; ++ch) {
+    if (!std::isfinite(p[ch])) {
+      non_finite = true;
+    } else if (p[ch] >= saturation_) {
+      saturated = true;
+    } else if (!(p[ch] > threshold_) || !(p[ch] > 0.0f)) {
+      below = true;
+    }
+  }
+  if (non_finite) {
+    ++out->non_finite;
+  } else if (saturated) {
+    ++out->saturated;
+  } else if (below) {
+    ++out->below_noise;
+  } else {
+    r_mm_.push_back(r_mm);
+    theta_.push_back(theta);
+    for (int ch = 0; ch < channels_; ++ch) value_.push_back(p[ch]);
+    pixel_.push_back(pixel);
+    segment_.push_back(static_cast<int16_t>(
+        std::min(num_segments_ - 1, static_cast<int>(theta * num_segments_ / kTwoPi))));
+    return true;
+  }
+  return false;
+}
+
+void SampleCollector::Finish(BinnedSamples* out) {
+  // Stable counting sort by segment: pixel order is kept inside each segment.
+  const size_t n = r_mm_.size();
+  out->samples.num_channels = channels_;
+  out->segment_begin.assign(num_segments_ + 1, 0);
+  for (int16_t l : segment_) ++out->segment_begin[l + 1];
+  std::partial_sum(
+      out->segment_begin.begin(), out->segment_begin.end(), out->segment_begin.begin());
+  std::vector<int32_t> next(out->segment_begin.begin(), out->segment_begin.end() - 1);
+  out->samples.r_mm.resize(n);
+  out->samples.theta.resize(n);
+  out->samples.value.resize(n * channels_);
+  out->pixel.resize(n);
+  out->segment.resize(n);
+  for (size_t i = 0; i < n; ++i) {
+    const int32_t j = next[segment_[i]]++;
+    out->samples.r_mm[j] = r_mm_[i];
+    out->samples.theta[j] = theta_[i];
+    std::copy_n(&value_[i * channels_], channels_, &out->samples.value[j * channels_]);
+    out->pixel[j] = pixel_[i];
+    out->segment[j] = segment_[i];
+  }
+}
+
 BinnedSamples BinSamples(const Frame& frame,
                          double spot_x_px,
                          double spot_y_px,
@@ -80,16 +140,9 @@ BinnedSamples BinSamples(const Frame& frame,
     y0 = std::max(y0, static_cast<int>(std::floor(spot_y_px - radius_px - 0.5)));
     y1 = std::min(y1, static_cast<int>(std::ceil(spot_y_px + radius_px)));
   }
-  const float saturation = static_cast<float>(std::min(options.saturation, 3.0e38));
-  const double threshold = options.noise_threshold * options.noise_floor;
-  const int num_segments = options.num_segments;
-
   BinnedSamples out;
   out.samples.num_channels = channels;
-  // Samples in pixel order first, then reordered by segment.
-  std::vector<double> r_mm, theta, value;
-  std::vector<int32_t> pixel;
-  std::vector<int16_t> segment;
+  SampleCollector collector(channels, options);
   for (int y = y0; y <= y1; ++y) {
     const double dy = y + 0.5 - spot_y_px;
     for (int x = x0; x <= x1; ++x) {
@@ -101,54 +154,14 @@ BinnedSamples BinSamples(const Frame& frame,
         ++out.excluded;
         continue;
       }
-      const float* p = &frame.pixels[frame.index(x, y)];
-      bool non_finite = false, saturated = false, below = false;
-      for (int ch = 0; ch < channels; ++ch) {
-        if (!std::isfinite(p[ch])) {
-          non_finite = true;
-        } else if (p[ch] >= saturation) {
-          saturated = true;
-        } else if (!(p[ch] > threshold) || !(p[ch] > 0.0f)) {
-          below = true;
-        }
-      }
-      if (non_finite) {
-        ++out.non_finite;
-      } else if (saturated) {
-        ++out.saturated;
-      } else if (below) {
-        ++out.below_noise;
-      } else {
-        const double t = DirectionAngle(dx, dy);
-        r_mm.push_back(pitch * std::sqrt(d2));
-        theta.push_back(t);
-        for (int ch = 0; ch < channels; ++ch) value.push_back(p[ch]);
-        pixel.push_back(static_cast<int32_t>(y * frame.width + x));
-        segment.push_back(static_cast<int16_t>(
-            std::min(num_segments - 1, static_cast<int>(t * num_segments / kTwoPi))));
-      }
+      collector.Offer(&frame.pixels[frame.index(x, y)],
+                      pitch * std::sqrt(d2),
+                      DirectionAngle(dx, dy),
+                      static_cast<int32_t>(y * frame.width + x),
+                      &out);
     }
   }
-
-  // Stable counting sort by segment: pixel order is kept inside each segment.
-  const size_t n = r_mm.size();
-  out.segment_begin.assign(num_segments + 1, 0);
-  for (int16_t l : segment) ++out.segment_begin[l + 1];
-  std::partial_sum(out.segment_begin.begin(), out.segment_begin.end(), out.segment_begin.begin());
-  std::vector<int32_t> next(out.segment_begin.begin(), out.segment_begin.end() - 1);
-  out.samples.r_mm.resize(n);
-  out.samples.theta.resize(n);
-  out.samples.value.resize(n * channels);
-  out.pixel.resize(n);
-  out.segment.resize(n);
-  for (size_t i = 0; i < n; ++i) {
-    const int32_t j = next[segment[i]]++;
-    out.samples.r_mm[j] = r_mm[i];
-    out.samples.theta[j] = theta[i];
-    std::copy_n(&value[i * channels], channels, &out.samples.value[j * channels]);
-    out.pixel[j] = pixel[i];
-    out.segment[j] = segment[i];
-  }
+  collector.Finish(&out);
   return out;
 }
 

@@ -83,6 +83,33 @@ struct BinnedSamples {
 
 std::ostream& operator<<(std::ostream& os, const BinnedSamples& binned);
 
+// Collects samples in pixel order and hands them over ordered by direction index: the one
+// sample path of BinSamples and of the mesh binning (nodes/mesh_samples.h).
+class SampleCollector {
+ public:
+  // Starts an empty collection of samples of `channels` values; the thresholds are those of
+  // `options` (noise_threshold x noise_floor, saturation; num_segments for the index).
+  SampleCollector(int channels, const SampleBinningOptions& options);
+
+  // Judges one pixel's values (every channel must be finite, below saturation and above the
+  // noise threshold) and keeps it as a sample at (r_mm, theta) of exit pixel `pixel`, or counts
+  // why it was dropped in *out. Returns true when kept.
+  bool Offer(const float* values, double r_mm, double theta, int32_t pixel, BinnedSamples* out);
+
+  // Moves the kept samples into *out (samples, pixel, segment, segment_begin), stably ordered
+  // by direction index.
+  void Finish(BinnedSamples* out);
+
+ private:
+  int channels_;
+  int num_segments_;
+  float saturation_;
+  double threshold_;
+  std::vector<double> r_mm_, theta_, value_;
+  std::vector<int32_t> pixel_;
+  std::vector<int16_t> segment_;
+};
+
 // The valid samples of `frame` for the spot at (spot_x_px, spot_y_px) lighting pixel
 // (lit_x, lit_y). Throws ConfigError when the options fail Check(), DataError when the frame's
 // size and pixel count disagree, the spot is not finite or the lit pixel is outside the frame.
