@@ -5,6 +5,8 @@
 
 #include <gtest/gtest.h>
 
+#include <atomic>
+#include <functional>
 #include <cmath>
 #include <filesystem>
 #include <random>
@@ -174,6 +176,68 @@ TEST(MeshFit, TangentFrameSegmentsFollowAnAnisotropicMedium) {
   // A 1.6x stretch is a 25 % log error at 1 mm along the tangent for the isotropic model; the
   // 8 segments of the tangent frame follow it.
   EXPECT_LT(seg8, 0.6 * iso) << "iso " << iso << ", seg8 " << seg8;
+}
+
+// Stops a mesh fit where `when` says (from the progress reports), resumes it, and compares
+// every result with an uninterrupted run's.
+void ExpectResumeIsExact(const std::string& name,
+                         const std::function<bool(const FitProgress&)>& when,
+                         int expected_not_done) {
+  TestMeshSweepOptions o;
+  o.subdivisions = 2;
+  o.heldout_stride = 0;
+  const std::string dir = TempDir(name);
+  const TriangleMesh mesh = WriteTestMeshSweep(dir, o);
+  const std::vector<std::string> variants = {"iso_shared", "seg8_shared"};
+  Fit(dir, dir + "_whole.h5", variants);
+  std::atomic<bool> stop{false};
+  FitRunOptions opt;
+  opt.sweep_dir = dir;
+  opt.manifest = LoadSweepManifest(dir);
+  opt.run_path = dir + "_resumed.h5";
+  opt.config.variants = variants;
+  opt.config.pipeline.commit_every = 16;
+  opt.stop = &stop;
+  opt.progress = [&](const FitProgress& p) {
+    if (when(p)) stop = true;
+  };
+  ASSERT_TRUE(RunFit(opt).stopped);
+  {
+    const RunFile partial = RunFile::OpenReadOnly(opt.run_path);
+    int not_done = 0;
+    for (PointStatus s : partial.ReadPointStatuses(0)) not_done += s == PointStatus::kNotDone;
+    if (expected_not_done >= 0) EXPECT_EQ(not_done, expected_not_done);
+    EXPECT_FALSE(partial.HasSummary());
+  }
+  opt.stop = nullptr;
+  opt.progress = nullptr;
+  opt.resume = true;
+  ASSERT_FALSE(RunFit(opt).stopped);
+  const RunFile whole = RunFile::OpenReadOnly(dir + "_whole.h5");
+  const RunFile resumed = RunFile::OpenReadOnly(opt.run_path);
+  for (int v = 0; v < 2; ++v) {
+    for (int p = 0; p < mesh.num_vertices(); ++p)
+      EXPECT_EQ(whole.ReadPointResult(v, p), resumed.ReadPointResult(v, p)) << v << " " << p;
+    EXPECT_EQ(whole.ReadTexture(v).rho, resumed.ReadTexture(v).rho);
+  }
+  EXPECT_EQ(whole.ReadSummary()[0].mean_log_error, resumed.ReadSummary()[0].mean_log_error);
+}
+
+TEST(MeshFit, ARunStoppedAfterDetectionResumesToTheSameResult) {
+  // The detection stage's last report: nothing is fitted yet.
+  ExpectResumeIsExact(
+      "resume_detection",
+      [](const FitProgress& p) { return p.stage == "detection" && p.done == p.total; },
+      /*expected_not_done=*/162);
+}
+
+TEST(MeshFit, ARunStoppedWhileFittingOrLaterResumesToTheSameResult) {
+  // Progress arrives at most every 0.5 s, so where the stop lands (fitting, texture) depends on
+  // the machine; the result may not.
+  ExpectResumeIsExact(
+      "resume_fitting",
+      [](const FitProgress& p) { return p.stage == "fitting" || p.stage == "texture"; },
+      /*expected_not_done=*/-1);
 }
 
 }  // namespace
