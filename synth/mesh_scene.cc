@@ -200,6 +200,40 @@ std::vector<int> SpreadVertices(const TriangleMesh& mesh, int count) {
   return chosen;
 }
 
+namespace {
+
+// The medium's options placed over the mesh's bounds grown by a voxel; *offset receives the
+// volume offset (the slab's z = 0 at the top).
+VolumeOptions PlacedVolume(const VolumeOptions& options, const TriangleMesh& mesh, Vec3* offset) {
+  const std::array<Vec3, 2> bounds = Bounds(mesh);
+  VolumeOptions placed = options;
+  const double margin = placed.voxel_mm;
+  placed.origin_mm = {bounds[0][0] - margin, bounds[0][1] - margin};
+  for (int a = 0; a < 3; ++a) placed.extent_mm[a] = bounds[1][a] - bounds[0][a] + 2 * margin;
+  placed.thickness_mm = 0.0;
+  *offset = Vec3{0.0, 0.0, bounds[1][2] + margin};
+  return placed;
+}
+
+}  // namespace
+
+std::unique_ptr<const MeshObject> MeshObject::Build(const MeshSceneOptions& scene) {
+  std::string why;
+  if (!scene.Check(&why)) throw ConfigError("mesh scene: " + why);
+  LevelSet level_set = LevelSet::Build(scene.geometry);
+  TriangleMesh mesh = level_set.ExtractMesh(scene.geometry.adaptivity);
+  if (!mesh.Check(&why)) throw DataError("geometry: the extracted mesh is invalid: " + why);
+  Vec3 offset;
+  const VolumeOptions placed = PlacedVolume(scene.volume, mesh, &offset);
+  if (!placed.Check(&why)) throw ConfigError("volume: " + why);
+  Volume volume = Volume::Build(placed);
+  auto object = std::unique_ptr<MeshObject>(
+      new MeshObject{std::move(level_set), std::move(mesh), std::move(volume), offset, nullptr});
+  object->transport = std::make_unique<MeshTransport>(
+      object->level_set, object->mesh, object->volume, object->volume_offset_mm);
+  return object;
+}
+
 std::ostream& operator<<(std::ostream& os, const MeshSweepSummary& s) {
   return os << "MeshSweepSummary{" << s.vertices << " vertices, " << s.triangles
             << " triangles, mean edge " << s.mean_edge_mm << " mm; " << s.frames << " frames, "
@@ -227,20 +261,11 @@ MeshSweepSummary SynthesizeMeshSweep(const MeshSceneOptions& scene,
     if (!fs::is_directory(target, ec)) throw ConfigError(out_dir + ": exists and is not a folder");
   }
 
-  // The object: level set, mesh, and the medium over its bounds (grown by a voxel).
-  const LevelSet level_set = LevelSet::Build(scene.geometry);
-  const TriangleMesh mesh = level_set.ExtractMesh(scene.geometry.adaptivity);
-  if (!mesh.Check(&why)) throw DataError("geometry: the extracted mesh is invalid: " + why);
-  const std::array<Vec3, 2> bounds = Bounds(mesh);
-  VolumeOptions volume_options = scene.volume;
-  const double margin = volume_options.voxel_mm;
-  volume_options.origin_mm = {bounds[0][0] - margin, bounds[0][1] - margin};
-  for (int a = 0; a < 3; ++a) volume_options.extent_mm[a] = bounds[1][a] - bounds[0][a] + 2 * margin;
-  volume_options.thickness_mm = 0.0;
-  const Vec3 offset{0.0, 0.0, bounds[1][2] + margin};
-  if (!volume_options.Check(&why)) throw ConfigError("volume: " + why);
-  const Volume volume = Volume::Build(volume_options);
-  const MeshTransport transport(level_set, mesh, volume, offset);
+  const std::unique_ptr<const MeshObject> object = MeshObject::Build(scene);
+  const LevelSet& level_set = object->level_set;
+  const TriangleMesh& mesh = object->mesh;
+  const Volume& volume = object->volume;
+  const MeshTransport& transport = *object->transport;
   const std::vector<double>& areas = transport.areas();
   const std::vector<Vec3>& normals = transport.normals();
   const int n = mesh.num_vertices();

@@ -27,6 +27,7 @@
 #include "synth/volume.h"
 
 #include <cstdint>
+#include <memory>
 #include <ostream>
 #include <string>
 #include <vector>
@@ -94,6 +95,22 @@ std::vector<PointLight> RelightLights(const TriangleMesh& mesh,
 // `count` vertices spread over the mesh: farthest-point sampling (Euclidean) from the vertex of
 // largest x (lowest index on ties), in the order chosen.
 std::vector<int> SpreadVertices(const TriangleMesh& mesh, int count);
+
+// The built object of a mesh scene: its level set, mesh, the medium over the mesh's bounds
+// grown by a volume voxel (the slab's z = 0 at their top) and the transport through them.
+// Not movable (the transport points into it); Build returns it on the heap.
+struct MeshObject {
+  // Builds everything of the scene (which must pass Check()); throws as LevelSet::Build and
+  // Volume::Build do, and DataError when the extracted mesh is invalid.
+  static std::unique_ptr<const MeshObject> Build(const MeshSceneOptions& scene);
+
+  LevelSet level_set;
+  TriangleMesh mesh;
+  Volume volume;
+  // The volume's point for p is p - volume_offset_mm.
+  Vec3 volume_offset_mm{0, 0, 0};
+  std::unique_ptr<MeshTransport> transport;
+};
 
 // What SynthesizeMeshSweep did.
 struct MeshSweepSummary {

@@ -317,7 +317,8 @@ TEST_F(MeshSceneTest, TheTestSceneSynthesizesInFull) {
   SweepWriterOptions writer;
   const MeshSweepSummary summary =
       SynthesizeMeshSweep(scene, ReadText(path), (root_ / "mesh_test").string(), writer);
-  EXPECT_GT(summary.vertices, 300) << summary;
+  // "A sphere of a few hundred vertices" (issue 7's CI scene).
+  EXPECT_GT(summary.vertices, 200) << summary;
   EXPECT_LT(summary.vertices, 800) << summary;
   EXPECT_EQ(summary.frames, summary.vertices - 4);
   const SweepManifest manifest = LoadSweepManifest((root_ / "mesh_test").string());

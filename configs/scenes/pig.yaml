@@ -3,8 +3,9 @@
 # would thin it further but leaves a few open seams on the pig, docs/mesh.md). The medium is
 # skin1's scattering with less absorption, so that the diffusion lengths, R 3.7, G 2.4,
 # B 1.7 mm, span 1.5-3 edges in every channel, crossed by veins of ketchup. Every vertex but the
-# 8 held out is lit; the relight truth puts a point light behind the pig (-z) and one beside it
-# (+x). synth takes a few minutes on 2 cores (docs/performance.md "Mesh scenes").
+# 8 held out is lit by 8000 paths (Monte Carlo noise ~0.37 ln units per vertex value beyond 1.5
+# edges); the relight truth puts a point light behind the pig (-z) and one beside it (+x). synth
+# takes ~100 CPU-s (docs/performance.md "Mesh scenes").
 seed: 3
 geometry:
   shape: pig
@@ -20,7 +21,7 @@ volume:
 laser:
   power: 1
 transport:
-  paths: 3000
+  paths: 8000
   truth_paths: 100000
 camera:
   photons_per_unit: 1.0e6
