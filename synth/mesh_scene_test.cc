@@ -9,6 +9,7 @@
 #include "storage/mesh_sweep.h"
 #include "storage/ply.h"
 #include "storage/sweep_manifest.h"
+#include "synth/transport.h"
 
 #include <gtest/gtest.h>
 
@@ -41,7 +42,7 @@ geometry: {shape: sphere, radius_mm: 2.5, voxel_mm: 0.6}
 volume: {generator: homogeneous, medium: skin1}
 laser: {power: 2}
 transport: {paths: 300, truth_paths: 3000}
-camera: {photons_per_unit: 1.0e6, read_noise: 1.0e-5, output: half}
+camera: {photons_per_unit: 1.0e6, read_noise: 1.0e-5, output: half, reflection_gain: 100}
 mesh_sweep: {heldout: 3}
 )";
 
@@ -174,6 +175,14 @@ TEST_F(MeshSceneTest, WritesTheDocumentedLayout) {
         (out / "truth" / "heldout" / ("000" + std::to_string(id) + ".exr")).string(),
         manifest.channels);
     EXPECT_EQ(frame.width, n);
+    // The lit vertex holds the first-surface reflection, F(1) x power x reflection_gain / A_v
+    // (~50 here), plus the subsurface light of the near field (a few % of it).
+    const int v = heldout[id].vertex;
+    const double reflection = FresnelDielectric(1.0, 1.3) * 2.0 * 100.0 / areas[v];
+    for (int c = 0; c < 3; ++c) {
+      EXPECT_GT(frame.at(v, 0, c), reflection) << id;
+      EXPECT_LT(frame.at(v, 0, c), 1.2 * reflection) << id;
+    }
   }
 
   // Relight: one light behind (-z, beyond the object), one beside (+x); each puts one laser
