@@ -128,7 +128,6 @@ MeshSceneOptions ParseMeshScene(const YamlMap& scene) {
     if (!has_voxel) v.voxel_mm = s.volume.voxel_mm;
     s.volume = v;
   }
-  s.volume.seed = s.seed;
   if (scene.Get("laser", &section)) {
     if (section.Get("power", &s.laser_power) &&
         !(s.laser_power > 0.0 && std::isfinite(s.laser_power))) {

@@ -5,7 +5,7 @@
 // heterogeneous medium, shoots the laser at the vertices by Monte Carlo (synth/mesh_transport.h)
 // and writes a mesh sweep (docs/mesh.md) with its truth:
 //
-//   seed: 1
+//   seed: 1              # per-frame transport and camera noise
 //   geometry:   {shape: sphere, radius_mm: 5, voxel_mm: 0.5, adaptivity: 0}   LevelSetOptions
 //   volume:     {...}    VolumeOptions without extent_mm, origin_mm, thickness_mm (the object's
 //                        bounds give them); medium skin1 and voxel_mm = geometry voxel / 2 when
@@ -53,7 +53,8 @@ std::ostream& operator<<(std::ostream& os, const MeshSweepOptions& options);
 
 // Everything a mesh scene file says.
 struct MeshSceneOptions {
-  // Seed of the volume's generator and of the per-frame transport and camera noise.
+  // Seed of the per-frame transport and camera noise (the volume has its own, as in planar
+  // scenes; --seed sets both).
   uint64_t seed = 1;
   // The object.
   LevelSetOptions geometry;

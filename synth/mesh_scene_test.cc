@@ -73,8 +73,9 @@ TEST_F(MeshSceneTest, DefaultsAndDetection) {
   EXPECT_DOUBLE_EQ(t.laser_power, 2.0);
   EXPECT_EQ(t.transport.paths, 300u);
   EXPECT_EQ(t.sweep.heldout, 3);
-  EXPECT_EQ(t.volume.seed, 5u);
+  EXPECT_EQ(Parse(std::string(kSmallScene) + "").volume.seed, 1u);  // its own, as planar scenes
   EXPECT_EQ(WithSeed(t, 9).volume.seed, 9u);
+  EXPECT_EQ(WithSeed(t, 9).seed, 9u);
 }
 
 TEST_F(MeshSceneTest, EveryBadKeyIsAConfigErrorNamingIt) {
