@@ -1,6 +1,6 @@
 // Mesh scenes (synth/mesh_scene.h): the keys, the sweep directory of docs/mesh.md as the
 // storage readers load it, determinism, interruption, and the scene files of configs/scenes/
-// with a `geometry:` section (configs/scenes/mesh_test.yaml in full: the CI-sized synth).
+// with a `geometry:` section.
 
 #include "synth/mesh_scene.h"
 
@@ -318,12 +318,15 @@ TEST_F(MeshSceneTest, ThePigSynthesizes) {
   EXPECT_EQ(static_cast<int>(manifest.frames.size()), summary.frames);
 }
 
-// configs/scenes/mesh_test.yaml as it is: the CI-sized mesh synth (docs/performance.md).
-TEST_F(MeshSceneTest, TheTestSceneSynthesizesInFull) {
+// configs/scenes/mesh_test.yaml with a tenth of its paths (tests/mesh_pipeline runs it in full,
+// synth -> fit -> render -> report): every vertex but the held-out ones gets a frame.
+TEST_F(MeshSceneTest, TheTestSceneSynthesizes) {
   const char* root = std::getenv("LUCENT_SOURCE_DIR");
   ASSERT_NE(root, nullptr) << "lucent_add_test sets LUCENT_SOURCE_DIR";
   const fs::path path = fs::path(root) / "configs" / "scenes" / "mesh_test.yaml";
-  const MeshSceneOptions scene = ParseMeshScene(YamlMap::LoadFile(path.string()));
+  MeshSceneOptions scene = ParseMeshScene(YamlMap::LoadFile(path.string()));
+  scene.transport.paths /= 10;
+  scene.transport.truth_paths /= 10;
   SweepWriterOptions writer;
   const MeshSweepSummary summary =
       SynthesizeMeshSweep(scene, ReadText(path), (root_ / "mesh_test").string(), writer);
