@@ -31,13 +31,17 @@ struct Ball {
 
 // The pig of the header comment: about 37 units from tail to snout, snout at +x, back at +z.
 constexpr Ball kPigBalls[] = {
-    {-7.0, 0.0, 0.0, 8.5},   {3.0, 0.0, 0.5, 8.5},    // body
-    {12.0, 0.0, 3.0, 6.0},                            // head
-    {16.5, 0.0, 2.0, 3.2},                            // snout
-    {12.0, 3.5, 8.5, 2.2},   {12.0, -3.5, 8.5, 2.2},  // ears
-    {7.0, 4.5, -7.5, 2.8},   {7.0, -4.5, -7.5, 2.8},  // front legs
-    {-9.0, 4.5, -7.5, 2.8},  {-9.0, -4.5, -7.5, 2.8}, // hind legs
-    {-16.0, 0.0, 3.0, 1.5},                           // tail
+    {-7.0, 0.0, 0.0, 8.5},
+    {3.0, 0.0, 0.5, 8.5},   // body
+    {12.0, 0.0, 3.0, 6.0},  // head
+    {16.5, 0.0, 2.0, 3.2},  // snout
+    {12.0, 3.5, 8.5, 2.2},
+    {12.0, -3.5, 8.5, 2.2},  // ears
+    {7.0, 4.5, -7.5, 2.8},
+    {7.0, -4.5, -7.5, 2.8},  // front legs
+    {-9.0, 4.5, -7.5, 2.8},
+    {-9.0, -4.5, -7.5, 2.8},  // hind legs
+    {-16.0, 0.0, 3.0, 1.5},   // tail
 };
 // The blend radius of the pig's smooth union, in the same units.
 constexpr double kPigBlend = 2.0;
@@ -61,8 +65,8 @@ double ShapeDistance(const LevelSetOptions& o, const Vec3& p) {
       const double unit = o.length_mm / 40.0;
       double d = HUGE_VAL;
       for (const Ball& b : kPigBalls) {
-        const double db = Norm(Vec3{p[0] - b.x * unit, p[1] - b.y * unit, p[2] - b.z * unit}) -
-                          b.r * unit;
+        const double db =
+            Norm(Vec3{p[0] - b.x * unit, p[1] - b.y * unit, p[2] - b.z * unit}) - b.r * unit;
         d = d == HUGE_VAL ? db : SmoothMin(d, db, kPigBlend * unit);
       }
       return d;
@@ -282,12 +286,12 @@ LevelSet LevelSet::Build(const LevelSetOptions& options) {
     std::vector<openvdb::Vec3I> triangles;
     points.reserve(ply.mesh.positions.size());
     for (const Vec3& p : ply.mesh.positions) {
-      points.emplace_back(static_cast<float>(p[0]), static_cast<float>(p[1]),
-                          static_cast<float>(p[2]));
+      points.emplace_back(
+          static_cast<float>(p[0]), static_cast<float>(p[1]), static_cast<float>(p[2]));
     }
     for (const auto& t : ply.mesh.triangles) {
-      triangles.emplace_back(static_cast<uint32_t>(t[0]), static_cast<uint32_t>(t[1]),
-                             static_cast<uint32_t>(t[2]));
+      triangles.emplace_back(
+          static_cast<uint32_t>(t[0]), static_cast<uint32_t>(t[1]), static_cast<uint32_t>(t[2]));
     }
     impl->grid =
         openvdb::tools::meshToLevelSet<openvdb::FloatGrid>(*xform, points, triangles, half_width);
@@ -324,8 +328,9 @@ LevelSet LevelSet::Build(const LevelSetOptions& options) {
   impl->grid->setName("level_set");
   impl->grid->setGridClass(openvdb::GRID_LEVEL_SET);
   if (impl->grid->activeVoxelCount() == 0) {
-    throw DataError((options.shape == LevelSetShape::kFile ? options.path : std::string("geometry")) +
-                    ": the level set is empty (is the mesh closed and larger than a voxel?)");
+    throw DataError(
+        (options.shape == LevelSetShape::kFile ? options.path : std::string("geometry")) +
+        ": the level set is empty (is the mesh closed and larger than a voxel?)");
   }
   impl->band = impl->grid->background();
 
@@ -408,21 +413,19 @@ TriangleMesh LevelSet::ExtractMesh(double adaptivity) const {
   std::vector<std::array<int32_t, 3>> faces;
   faces.reserve(triangles.size() + 2 * quads.size());
   for (const openvdb::Vec3I& t : triangles) {
-    faces.push_back({static_cast<int32_t>(t[0]), static_cast<int32_t>(t[1]),
-                     static_cast<int32_t>(t[2])});
+    faces.push_back(
+        {static_cast<int32_t>(t[0]), static_cast<int32_t>(t[1]), static_cast<int32_t>(t[2])});
   }
   for (const openvdb::Vec4I& q : quads) {
-    faces.push_back({static_cast<int32_t>(q[0]), static_cast<int32_t>(q[1]),
-                     static_cast<int32_t>(q[2])});
-    faces.push_back({static_cast<int32_t>(q[0]), static_cast<int32_t>(q[2]),
-                     static_cast<int32_t>(q[3])});
+    faces.push_back(
+        {static_cast<int32_t>(q[0]), static_cast<int32_t>(q[1]), static_cast<int32_t>(q[2])});
+    faces.push_back(
+        {static_cast<int32_t>(q[0]), static_cast<int32_t>(q[2]), static_cast<int32_t>(q[3])});
   }
   // Keep the triangles with three distinct corners, turned outwards, and the vertices they use.
   std::vector<int32_t> remap(points.size(), -1);
   TriangleMesh mesh;
-  auto position = [&](int32_t i) {
-    return Vec3{points[i].x(), points[i].y(), points[i].z()};
-  };
+  auto position = [&](int32_t i) { return Vec3{points[i].x(), points[i].y(), points[i].z()}; };
   for (std::array<int32_t, 3> f : faces) {
     if (f[0] == f[1] || f[1] == f[2] || f[0] == f[2]) continue;
     const Vec3 a = position(f[0]), b = position(f[1]), c = position(f[2]);

@@ -10,9 +10,8 @@
 #include <map>
 #include <numbers>
 #include <string>
-#include <utility>
-
 #include <unistd.h>
+#include <utility>
 
 namespace lucent {
 namespace {
@@ -141,10 +140,9 @@ TEST(LevelSetTest, AdaptivityKeepsTheShapeWithFewerVertices) {
 
 TEST(LevelSetTest, AFileMeshRoundTripsThroughMeshToLevelSet) {
   const TriangleMesh sphere = LevelSet::Build(Sphere(4.0, 0.4)).ExtractMesh(0.0);
-  const std::string path =
-      (std::filesystem::temp_directory_path() / ("lucent_level_set_" + std::to_string(getpid()) +
-                                                 ".ply"))
-          .string();
+  const std::string path = (std::filesystem::temp_directory_path() /
+                            ("lucent_level_set_" + std::to_string(getpid()) + ".ply"))
+                               .string();
   WritePly(path, sphere);
   LevelSetOptions o;
   o.shape = LevelSetShape::kFile;

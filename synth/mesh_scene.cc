@@ -103,8 +103,8 @@ bool MeshSceneOptions::Check(std::string* why) const {
 
 std::ostream& operator<<(std::ostream& os, const MeshSceneOptions& s) {
   return os << "MeshSceneOptions{seed " << s.seed << ", " << s.geometry << ", " << s.volume
-            << ", laser power " << s.laser_power << ", " << s.transport << ", " << s.camera
-            << ", " << s.sweep << "}";
+            << ", laser power " << s.laser_power << ", " << s.transport << ", " << s.camera << ", "
+            << s.sweep << "}";
 }
 
 bool IsMeshScene(const YamlMap& scene) { return scene.Has("geometry"); }
@@ -310,8 +310,8 @@ MeshSweepSummary SynthesizeMeshSweep(const MeshSceneOptions& scene,
   const double f_entry = transport.EntryReflectance();
   auto reflection = [&](int v) {
     // The laser's Fresnel-reflected power spread over the lit vertex's area (exitance units).
-    return SpotReflection{v + 0.5, 0.5, 0.0,
-                          scene.camera.reflection_gain * f_entry * scene.laser_power / areas[v]};
+    return SpotReflection{
+        v + 0.5, 0.5, 0.0, scene.camera.reflection_gain * f_entry * scene.laser_power / areas[v]};
   };
 
   // Jobs: the truth frames first (the longest), then the sweep frames.
@@ -328,8 +328,7 @@ MeshSweepSummary SynthesizeMeshSweep(const MeshSceneOptions& scene,
   auto job = [&](int j) {
     if (stopping()) return;
     if (j < num_relights) {
-      const std::vector<double> power =
-          PointLightPower(mesh, normals, areas, caster, relights[j]);
+      const std::vector<double> power = PointLightPower(mesh, normals, areas, caster, relights[j]);
       const Frame radiance =
           transport.RenderSources(power, truth_transport, SeedOf(scene.seed, kRelightRender, j));
       const Frame frame = ApplyCamera(radiance, SpotReflection{}, relight_camera, 0);
@@ -352,13 +351,16 @@ MeshSweepSummary SynthesizeMeshSweep(const MeshSceneOptions& scene,
       const Frame radiance = transport.RenderVertex(
           v, scene.laser_power, frame_transport, SeedOf(scene.seed, kFrameRender, f), &stats);
       CameraStats camera_stats;
-      const Frame frame = ApplyCamera(
-          radiance, reflection(v), scene.camera, SeedOf(scene.seed, kFrameCamera, f), &camera_stats);
+      const Frame frame = ApplyCamera(radiance,
+                                      reflection(v),
+                                      scene.camera,
+                                      SeedOf(scene.seed, kFrameCamera, f),
+                                      &camera_stats);
       saturated[f] = camera_stats.saturated;
       events[f] = stats.scattering_events;
       seconds[f] = stats.cpu_seconds;
-      WriteExrFrame((temp / "frames" / (Padded(f, 6) + ".exr")).string(), frame,
-                    scene.camera.output);
+      WriteExrFrame(
+          (temp / "frames" / (Padded(f, 6) + ".exr")).string(), frame, scene.camera.output);
     }
     if (progress) {
       std::lock_guard<std::mutex> lock(progress_mutex);
@@ -405,8 +407,8 @@ MeshSweepSummary SynthesizeMeshSweep(const MeshSceneOptions& scene,
   manifest.lights = "lights.csv";
   manifest.channels = volume.channel_names();
   manifest.frames_glob = "frames/*.exr";
-  const double floor = std::max(scene.camera.noise_floor,
-                                scene.camera.noise_free ? 0.0 : scene.camera.read_noise);
+  const double floor =
+      std::max(scene.camera.noise_floor, scene.camera.noise_free ? 0.0 : scene.camera.read_noise);
   if (floor > 0.0) manifest.noise_floor = floor;
   manifest.saturation = scene.camera.saturation;
   WriteSweepManifest(temp.string(), manifest);

@@ -172,9 +172,9 @@ TEST_F(MeshSceneTest, WritesTheDocumentedLayout) {
     for (int i = 0; i < n; ++i) ASSERT_LE(frame.at(i, 0, 1), frame.at(v, 0, 1)) << f << " " << i;
   }
   for (int id = 0; id < 3; ++id) {
-    const Frame frame = ReadExrFrame(
-        (out / "truth" / "heldout" / ("000" + std::to_string(id) + ".exr")).string(),
-        manifest.channels);
+    const Frame frame =
+        ReadExrFrame((out / "truth" / "heldout" / ("000" + std::to_string(id) + ".exr")).string(),
+                     manifest.channels);
     EXPECT_EQ(frame.width, n);
     // The lit vertex holds the first-surface reflection, F(1) x power x reflection_gain / A_v
     // (~50 here), plus the subsurface light of the near field (a few % of it).
@@ -238,8 +238,12 @@ TEST_F(MeshSceneTest, TheSameFilesForAnyThreadCount) {
   SynthesizeMeshSweep(scene, kSmallScene, (root_ / "a").string(), writer);
   writer.threads = 2;
   SynthesizeMeshSweep(scene, kSmallScene, (root_ / "b").string(), writer);
-  for (const char* file : {"frames/000000.exr", "frames/000042.exr", "truth/heldout/0001.exr",
-                           "truth/relight/0001.exr", "lights.csv", "mesh.ply"}) {
+  for (const char* file : {"frames/000000.exr",
+                           "frames/000042.exr",
+                           "truth/heldout/0001.exr",
+                           "truth/relight/0001.exr",
+                           "lights.csv",
+                           "mesh.ply"}) {
     EXPECT_EQ(ReadText(root_ / "a" / file), ReadText(root_ / "b" / file)) << file;
   }
 }

@@ -375,8 +375,8 @@ struct MeshTransport::Impl {
     for (int k = tri_start[v]; k < tri_start[v + 1]; ++k) {
       const auto& t = mesh->triangles[tri_items[k]];
       double w[3];
-      const Vec3 q = ClosestOnTriangle(p, mesh->positions[t[0]], mesh->positions[t[1]],
-                                       mesh->positions[t[2]], w);
+      const Vec3 q = ClosestOnTriangle(
+          p, mesh->positions[t[0]], mesh->positions[t[1]], mesh->positions[t[2]], w);
       const Vec3 e = q - p;
       const double d2 = Dot(e, e);
       if (d2 < best_d2) {
@@ -460,8 +460,8 @@ struct MeshTransport::Impl {
     };
     std::unique_ptr<tbb::task_arena> arena;
     if (o.threads != 1) {
-      arena = std::make_unique<tbb::task_arena>(o.threads > 0 ? o.threads
-                                                              : tbb::task_arena::automatic);
+      arena =
+          std::make_unique<tbb::task_arena>(o.threads > 0 ? o.threads : tbb::task_arena::automatic);
     }
     for (uint64_t round = 0; round < num_blocks; round += kRoundBlocks) {
       const uint64_t end = std::min(num_blocks, round + kRoundBlocks);
@@ -519,8 +519,7 @@ struct MeshTransport::Impl {
       stats->dropped = total.dropped / walks;
       stats->absorbed = total.absorbed / walks;
       stats->lost = total.lost / walks;
-      stats->seconds =
-          std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+      stats->seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
       stats->cpu_seconds = o.threads == 1 ? ThreadCpuSeconds() - cpu0 : 0.0;
     }
     return frame;
@@ -574,9 +573,8 @@ std::ostream& operator<<(std::ostream& os, const MeshTransportStats& s) {
   return os << "MeshTransportStats{" << s.paths << " paths, " << s.walks << " walks, "
             << s.scattering_events << " events, " << s.null_collisions << " null, "
             << s.boundary_hits << " boundary hits, " << s.seconds << " s (" << s.cpu_seconds
-            << " CPU s); specular "
-            << s.specular << ", exited " << s.exited << ", dropped " << s.dropped << ", absorbed "
-            << s.absorbed << ", lost " << s.lost << "}";
+            << " CPU s); specular " << s.specular << ", exited " << s.exited << ", dropped "
+            << s.dropped << ", absorbed " << s.absorbed << ", lost " << s.lost << "}";
 }
 
 MeshTransport::MeshTransport(const LevelSet& level_set,
@@ -657,8 +655,7 @@ Frame MeshTransport::RenderVertex(int vertex,
                                   uint64_t seed,
                                   MeshTransportStats* stats) const {
   if (vertex < 0 || vertex >= impl_->mesh->num_vertices()) {
-    throw std::invalid_argument("RenderVertex: vertex " + std::to_string(vertex) +
-                                " out of range");
+    throw std::invalid_argument("RenderVertex: vertex " + std::to_string(vertex) + " out of range");
   }
   return impl_->Render(vertex, nullptr, power, options, seed, stats);
 }

@@ -211,8 +211,8 @@ TEST(MeshTransportTest, LargeSphereMatchesTheSemiInfiniteSlab) {
       const Vec3 &a = scene.mesh.positions[t[0]], &b = scene.mesh.positions[t[1]],
                  &c = scene.mesh.positions[t[2]];
       if (Norm(a - x_lit) > r1 + 2.0) continue;
-      const double in[3] = {in_ring(t[0]) ? 1.0 : 0.0, in_ring(t[1]) ? 1.0 : 0.0,
-                            in_ring(t[2]) ? 1.0 : 0.0};
+      const double in[3] = {
+          in_ring(t[0]) ? 1.0 : 0.0, in_ring(t[1]) ? 1.0 : 0.0, in_ring(t[2]) ? 1.0 : 0.0};
       if (in[0] + in[1] + in[2] == 0.0) continue;
       const double area = 0.5 * Norm(Cross(b - a, c - a)) / (kSub * kSub);
       for (int i = 0; i < kSub; ++i) {

@@ -1,8 +1,9 @@
-// Every planar scene file in configs/scenes/ (found through LUCENT_SOURCE_DIR, which lucent_add_test
-// sets) parses, and a shrunken copy of it (6 x 6 px, 2 held-out spots, a few hundred paths)
-// simulates into a valid sweep directory: the manifest loads, every frame and held-out frame
-// reads back with the field's size and channels, and truth/spots.csv has one row per spot frame.
-// A scene file with a bad key fails the test (LoadScene throws a ConfigError naming it).
+// Every planar scene file in configs/scenes/ (found through LUCENT_SOURCE_DIR, which
+// lucent_add_test sets) parses, and a shrunken copy of it (6 x 6 px, 2 held-out spots, a few
+// hundred paths) simulates into a valid sweep directory: the manifest loads, every frame and
+// held-out frame reads back with the field's size and channels, and truth/spots.csv has one row per
+// spot frame. A scene file with a bad key fails the test (LoadScene throws a ConfigError naming
+// it).
 
 #include "storage/errors.h"
 #include "storage/exr_io.h"
