@@ -181,9 +181,9 @@ struct MeshTransport::Impl {
   // The first point where the flight p + s d, s in (0, t_max], leaves the object, given
   // f0 = Distance(p): false when it stays inside (*f_end is then the distance at its end); else
   // *inside (the last point inside) and *outside bracket the crossing. The distance changes by
-  // at most the distance travelled, so the flight cannot leave where s - t_max > ... : a stretch
-  // [s, t_max] is safe once t_max - s < -f(s) - f(t_max), and from s the next possible exit is
-  // -f(s) further (sphere tracing, at least kMinStepVoxels).
+  // at most the distance travelled, so a stretch [s, t_max] cannot leave the object once
+  // t_max - s < -f(s) - f(t_max), and from s the next possible exit is -f(s) further (sphere
+  // tracing, at least kMinStepVoxels).
   bool Crossing(const Vec3& p,
                 double f0,
                 const Vec3& d,

@@ -9,9 +9,10 @@
 //     (closed form when homogeneous); the volume's point for p is p - volume_offset_mm (the
 //     slab's coordinates, z <= 0 at and below the object's top).
 //   - A flight that reaches the surface: the first sign change of the trilinear distance along
-//     it, found by stepping |distance| at a time (at least voxel / 20) and then bisection. There
-//     the weight w (1 - F) leaves (F: Fresnel for the cosine to the distance's gradient, total
-//     internal reflection included) and w F is mirrored back inside.
+//     it, found by stepping |distance| at a time (at least voxel / 20; none where the distances
+//     at the two ends rule a crossing out) and then regula falsi. There the weight w (1 - F)
+//     leaves (F: Fresnel for the cosine to the distance's gradient, total internal reflection
+//     included) and w F is mirrored back inside, restarting 1e-3 voxels deeper.
 //   - At a real collision the weight is multiplied by the albedo and the direction is drawn from
 //     Henyey-Greenstein; Russian roulette below roulette_weight.
 // The light that leaves is shared among the corners of the mesh triangle nearest to the exit
