@@ -103,8 +103,8 @@ bool MeshSceneOptions::Check(std::string* why) const {
 
 std::ostream& operator<<(std::ostream& os, const MeshSceneOptions& s) {
   return os << "MeshSceneOptions{seed " << s.seed << ", " << s.geometry << ", " << s.volume
-            << ", laser power " << s.laser_power << ", " << s.transport << ", " << s.camera
-            << ", " << s.sweep << "}";
+            << ", laser power " << s.laser_power << ", " << s.transport << ", " << s.camera << ", "
+            << s.sweep << "}";
 }
 
 bool IsMeshScene(const YamlMap& scene) { return scene.Has("geometry"); }
@@ -128,7 +128,6 @@ MeshSceneOptions ParseMeshScene(const YamlMap& scene) {
     if (!has_voxel) v.voxel_mm = s.volume.voxel_mm;
     s.volume = v;
   }
-  s.volume.seed = s.seed;
   if (scene.Get("laser", &section)) {
     if (section.Get("power", &s.laser_power) &&
         !(s.laser_power > 0.0 && std::isfinite(s.laser_power))) {
@@ -200,6 +199,40 @@ std::vector<int> SpreadVertices(const TriangleMesh& mesh, int count) {
   return chosen;
 }
 
+namespace {
+
+// The medium's options placed over the mesh's bounds grown by a voxel; *offset receives the
+// volume offset (the slab's z = 0 at the top).
+VolumeOptions PlacedVolume(const VolumeOptions& options, const TriangleMesh& mesh, Vec3* offset) {
+  const std::array<Vec3, 2> bounds = Bounds(mesh);
+  VolumeOptions placed = options;
+  const double margin = placed.voxel_mm;
+  placed.origin_mm = {bounds[0][0] - margin, bounds[0][1] - margin};
+  for (int a = 0; a < 3; ++a) placed.extent_mm[a] = bounds[1][a] - bounds[0][a] + 2 * margin;
+  placed.thickness_mm = 0.0;
+  *offset = Vec3{0.0, 0.0, bounds[1][2] + margin};
+  return placed;
+}
+
+}  // namespace
+
+std::unique_ptr<const MeshObject> MeshObject::Build(const MeshSceneOptions& scene) {
+  std::string why;
+  if (!scene.Check(&why)) throw ConfigError("mesh scene: " + why);
+  LevelSet level_set = LevelSet::Build(scene.geometry);
+  TriangleMesh mesh = level_set.ExtractMesh(scene.geometry.adaptivity);
+  if (!mesh.Check(&why)) throw DataError("geometry: the extracted mesh is invalid: " + why);
+  Vec3 offset;
+  const VolumeOptions placed = PlacedVolume(scene.volume, mesh, &offset);
+  if (!placed.Check(&why)) throw ConfigError("volume: " + why);
+  Volume volume = Volume::Build(placed);
+  auto object = std::unique_ptr<MeshObject>(
+      new MeshObject{std::move(level_set), std::move(mesh), std::move(volume), offset, nullptr});
+  object->transport = std::make_unique<MeshTransport>(
+      object->level_set, object->mesh, object->volume, object->volume_offset_mm);
+  return object;
+}
+
 std::ostream& operator<<(std::ostream& os, const MeshSweepSummary& s) {
   return os << "MeshSweepSummary{" << s.vertices << " vertices, " << s.triangles
             << " triangles, mean edge " << s.mean_edge_mm << " mm; " << s.frames << " frames, "
@@ -227,20 +260,11 @@ MeshSweepSummary SynthesizeMeshSweep(const MeshSceneOptions& scene,
     if (!fs::is_directory(target, ec)) throw ConfigError(out_dir + ": exists and is not a folder");
   }
 
-  // The object: level set, mesh, and the medium over its bounds (grown by a voxel).
-  const LevelSet level_set = LevelSet::Build(scene.geometry);
-  const TriangleMesh mesh = level_set.ExtractMesh(scene.geometry.adaptivity);
-  if (!mesh.Check(&why)) throw DataError("geometry: the extracted mesh is invalid: " + why);
-  const std::array<Vec3, 2> bounds = Bounds(mesh);
-  VolumeOptions volume_options = scene.volume;
-  const double margin = volume_options.voxel_mm;
-  volume_options.origin_mm = {bounds[0][0] - margin, bounds[0][1] - margin};
-  for (int a = 0; a < 3; ++a) volume_options.extent_mm[a] = bounds[1][a] - bounds[0][a] + 2 * margin;
-  volume_options.thickness_mm = 0.0;
-  const Vec3 offset{0.0, 0.0, bounds[1][2] + margin};
-  if (!volume_options.Check(&why)) throw ConfigError("volume: " + why);
-  const Volume volume = Volume::Build(volume_options);
-  const MeshTransport transport(level_set, mesh, volume, offset);
+  const std::unique_ptr<const MeshObject> object = MeshObject::Build(scene);
+  const LevelSet& level_set = object->level_set;
+  const TriangleMesh& mesh = object->mesh;
+  const Volume& volume = object->volume;
+  const MeshTransport& transport = *object->transport;
   const std::vector<double>& areas = transport.areas();
   const std::vector<Vec3>& normals = transport.normals();
   const int n = mesh.num_vertices();
@@ -286,8 +310,8 @@ MeshSweepSummary SynthesizeMeshSweep(const MeshSceneOptions& scene,
   const double f_entry = transport.EntryReflectance();
   auto reflection = [&](int v) {
     // The laser's Fresnel-reflected power spread over the lit vertex's area (exitance units).
-    return SpotReflection{v + 0.5, 0.5, 0.0,
-                          scene.camera.reflection_gain * f_entry * scene.laser_power / areas[v]};
+    return SpotReflection{
+        v + 0.5, 0.5, 0.0, scene.camera.reflection_gain * f_entry * scene.laser_power / areas[v]};
   };
 
   // Jobs: the truth frames first (the longest), then the sweep frames.
@@ -304,8 +328,7 @@ MeshSweepSummary SynthesizeMeshSweep(const MeshSceneOptions& scene,
   auto job = [&](int j) {
     if (stopping()) return;
     if (j < num_relights) {
-      const std::vector<double> power =
-          PointLightPower(mesh, normals, areas, caster, relights[j]);
+      const std::vector<double> power = PointLightPower(mesh, normals, areas, caster, relights[j]);
       const Frame radiance =
           transport.RenderSources(power, truth_transport, SeedOf(scene.seed, kRelightRender, j));
       const Frame frame = ApplyCamera(radiance, SpotReflection{}, relight_camera, 0);
@@ -328,13 +351,16 @@ MeshSweepSummary SynthesizeMeshSweep(const MeshSceneOptions& scene,
       const Frame radiance = transport.RenderVertex(
           v, scene.laser_power, frame_transport, SeedOf(scene.seed, kFrameRender, f), &stats);
       CameraStats camera_stats;
-      const Frame frame = ApplyCamera(
-          radiance, reflection(v), scene.camera, SeedOf(scene.seed, kFrameCamera, f), &camera_stats);
+      const Frame frame = ApplyCamera(radiance,
+                                      reflection(v),
+                                      scene.camera,
+                                      SeedOf(scene.seed, kFrameCamera, f),
+                                      &camera_stats);
       saturated[f] = camera_stats.saturated;
       events[f] = stats.scattering_events;
       seconds[f] = stats.cpu_seconds;
-      WriteExrFrame((temp / "frames" / (Padded(f, 6) + ".exr")).string(), frame,
-                    scene.camera.output);
+      WriteExrFrame(
+          (temp / "frames" / (Padded(f, 6) + ".exr")).string(), frame, scene.camera.output);
     }
     if (progress) {
       std::lock_guard<std::mutex> lock(progress_mutex);
@@ -381,8 +407,8 @@ MeshSweepSummary SynthesizeMeshSweep(const MeshSceneOptions& scene,
   manifest.lights = "lights.csv";
   manifest.channels = volume.channel_names();
   manifest.frames_glob = "frames/*.exr";
-  const double floor = std::max(scene.camera.noise_floor,
-                                scene.camera.noise_free ? 0.0 : scene.camera.read_noise);
+  const double floor =
+      std::max(scene.camera.noise_floor, scene.camera.noise_free ? 0.0 : scene.camera.read_noise);
   if (floor > 0.0) manifest.noise_floor = floor;
   manifest.saturation = scene.camera.saturation;
   WriteSweepManifest(temp.string(), manifest);

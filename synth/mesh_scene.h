@@ -5,7 +5,7 @@
 // heterogeneous medium, shoots the laser at the vertices by Monte Carlo (synth/mesh_transport.h)
 // and writes a mesh sweep (docs/mesh.md) with its truth:
 //
-//   seed: 1
+//   seed: 1              # per-frame transport and camera noise
 //   geometry:   {shape: sphere, radius_mm: 5, voxel_mm: 0.5, adaptivity: 0}   LevelSetOptions
 //   volume:     {...}    VolumeOptions without extent_mm, origin_mm, thickness_mm (the object's
 //                        bounds give them); medium skin1 and voxel_mm = geometry voxel / 2 when
@@ -27,6 +27,7 @@
 #include "synth/volume.h"
 
 #include <cstdint>
+#include <memory>
 #include <ostream>
 #include <string>
 #include <vector>
@@ -52,7 +53,8 @@ std::ostream& operator<<(std::ostream& os, const MeshSweepOptions& options);
 
 // Everything a mesh scene file says.
 struct MeshSceneOptions {
-  // Seed of the volume's generator and of the per-frame transport and camera noise.
+  // Seed of the per-frame transport and camera noise (the volume has its own, as in planar
+  // scenes; --seed sets both).
   uint64_t seed = 1;
   // The object.
   LevelSetOptions geometry;
@@ -94,6 +96,22 @@ std::vector<PointLight> RelightLights(const TriangleMesh& mesh,
 // `count` vertices spread over the mesh: farthest-point sampling (Euclidean) from the vertex of
 // largest x (lowest index on ties), in the order chosen.
 std::vector<int> SpreadVertices(const TriangleMesh& mesh, int count);
+
+// The built object of a mesh scene: its level set, mesh, the medium over the mesh's bounds
+// grown by a volume voxel (the slab's z = 0 at their top) and the transport through them.
+// Not movable (the transport points into it); Build returns it on the heap.
+struct MeshObject {
+  // Builds everything of the scene (which must pass Check()); throws as LevelSet::Build and
+  // Volume::Build do, and DataError when the extracted mesh is invalid.
+  static std::unique_ptr<const MeshObject> Build(const MeshSceneOptions& scene);
+
+  LevelSet level_set;
+  TriangleMesh mesh;
+  Volume volume;
+  // The volume's point for p is p - volume_offset_mm.
+  Vec3 volume_offset_mm{0, 0, 0};
+  std::unique_ptr<MeshTransport> transport;
+};
 
 // What SynthesizeMeshSweep did.
 struct MeshSweepSummary {

@@ -1,6 +1,6 @@
 // Mesh scenes (synth/mesh_scene.h): the keys, the sweep directory of docs/mesh.md as the
 // storage readers load it, determinism, interruption, and the scene files of configs/scenes/
-// with a `geometry:` section (configs/scenes/mesh_test.yaml in full: the CI-sized synth).
+// with a `geometry:` section.
 
 #include "synth/mesh_scene.h"
 
@@ -9,6 +9,7 @@
 #include "storage/mesh_sweep.h"
 #include "storage/ply.h"
 #include "storage/sweep_manifest.h"
+#include "synth/transport.h"
 
 #include <gtest/gtest.h>
 
@@ -41,7 +42,7 @@ geometry: {shape: sphere, radius_mm: 2.5, voxel_mm: 0.6}
 volume: {generator: homogeneous, medium: skin1}
 laser: {power: 2}
 transport: {paths: 300, truth_paths: 3000}
-camera: {photons_per_unit: 1.0e6, read_noise: 1.0e-5, output: half}
+camera: {photons_per_unit: 1.0e6, read_noise: 1.0e-5, output: half, reflection_gain: 100}
 mesh_sweep: {heldout: 3}
 )";
 
@@ -72,8 +73,9 @@ TEST_F(MeshSceneTest, DefaultsAndDetection) {
   EXPECT_DOUBLE_EQ(t.laser_power, 2.0);
   EXPECT_EQ(t.transport.paths, 300u);
   EXPECT_EQ(t.sweep.heldout, 3);
-  EXPECT_EQ(t.volume.seed, 5u);
+  EXPECT_EQ(Parse(std::string(kSmallScene) + "").volume.seed, 1u);  // its own, as planar scenes
   EXPECT_EQ(WithSeed(t, 9).volume.seed, 9u);
+  EXPECT_EQ(WithSeed(t, 9).seed, 9u);
 }
 
 TEST_F(MeshSceneTest, EveryBadKeyIsAConfigErrorNamingIt) {
@@ -170,10 +172,18 @@ TEST_F(MeshSceneTest, WritesTheDocumentedLayout) {
     for (int i = 0; i < n; ++i) ASSERT_LE(frame.at(i, 0, 1), frame.at(v, 0, 1)) << f << " " << i;
   }
   for (int id = 0; id < 3; ++id) {
-    const Frame frame = ReadExrFrame(
-        (out / "truth" / "heldout" / ("000" + std::to_string(id) + ".exr")).string(),
-        manifest.channels);
+    const Frame frame =
+        ReadExrFrame((out / "truth" / "heldout" / ("000" + std::to_string(id) + ".exr")).string(),
+                     manifest.channels);
     EXPECT_EQ(frame.width, n);
+    // The lit vertex holds the first-surface reflection, F(1) x power x reflection_gain / A_v
+    // (~50 here), plus the subsurface light of the near field (a few % of it).
+    const int v = heldout[id].vertex;
+    const double reflection = FresnelDielectric(1.0, 1.3) * 2.0 * 100.0 / areas[v];
+    for (int c = 0; c < 3; ++c) {
+      EXPECT_GT(frame.at(v, 0, c), reflection) << id;
+      EXPECT_LT(frame.at(v, 0, c), 1.2 * reflection) << id;
+    }
   }
 
   // Relight: one light behind (-z, beyond the object), one beside (+x); each puts one laser
@@ -228,8 +238,12 @@ TEST_F(MeshSceneTest, TheSameFilesForAnyThreadCount) {
   SynthesizeMeshSweep(scene, kSmallScene, (root_ / "a").string(), writer);
   writer.threads = 2;
   SynthesizeMeshSweep(scene, kSmallScene, (root_ / "b").string(), writer);
-  for (const char* file : {"frames/000000.exr", "frames/000042.exr", "truth/heldout/0001.exr",
-                           "truth/relight/0001.exr", "lights.csv", "mesh.ply"}) {
+  for (const char* file : {"frames/000000.exr",
+                           "frames/000042.exr",
+                           "truth/heldout/0001.exr",
+                           "truth/relight/0001.exr",
+                           "lights.csv",
+                           "mesh.ply"}) {
     EXPECT_EQ(ReadText(root_ / "a" / file), ReadText(root_ / "b" / file)) << file;
   }
 }
@@ -308,16 +322,20 @@ TEST_F(MeshSceneTest, ThePigSynthesizes) {
   EXPECT_EQ(static_cast<int>(manifest.frames.size()), summary.frames);
 }
 
-// configs/scenes/mesh_test.yaml as it is: the CI-sized mesh synth (docs/performance.md).
-TEST_F(MeshSceneTest, TheTestSceneSynthesizesInFull) {
+// configs/scenes/mesh_test.yaml with a tenth of its paths (tests/mesh_pipeline runs it in full,
+// synth -> fit -> render -> report): every vertex but the held-out ones gets a frame.
+TEST_F(MeshSceneTest, TheTestSceneSynthesizes) {
   const char* root = std::getenv("LUCENT_SOURCE_DIR");
   ASSERT_NE(root, nullptr) << "lucent_add_test sets LUCENT_SOURCE_DIR";
   const fs::path path = fs::path(root) / "configs" / "scenes" / "mesh_test.yaml";
-  const MeshSceneOptions scene = ParseMeshScene(YamlMap::LoadFile(path.string()));
+  MeshSceneOptions scene = ParseMeshScene(YamlMap::LoadFile(path.string()));
+  scene.transport.paths /= 10;
+  scene.transport.truth_paths /= 10;
   SweepWriterOptions writer;
   const MeshSweepSummary summary =
       SynthesizeMeshSweep(scene, ReadText(path), (root_ / "mesh_test").string(), writer);
-  EXPECT_GT(summary.vertices, 300) << summary;
+  // "A sphere of a few hundred vertices" (issue 7's CI scene).
+  EXPECT_GT(summary.vertices, 200) << summary;
   EXPECT_LT(summary.vertices, 800) << summary;
   EXPECT_EQ(summary.frames, summary.vertices - 4);
   const SweepManifest manifest = LoadSweepManifest((root_ / "mesh_test").string());
