@@ -41,10 +41,11 @@ double Rho(const FittedField& field, int vertex, int ch) {
   return k < field.texture.rho.size() ? field.texture.rho[k] : 1.0;
 }
 
-// 2 (1 - e^{-x} (1 + x)) / x^2: the mean of e^{-d r} over a disc of radius R, x = d R.
-double DiscMeanFactor(double x) {
-  if (x < 1e-2) return 1.0 - 2.0 * x / 3.0 + x * x / 4.0 - x * x * x / 15.0;
-  return 2.0 * (-std::expm1(-x) - x * std::exp(-x)) / (x * x);
+// G(x) = 1 - (1 + x) e^{-x} (d^2 / 2 times the integral of r e^{-d r} from 0 to x / d), by its
+// series where the subtraction would cancel.
+double G(double x) {
+  if (x < 1e-2) return x * x * (0.5 - x / 3.0 + x * x / 8.0 - x * x * x / 30.0);
+  return -std::expm1(-x) - x * std::exp(-x);
 }
 
 // The distance beyond which every channel of the point's model is below `cutoff` times its value
@@ -102,7 +103,9 @@ bool MeshRenderOptions::Check(std::string* why) const {
 
 std::ostream& operator<<(std::ostream& os, const MeshRenderOptions& o) {
   return os << "MeshRenderOptions{relative_cutoff=" << o.relative_cutoff << ", self_term="
-            << (o.self_term == MeshSelfTerm::kDiscMean ? "disc_mean" : "zero_distance")
+            << (o.self_term == MeshSelfTerm::kClampedDiscMean ? "clamped_disc_mean"
+                : o.self_term == MeshSelfTerm::kDiscMean      ? "disc_mean"
+                                                              : "zero_distance")
             << ", shadow_epsilon_edges=" << o.shadow_epsilon_edges << "}";
 }
 
@@ -115,21 +118,35 @@ std::ostream& operator<<(std::ostream& os, const MeshRenderStats& s) {
             << "}";
 }
 
-double MeshSelfResponse(
-    const FittedField& field, int vertex, int channel, double area_mm2, MeshSelfTerm self_term) {
+double MeshSelfResponse(const FittedField& field,
+                        int vertex,
+                        int channel,
+                        double area_mm2,
+                        double min_distance_mm,
+                        MeshSelfTerm self_term) {
   const PointResult& point = field.points[vertex];
   if (!HasModel(point)) return std::numeric_limits<double>::quiet_NaN();
   if (self_term == MeshSelfTerm::kZeroDistance || !(area_mm2 > 0.0))
     return EvalVariant(field.variant, point, channel, 0.0, 0.0);
   const double radius_mm = std::sqrt(area_mm2 / kPi);
+  // The clamp: below r_min the model takes its value at r_min (none for the unclamped mean).
+  const double clamp_mm = self_term == MeshSelfTerm::kClampedDiscMean && min_distance_mm > 0.0 &&
+                                  std::isfinite(min_distance_mm)
+                              ? min_distance_mm
+                              : 0.0;
+  if (clamp_mm >= radius_mm) return EvalVariant(field.variant, point, channel, clamp_mm, 0.0);
   if (field.variant.kind == VariantKind::kExponential) {
     // Over the disc every direction appears equally, so each segment's hat weight averages 1/L.
     const PointModel& m = point.model;
     double sum = 0.0;
     for (int l = 0; l < m.num_segments; ++l) {
       const ExpProfile& p = m.Profile(channel, l);
-      for (int k = 0; k < p.num_terms(); ++k)
-        sum += p.c[k] * DiscMeanFactor(p.falloff_per_mm[k] * radius_mm);
+      double ring = clamp_mm * clamp_mm * p.Eval(clamp_mm);  // the clamped core, times R^2
+      for (int k = 0; k < p.num_terms(); ++k) {
+        const double d = p.falloff_per_mm[k];
+        ring += 2.0 * p.c[k] * (G(d * radius_mm) - G(d * clamp_mm)) / (d * d);
+      }
+      sum += ring / (radius_mm * radius_mm);
     }
     sum /= m.num_segments;
     return m.shared_falloff ? m.channel_scale[channel] * sum : sum;
@@ -138,9 +155,18 @@ double MeshSelfResponse(
   for (int j = 0; j < kDiscRings; ++j) {
     const double r = radius_mm * (j + 0.5) / kDiscRings;
     const double weight = (2.0 * j + 1.0) / (kDiscRings * kDiscRings);  // ring area / disc area
-    sum += weight * EvalVariant(field.variant, point, channel, r, 0.0);
+    sum += weight * EvalVariant(field.variant, point, channel, std::max(r, clamp_mm), 0.0);
   }
   return sum;
+}
+
+std::vector<double> NearestNeighbourDistances(const TriangleMesh& mesh) {
+  const std::vector<std::vector<int>> neighbours = VertexNeighbours(mesh);
+  std::vector<double> out(mesh.num_vertices(), std::numeric_limits<double>::infinity());
+  for (int i = 0; i < mesh.num_vertices(); ++i)
+    for (int j : neighbours[i])
+      out[i] = std::min(out[i], Norm(mesh.positions[j] - mesh.positions[i]));
+  return out;
 }
 
 Frame RelightMesh(const TriangleMesh& mesh,
@@ -157,6 +183,7 @@ Frame RelightMesh(const TriangleMesh& mesh,
   const std::vector<TangentFrame> frames = VertexTangentFrames(normals);
   const MeshRayCaster caster(mesh);
   const std::vector<double> power = PointLightPower(mesh, normals, areas, caster, light);
+  const std::vector<double> r_min = NearestNeighbourDistances(mesh);
 
   // The sources: lit vertices with a model, their cut-off radius and self terms.
   struct Source {
@@ -190,7 +217,7 @@ Frame RelightMesh(const TriangleMesh& mesh,
         if (i == o) {
           for (int ch = 0; ch < channels; ++ch) {
             const double v =
-                src.power * MeshSelfResponse(field, i, ch, areas[i], options.self_term);
+                src.power * MeshSelfResponse(field, i, ch, areas[i], r_min[i], options.self_term);
             sum[ch] += v;
             self[static_cast<size_t>(o) * channels + ch] = v;
           }
@@ -256,6 +283,7 @@ Frame PredictMeshHeldOut(const TriangleMesh& mesh,
                     field.variant.name + "')");
   const int n = mesh.num_vertices(), channels = NumChannels(field);
   const std::vector<double> areas = VertexAreas(mesh);
+  const double r_min = NearestNeighbourDistances(mesh)[vertex];
   const TangentFrame frame =
       field.variant.num_segments > 1 ? VertexTangentFrames(VertexNormals(mesh))[m] : TangentFrame{};
   Frame out = Frame::Zeros(n, 1, field.channels);
@@ -265,7 +293,7 @@ Frame PredictMeshHeldOut(const TriangleMesh& mesh,
     double rd[3];
     if (o == vertex) {
       for (int ch = 0; ch < channels; ++ch)
-        rd[ch] = MeshSelfResponse(field, m, ch, areas[vertex], options.self_term);
+        rd[ch] = MeshSelfResponse(field, m, ch, areas[vertex], r_min, options.self_term);
     } else {
       Response(field, field.points[m], r, Theta(field, frame, d), channels, rd);
     }

@@ -14,12 +14,18 @@
 // laser, so the relight is the render counterpart of the truth sum out = sum_i E_i A_i s_i.
 //
 // The self term (xo == x_i): a vertex frame holds the exitance averaged over the vertex's area
-// A_i, and the fit never saw r = 0 (the lit vertex is skipped). The self term is therefore the
-// model's mean over a disc of area A_i centred on the vertex, R = sqrt(A_i / pi):
-//   mean = (2 / R^2) sum_k c_k [1 - e^{-d_k R} (1 + d_k R)] / d_k^2          (exponential models)
-// (dipoles: a 32-ring midpoint quadrature of the same mean), not the r -> 0 extrapolation
-// sum_k c_k, which a steep first term can make several times larger. MeshSelfTerm::kZeroDistance
-// keeps the extrapolation for comparison (nodes/mesh_render_test.cc measures the difference).
+// A_i, and the fit never saw r = 0 (the lit vertex is skipped) nor anything closer than the
+// nearest neighbour, r_min. The self term is therefore the model's mean over a disc of area A_i
+// centred on the vertex, R = sqrt(A_i / pi), with the distance clamped at r_min:
+//   mean = Rd(r_min)                                                      when r_min >= R,
+//   mean = [r_min^2 Rd(r_min) + sum_k 2 c_k (G(d_k R) - G(d_k r_min)) / d_k^2] / R^2   otherwise,
+// G(x) = 1 - (1 + x) e^{-x} (dipoles: a 32-ring midpoint quadrature of the same mean). On a
+// regular mesh R ~ 0.53 edges < r_min, so the self term is Rd at the nearest sampled distance, as
+// the planar render clamps at 1 px (nodes/render.h). Why clamped: on the mesh_test scene of
+// `lucent synth` (docs/mesh.md "Render and report") the unclamped disc mean of the iso_shared
+// fits was 2.4x the true lit-vertex values and Rd(0) 5.6x, the clamped one 0.94x: the fitted
+// first terms are steep where no sample constrains them. MeshSelfTerm::kDiscMean (unclamped)
+// and kZeroDistance (Rd(0)) are kept for comparison (nodes/mesh_render_test.cc).
 //
 // Worked example: one vertex pair 10 mm apart, Rd = 2 e^{-0.5 r}, E_1 A_1 = 0.1, rho = 1:
 // the other vertex receives 0.1 * 2 e^{-5} = 1.348e-3.
@@ -42,8 +48,9 @@ namespace lucent {
 
 // How a source vertex lights itself (the header comment).
 enum class MeshSelfTerm : int8_t {
-  kDiscMean = 0,      // the model's mean over a disc of the vertex's area (the default).
-  kZeroDistance = 1,  // Rd(0), the r -> 0 extrapolation (for comparison only).
+  kClampedDiscMean = 0,  // the disc mean with the distance clamped at r_min (the default).
+  kDiscMean = 1,         // the model's mean over the disc, r from 0 (for comparison).
+  kZeroDistance = 2,     // Rd(0), the r -> 0 extrapolation (for comparison).
 };
 
 struct MeshRenderOptions {
@@ -51,7 +58,7 @@ struct MeshRenderOptions {
   // value at r = 0 (a bound from the slowest fall-off); 0 keeps every pair. Must be in [0, 1).
   double relative_cutoff = 1e-6;
   // The self term of a source vertex.
-  MeshSelfTerm self_term = MeshSelfTerm::kDiscMean;
+  MeshSelfTerm self_term = MeshSelfTerm::kClampedDiscMean;
   // Shadow rays start and end this far from their vertices (MeshRayCaster::Occluded), in mean
   // edge lengths.
   double shadow_epsilon_edges = 1e-3;
@@ -82,9 +89,17 @@ struct MeshRenderStats {
 std::ostream& operator<<(std::ostream& os, const MeshRenderStats& stats);
 
 // The self term of vertex `vertex`'s model for channel ch (the header comment), for a disc of
-// area area_mm2; NaN when the vertex holds no model.
-double MeshSelfResponse(
-    const FittedField& field, int vertex, int channel, double area_mm2, MeshSelfTerm self_term);
+// area area_mm2 and the smallest sampled distance min_distance_mm; NaN when the vertex holds no
+// model.
+double MeshSelfResponse(const FittedField& field,
+                        int vertex,
+                        int channel,
+                        double area_mm2,
+                        double min_distance_mm,
+                        MeshSelfTerm self_term);
+
+// r_min of every vertex: the distance to its nearest neighbour (infinity for a lone vertex).
+std::vector<double> NearestNeighbourDistances(const TriangleMesh& mesh);
 
 // The relit vertex frame (N x 1, the field's channels, frame units) of the object lit by
 // `light`. Throws std::invalid_argument when the field is not N x 1 for the mesh's N vertices or

@@ -53,8 +53,33 @@ FittedField Homogeneous(int n, ExpProfile profile) {
       n, {"Y"}, [&](int) { return profile; }, [](int, int) { return 1.0; });
 }
 
+// The mean of profile(max(r, r_min)) over a disc of radius R, by 4000 rings (relative error
+// ~1e-7).
+double ClampedDiscMean(const ExpProfile& profile, double radius, double r_min) {
+  constexpr int kRings = 4000;
+  double mean = 0.0;
+  for (int j = 0; j < kRings; ++j) {
+    const double r = radius * (j + 0.5) / kRings;
+    mean += (2.0 * j + 1.0) / (double(kRings) * kRings) * profile.Eval(std::max(r, r_min));
+  }
+  return mean;
+}
+
+// Each vertex's distance to its nearest neighbour, from the triangles' edges.
+std::vector<double> NearestDistances(const TriangleMesh& mesh) {
+  std::vector<double> d(mesh.num_vertices(), 1e300);
+  for (const auto& t : mesh.triangles)
+    for (int a = 0; a < 3; ++a) {
+      const int i = t[a], j = t[(a + 1) % 3];
+      const double e = Norm(mesh.positions[i] - mesh.positions[j]);
+      d[i] = std::min(d[i], e);
+      d[j] = std::min(d[j], e);
+    }
+  return d;
+}
+
 // The brute-force sum of the header of nodes/mesh_render.h, written out independently: the self
-// term by a fine numerical disc average of the profile.
+// term by a fine numerical disc average of the profile, clamped at the nearest neighbour.
 std::vector<double> BruteForceRelight(const TriangleMesh& mesh,
                                       const FittedField& field,
                                       const PointLight& light) {
@@ -63,6 +88,7 @@ std::vector<double> BruteForceRelight(const TriangleMesh& mesh,
   const std::vector<Vec3> normals = VertexNormals(mesh);
   const MeshRayCaster caster(mesh);
   const std::vector<double> power = PointLightPower(mesh, normals, areas, caster, light);
+  const std::vector<double> r_min = NearestDistances(mesh);
   std::vector<double> out(static_cast<size_t>(n) * nc, 0.0);
   for (int o = 0; o < n; ++o)
     for (int i = 0; i < n; ++i) {
@@ -70,12 +96,7 @@ std::vector<double> BruteForceRelight(const TriangleMesh& mesh,
       const PointModel& m = field.points[i].model;
       double rd = 0.0;
       if (i == o) {
-        const double radius = std::sqrt(areas[i] / kPi);
-        constexpr int kRings = 4000;
-        for (int j = 0; j < kRings; ++j) {
-          const double r = radius * (j + 0.5) / kRings;
-          rd += (2.0 * j + 1.0) / (double(kRings) * kRings) * m.profiles[0].Eval(r);
-        }
+        rd = ClampedDiscMean(m.profiles[0], std::sqrt(areas[i] / kPi), r_min[i]);
       } else {
         rd = m.profiles[0].Eval(Norm(mesh.positions[o] - mesh.positions[i]));
       }
@@ -177,6 +198,7 @@ TEST(MeshRender, SegmentedModelsTakeTheDirectionInTheSourceTangentFrame) {
   const std::vector<TangentFrame> frames = VertexTangentFrames(normals);
   const std::vector<double> power =
       PointLightPower(mesh, normals, areas, MeshRayCaster(mesh), light);
+  const std::vector<double> r_min = NearestDistances(mesh);
   double worst = 0.0;
   for (int o = 0; o < n; ++o) {
     double sum = 0.0;
@@ -184,7 +206,8 @@ TEST(MeshRender, SegmentedModelsTakeTheDirectionInTheSourceTangentFrame) {
       if (!(power[i] > 0.0)) continue;
       const Vec3 d = mesh.positions[o] - mesh.positions[i];
       sum +=
-          power[i] * (i == o ? MeshSelfResponse(field, i, 0, areas[i], MeshSelfTerm::kDiscMean)
+          power[i] * (i == o ? MeshSelfResponse(
+                                   field, i, 0, areas[i], r_min[i], MeshSelfTerm::kClampedDiscMean)
                              : field.points[i].model.Eval(0, Norm(d), TangentAngle(frames[i], d)));
     }
     worst = std::max(worst, std::abs(out.at(o, 0) - sum) / sum);
@@ -204,54 +227,72 @@ TEST(MeshRender, SegmentedModelsTakeTheDirectionInTheSourceTangentFrame) {
   EXPECT_GT(differ, 0.1);
 }
 
-TEST(MeshRender, SelfTermDiscMeanAgainstZeroDistance) {
+TEST(MeshRender, SelfTermClampedDiscMeanAgainstDiscMeanAndZeroDistance) {
   const TriangleMesh mesh = IcoSphere(10.0, 2);
   const int n = mesh.num_vertices();
-  // A steep first term (d = 4/mm against a vertex disc radius of ~1.3 mm) where r -> 0 and the
-  // disc mean differ most.
+  // A steep first term (d = 4/mm against a vertex disc radius of ~1.3 mm) where r -> 0, the disc
+  // mean and the clamp differ most.
   const ExpProfile profile{{5.0, 0.3}, {4.0, 0.15}};
   const FittedField field = Homogeneous(n, profile);
   const std::vector<double> areas = VertexAreas(mesh);
+  const std::vector<double> r_min = NearestDistances(mesh);
   const double radius = std::sqrt(areas[0] / kPi);
-  // Closed form of the header against the profile at r = 0.
-  const double disc = MeshSelfResponse(field, 0, 0, areas[0], MeshSelfTerm::kDiscMean);
-  double expected = 0.0;
-  for (int k = 0; k < 2; ++k) {
-    const double x = profile.falloff_per_mm[k] * radius;
-    expected += profile.c[k] * 2.0 * (1.0 - std::exp(-x) * (1.0 + x)) / (x * x);
+  using S = MeshSelfTerm;
+  // On this mesh the nearest neighbour lies outside the disc: the clamped mean is Rd(r_min).
+  ASSERT_GT(r_min[0], radius);
+  EXPECT_NEAR(MeshSelfResponse(field, 0, 0, areas[0], r_min[0], S::kClampedDiscMean),
+              profile.Eval(r_min[0]),
+              1e-12 * profile.Eval(r_min[0]));
+  // A clamp inside the disc: the closed form against the ring quadrature.
+  for (double f : {0.0, 0.05, 0.3, 0.9}) {
+    const double q = ClampedDiscMean(profile, radius, f * radius);
+    EXPECT_NEAR(
+        MeshSelfResponse(field, 0, 0, areas[0], f * radius, S::kClampedDiscMean), q, 1e-6 * q)
+        << f;
   }
-  EXPECT_NEAR(disc, expected, 1e-12 * expected);
-  EXPECT_DOUBLE_EQ(MeshSelfResponse(field, 0, 0, areas[0], MeshSelfTerm::kZeroDistance), 5.3);
+  // The unclamped disc mean ignores r_min; Rd(0) is the sum of the c_k.
+  const double disc = MeshSelfResponse(field, 0, 0, areas[0], r_min[0], S::kDiscMean);
+  EXPECT_NEAR(disc, ClampedDiscMean(profile, radius, 0.0), 1e-6 * disc);
+  EXPECT_DOUBLE_EQ(MeshSelfResponse(field, 0, 0, areas[0], r_min[0], S::kZeroDistance), 5.3);
 
   const PointLight light{{0.0, 0.0, 40.0}, 1.0};
-  MeshRenderOptions zero;
-  zero.self_term = MeshSelfTerm::kZeroDistance;
-  MeshRenderStats disc_stats, zero_stats;
-  const Frame a = RelightMesh(mesh, field, light, {}, &disc_stats);
+  MeshRenderOptions zero, unclamped;
+  zero.self_term = S::kZeroDistance;
+  unclamped.self_term = S::kDiscMean;
+  MeshRenderStats clamped_stats, disc_stats, zero_stats;
+  const Frame a = RelightMesh(mesh, field, light, {}, &clamped_stats);
   const Frame b = RelightMesh(mesh, field, light, zero, &zero_stats);
-  // The two differ exactly by sum_i E_i A_i (Rd(0) - disc mean_i) at each lit vertex.
+  const Frame c = RelightMesh(mesh, field, light, unclamped, &disc_stats);
+  // The renders differ exactly by sum_i E_i A_i (Rd(0) - clamped mean_i) at each lit vertex.
   const std::vector<Vec3> normals = VertexNormals(mesh);
   const std::vector<double> power =
       PointLightPower(mesh, normals, areas, MeshRayCaster(mesh), light);
   double diff_expected = 0.0;
   for (int v = 0; v < n; ++v) {
-    const double self_disc = MeshSelfResponse(field, v, 0, areas[v], MeshSelfTerm::kDiscMean);
-    const double d = power[v] * (5.3 - self_disc);
+    const double self = MeshSelfResponse(field, v, 0, areas[v], r_min[v], S::kClampedDiscMean);
+    const double d = power[v] * (5.3 - self);
     EXPECT_NEAR(b.at(v, 0) - a.at(v, 0), d, 1e-5 * b.at(v, 0)) << v;
     diff_expected += d;
   }
-  const double ratio = Total(b) / Total(a);
   std::printf(
-      "self term: disc mean %.4f vs Rd(0) %.4f at R = %.3f mm; relit total x%.3f with "
-      "Rd(0); self share %.1f %% (disc) vs %.1f %% (r -> 0)\n",
+      "self term at R = %.3f mm, r_min = %.3f mm: clamped %.4f, disc mean %.4f, Rd(0) %.4f; "
+      "relit total x%.3f (disc mean), x%.3f (Rd(0)) of the clamped one; self share %.1f %%, "
+      "%.1f %%, %.1f %%\n",
+      radius,
+      r_min[0],
+      profile.Eval(r_min[0]),
       disc,
       5.3,
-      radius,
-      ratio,
+      Total(c) / Total(a),
+      Total(b) / Total(a),
+      100 * clamped_stats.self_fraction,
       100 * disc_stats.self_fraction,
       100 * zero_stats.self_fraction);
   EXPECT_NEAR(Total(b) - Total(a), diff_expected, 1e-4 * Total(b));
-  EXPECT_GT(ratio, 1.2);  // the extrapolation would brighten this object by more than 20 %
+  // The extrapolation would brighten this object by more than 20 %, the disc mean by less.
+  EXPECT_GT(Total(b) / Total(a), 1.2);
+  EXPECT_GT(Total(c), Total(a));
+  EXPECT_LT(Total(c), Total(b));
 }
 
 TEST(MeshRender, LightBehindShowsOnlyScatteredLight) {
