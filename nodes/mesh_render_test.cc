@@ -488,6 +488,15 @@ TEST(MeshRender, RasteriserSilhouetteArea) {
   // The inscribed polyhedron's silhouette is ~0.2 % smaller (faces sag by ~r theta^2 / 6 at a
   // 4-degree edge angle) and the pixel boundary adds ~0.3 % noise on a 4000-pixel disc.
   EXPECT_NEAR(f.NumCovered(), expected, 0.01 * expected);
+  // Watertight: no background pixel inside the silhouette (a crack between two triangles whose
+  // shared edge runs through a pixel centre).
+  int cracks = 0;
+  for (int y = 1; y + 1 < f.height; ++y)
+    for (int x = 1; x + 1 < f.width; ++x)
+      cracks += f.triangle[y * f.width + x] < 0 && f.triangle[y * f.width + x - 1] >= 0 &&
+                f.triangle[y * f.width + x + 1] >= 0 && f.triangle[(y - 1) * f.width + x] >= 0 &&
+                f.triangle[(y + 1) * f.width + x] >= 0;
+  EXPECT_EQ(cracks, 0);
   // Centred: the disc's centroid lies at the image centre.
   double cx = 0.0, cy = 0.0;
   for (int y = 0; y < f.height; ++y)
