@@ -15,6 +15,7 @@
 #include <tbb/task_arena.h>
 
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <string>
@@ -74,6 +75,55 @@ void MakeDirectory(const std::string& dir) {
     throw DataError(dir + ": exists and is not a directory");
   fs::create_directories(dir, ec);
   if (ec) throw DataError(dir + ": cannot create directory: " + ec.message());
+}
+
+// When the list lies in a synthetic sweep's truth/ (truth/relight.csv, truth/heldout.csv) and its
+// frames are there too (truth/SUBDIR/NNNN.exr), prints each frame's log RMS against them and the
+// pooled one (docs/mesh.md's held-out error; lit vertex -1: no distance mask). Prints nothing
+// without them; a truth frame that cannot be read or has another size is said and skipped.
+void PrintAgainstTruth(const std::string& list_path,
+                       const std::string& subdir,
+                       const std::vector<std::pair<int, const Frame*>>& frames,
+                       const std::vector<int>& lit_vertex,
+                       const TriangleMesh& mesh,
+                       const RunInfo& info) {
+  const fs::path dir = fs::path(list_path).parent_path() / subdir;
+  for (const auto& [id, frame] : frames)
+    if (!fs::exists(dir / Numbered(id, ".exr"))) return;
+  HeldOutOptions options;
+  options.noise_floor = info.noise_floor;
+  options.saturation = info.saturation;
+  double sum_sq = 0.0;
+  int64_t scored = 0;
+  for (size_t k = 0; k < frames.size(); ++k) {
+    const std::string path = (dir / Numbered(frames[k].first, ".exr")).string();
+    try {
+      const Frame truth = ReadExrFrame(path, info.channels);
+      if (truth.width != mesh.num_vertices() || truth.height != 1)
+        throw DataError(path + ": not N x 1 for " + std::to_string(mesh.num_vertices()) +
+                        " vertices");
+      const HeldOutError e =
+          ComputeMeshHeldOutError(mesh, *frames[k].second, truth, lit_vertex[k], options);
+      std::fprintf(stderr,
+                   "render: %04d against %s: log RMS %.4f over %lld vertex values\n",
+                   frames[k].first,
+                   path.c_str(),
+                   e.overall.log_rms,
+                   static_cast<long long>(e.overall.num_scored));
+      if (e.overall.num_scored > 0) {
+        sum_sq += e.overall.log_rms * e.overall.log_rms * e.overall.num_scored;
+        scored += e.overall.num_scored;
+      }
+    } catch (const DataError& e) {
+      std::fprintf(stderr, "render: %04d not scored: %s\n", frames[k].first, e.what());
+    }
+  }
+  if (scored > 0)
+    std::fprintf(stderr,
+                 "render: against %s/: log RMS %.4f pooled over %lld vertex values\n",
+                 dir.string().c_str(),
+                 std::sqrt(sum_sq / scored),
+                 static_cast<long long>(scored));
 }
 
 int Usage(const std::string& what) {
@@ -179,6 +229,10 @@ int RunMeshRender(const RenderArgs& args, const RunFile& run) {
                  view.width,
                  view.height,
                  seconds());
+    std::vector<std::pair<int, const Frame*>> scored;
+    for (const Relit& r : all) scored.emplace_back(r.id, &r.vertex_frame);
+    PrintAgainstTruth(
+        args.relight_path, "relight", scored, std::vector<int>(all.size(), -1), mesh, run.info());
     return kExitOk;
   }
 
@@ -197,6 +251,13 @@ int RunMeshRender(const RenderArgs& args, const RunFile& run) {
                frames.size(),
                field.variant.name.c_str(),
                args.out_path.c_str());
+  std::vector<std::pair<int, const Frame*>> scored;
+  std::vector<int> lit;
+  for (size_t k = 0; k < frames.size(); ++k) {
+    scored.emplace_back(frames[k].first, &frames[k].second);
+    lit.push_back(rows[k].vertex);
+  }
+  PrintAgainstTruth(args.spots_path, "heldout", scored, lit, mesh, run.info());
   return kExitOk;
 }
 

@@ -217,29 +217,24 @@ cv::Mat RelitPairPicture(const TriangleMesh& mesh,
 }
 
 // ln(model / truth) RMS over the vertices and channels whose truth lies in [3 noise floors,
-// saturation), a non-positive prediction entering as kBadPredictionLogError; and the totals' ratio.
-json ScoreVertexFrames(const Frame& model, const Frame& truth, const RunInfo& info) {
-  const double lower = kHeldOutNoiseFloorFactor * info.noise_floor;
-  double sum_sq = 0.0, model_sum = 0.0, truth_sum = 0.0;
-  int64_t scored = 0, bad = 0;
+// saturation) (ComputeMeshHeldOutError without the distance mask), and the totals' ratio.
+json ScoreVertexFrames(const TriangleMesh& mesh,
+                       const Frame& model,
+                       const Frame& truth,
+                       const RunInfo& info) {
+  HeldOutOptions options;
+  options.noise_floor = info.noise_floor;
+  options.saturation = info.saturation;
+  const HeldOutError e = ComputeMeshHeldOutError(mesh, model, truth, -1, options);
+  double model_sum = 0.0, truth_sum = 0.0;
   for (size_t i = 0; i < truth.pixels.size(); ++i) {
-    const double t = truth.pixels[i], m = model.pixels[i];
-    if (std::isfinite(m)) model_sum += m;
-    if (std::isfinite(t)) truth_sum += t;
-    if (!std::isfinite(t) || !(t > 0.0) || t < lower || t >= info.saturation) continue;
-    double l = kBadPredictionLogError;
-    if (std::isfinite(m) && m > 0.0) {
-      l = std::log(m / t);
-    } else {
-      ++bad;
-    }
-    sum_sq += l * l;
-    ++scored;
+    if (std::isfinite(model.pixels[i])) model_sum += model.pixels[i];
+    if (std::isfinite(truth.pixels[i])) truth_sum += truth.pixels[i];
   }
-  return {{"log_rms", scored ? json(std::sqrt(sum_sq / scored)) : json()},
+  return {{"log_rms", std::isfinite(e.overall.log_rms) ? json(e.overall.log_rms) : json()},
           {"total_ratio", truth_sum > 0.0 ? json(model_sum / truth_sum) : json()},
-          {"scored", scored},
-          {"bad_predictions", bad}};
+          {"scored", e.overall.num_scored},
+          {"bad_predictions", e.overall.num_bad_prediction}};
 }
 
 std::vector<double> Values(const FieldMap& map) { return map.value; }
@@ -494,7 +489,7 @@ void WriteMeshReport(const RunFile& run,
         for (int v = 0; v < nv; ++v) {
           MeshRenderStats stats;
           const Frame model = RelightMesh(mesh, fields[v], row.light, {}, &stats);
-          json score = ScoreVertexFrames(model, truth, info);
+          json score = ScoreVertexFrames(mesh, model, truth, info);
           score["variant"] = info.variants[v].name;
           score["self_fraction"] = stats.self_fraction;
           light["variants"].push_back(score);

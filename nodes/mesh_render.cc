@@ -313,7 +313,7 @@ HeldOutError ComputeMeshHeldOutError(const TriangleMesh& mesh,
       predicted.num_channels() != truth.num_channels() || truth.num_channels() < 1)
     throw std::invalid_argument("ComputeMeshHeldOutError: frames must be N x 1 for " +
                                 std::to_string(n) + " vertices with equal channels");
-  if (lit_vertex < 0 || lit_vertex >= n)
+  if (lit_vertex < -1 || lit_vertex >= n)
     throw std::invalid_argument("ComputeMeshHeldOutError: lit vertex out of range");
   std::string why;
   if (!options.Check(&why)) throw std::invalid_argument("ComputeMeshHeldOutError: " + why);
@@ -324,7 +324,8 @@ HeldOutError ComputeMeshHeldOutError(const TriangleMesh& mesh,
   result.channel.resize(channels);
   std::vector<double> sum_sq(channels, 0.0);
   for (int o = 0; o < n; ++o) {
-    const bool near = Norm(mesh.positions[o] - mesh.positions[lit_vertex]) < min_dist;
+    const bool near =
+        lit_vertex >= 0 && Norm(mesh.positions[o] - mesh.positions[lit_vertex]) < min_dist;
     for (int ch = 0; ch < channels; ++ch) {
       HeldOutChannelError& e = result.channel[ch];
       if (near) {

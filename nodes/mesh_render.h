@@ -129,7 +129,8 @@ inline constexpr double kMeshHeldOutMinDistanceEdges = 1.5;
 // The held-out error of docs/mesh.md for one predicted vertex frame against its truth (both
 // N x 1 with equal channels): vertices closer than kMeshHeldOutMinDistanceEdges mean edge
 // lengths to the lit vertex count as near_spot; the rest as ComputeHeldOutError (model/
-// error_metric.h). std::invalid_argument on mismatched sizes or bad options.
+// error_metric.h). lit_vertex -1: no distance mask (a relit frame against its truth).
+// std::invalid_argument on mismatched sizes or bad options.
 HeldOutError ComputeMeshHeldOutError(const TriangleMesh& mesh,
                                      const Frame& predicted,
                                      const Frame& truth,

@@ -449,6 +449,13 @@ TEST(MeshRender, HeldOutMaskAsSpecified) {
   EXPECT_EQ(e.overall.num_below_floor, below) << e;
   EXPECT_EQ(e.overall.num_saturated, saturated) << e;
   EXPECT_EQ(e.overall.num_invalid_truth, invalid) << e;
+  // Without a lit vertex (a relit frame) nothing is masked by distance.
+  const HeldOutError all = ComputeMeshHeldOutError(mesh, pred, truth, -1, options);
+  EXPECT_EQ(all.overall.num_near_spot, 0);
+  EXPECT_EQ(all.overall.num_scored + all.overall.num_below_floor + all.overall.num_saturated +
+                all.overall.num_invalid_truth,
+            n);
+  EXPECT_GT(all.overall.log_rms, 0.1);  // the near vertices' wrong predictions now count
   // A prediction of 0 on a scored vertex enters as a bad prediction.
   int victim = -1;
   for (int v = 0; v < n && victim < 0; ++v)

@@ -213,6 +213,9 @@ TEST_F(MeshRenderCliTest, RelightAndSpotsMatchTheTruthWithinTheKnownFactor) {
                                  "--out",
                                  Path("relit")});
   ASSERT_EQ(r.exit_code, 0) << r;
+  // The list lies in the sweep's truth/: each light is scored against its truth frame.
+  EXPECT_THAT(r.err, HasSubstr("render: 0001 against ")) << r;
+  EXPECT_THAT(r.err, HasSubstr("log RMS 0.0488 pooled")) << r;  // ln 1.05
   for (const RelightRow& row : *lights_) {
     const std::string id = Numbered(row.id).substr(0, 4);
     const Frame model = ReadExrFrame(Path("relit/" + id + ".exr"), {"R", "G", "B"});
@@ -235,6 +238,7 @@ TEST_F(MeshRenderCliTest, RelightAndSpotsMatchTheTruthWithinTheKnownFactor) {
                                  "--out",
                                  Path("heldout")});
   ASSERT_EQ(s.exit_code, 0) << s;
+  EXPECT_THAT(s.err, HasSubstr("log RMS 0.0488 pooled")) << s;
   const Frame model = ReadExrFrame(Path("heldout/0001.exr"), {"R", "G", "B"});
   const Frame truth =
       ReadExrFrame((Sweep() / "truth" / "heldout" / "0001.exr").string(), {"R", "G", "B"});
