@@ -21,11 +21,12 @@
 //   mean = [r_min^2 Rd(r_min) + sum_k 2 c_k (G(d_k R) - G(d_k r_min)) / d_k^2] / R^2   otherwise,
 // G(x) = 1 - (1 + x) e^{-x} (dipoles: a 32-ring midpoint quadrature of the same mean). On a
 // regular mesh R ~ 0.53 edges < r_min, so the self term is Rd at the nearest sampled distance, as
-// the planar render clamps at 1 px (nodes/render.h). Why clamped: on the mesh_test scene of
-// `lucent synth` (docs/mesh.md "Render and report") the unclamped disc mean of the iso_shared
-// fits was 2.4x the true lit-vertex values and Rd(0) 5.6x, the clamped one 0.94x: the fitted
-// first terms are steep where no sample constrains them. MeshSelfTerm::kDiscMean (unclamped)
-// and kZeroDistance (Rd(0)) are kept for comparison (nodes/mesh_render_test.cc).
+// the planar render clamps at 1 px (nodes/render.h). Why clamped (docs/mesh.md "Render and
+// report" has the table): for exponential fits the three choices differ by a few per cent in the
+// relit totals, but a dipole's near field, never sampled, makes the unclamped disc mean 4-10x
+// the truth and Rd(0) diverge; on a skin1 sphere the iso_shared disc mean was 2.4x the true
+// lit-vertex values, Rd(0) 5.6x, the clamp 0.94x. MeshSelfTerm::kDiscMean (unclamped) and
+// kZeroDistance (Rd(0)) are kept for comparison (nodes/mesh_render_test.cc).
 //
 // Worked example: one vertex pair 10 mm apart, Rd = 2 e^{-0.5 r}, E_1 A_1 = 0.1, rho = 1:
 // the other vertex receives 0.1 * 2 e^{-5} = 1.348e-3.
