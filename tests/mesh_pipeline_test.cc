@@ -33,7 +33,7 @@ using testing::RunLucent;
 using testing::RunResult;
 
 // Bounds on the paper's Eq. 9 model (iso_shared). Measured on seeds 1-2 (docs/mesh.md
-// "Measured"): held-out 0.18, relit 0.16-0.17 log RMS, totals 0.96-0.98 of the truth; what is
+// "Measured"): held-out 0.18, relit 0.17-0.18 log RMS, totals 0.93-0.95 of the truth; what is
 // left is mostly the Monte Carlo noise of 8000 paths per lit vertex (logE 0.33). The synth is
 // deterministic for a seed, so CI sees seed 1's numbers; a model 25 % too bright or too dark
 // everywhere (ln 1.25 = 0.22 on top of the noise) fails these.
