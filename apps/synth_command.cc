@@ -9,6 +9,8 @@
 #include <csignal>
 #include <cstdio>
 #include <fstream>
+#include <functional>
+#include <memory>
 #include <sstream>
 #include <string>
 
@@ -28,6 +30,56 @@ extern "C" void OnSynthInterrupt(int) {
   g_stop.store(true);
   std::signal(SIGINT, SIG_DFL);
   std::signal(SIGTERM, SIG_DFL);
+}
+
+// The writer options of both scene kinds: threads, --force, the stop flag of Ctrl-C.
+SweepWriterOptions WriterOptions(const SynthArgs& args) {
+  SweepWriterOptions writer;
+  writer.threads = args.threads;
+  writer.overwrite = args.force;
+  g_stop.store(false);
+  writer.stop = &g_stop;
+  return writer;
+}
+
+// Progress on stderr: a bar on a terminal, a line every 5 s otherwise; `unit` names the frames.
+SweepProgressFn ProgressPrinter(const char* unit, std::chrono::steady_clock::time_point start) {
+  const bool tty = isatty(STDERR_FILENO) != 0;
+  auto last = std::make_shared<std::chrono::steady_clock::time_point>();
+  return [tty, last, unit, start](int done, int total) {
+    const auto now = std::chrono::steady_clock::now();
+    if (done < total && now - *last < std::chrono::milliseconds(tty ? 200 : 5000)) return;
+    *last = now;
+    const double s = std::chrono::duration<double>(now - start).count();
+    std::fprintf(stderr,
+                 "%ssynth: %d/%d %s (%.1f s)%s",
+                 tty ? "\r" : "",
+                 done,
+                 total,
+                 unit,
+                 s,
+                 tty ? (done >= total ? "\n" : "") : "\n");
+    std::fflush(stderr);
+  };
+}
+
+// Runs `synthesize` with Ctrl-C stopping it; the exit status of its errors (kExitOk otherwise).
+int RunInterruptible(const std::function<void()>& synthesize) {
+  auto previous_int = std::signal(SIGINT, OnSynthInterrupt);
+  auto previous_term = std::signal(SIGTERM, OnSynthInterrupt);
+  int status = kExitOk;
+  try {
+    synthesize();
+  } catch (const ConfigError& e) {
+    PrintError("synth", e.what());
+    status = kExitUsage;
+  } catch (const DataError& e) {
+    PrintError("synth", e.what());
+    status = kExitBadData;
+  }
+  std::signal(SIGINT, previous_int);
+  std::signal(SIGTERM, previous_term);
+  return status;
 }
 
 // `lucent synth` of a mesh scene (synth/mesh_scene.h): the scene text is read and parses as YAML.
@@ -51,27 +103,8 @@ int RunMeshSynth(const SynthArgs& args,
     PrintError("synth", e.what());
     return kExitUsage;
   }
-  SweepWriterOptions writer;
-  writer.threads = args.threads;
-  writer.overwrite = args.force;
-  g_stop.store(false);
-  writer.stop = &g_stop;
-  const bool tty = isatty(STDERR_FILENO) != 0;
-  auto last = std::chrono::steady_clock::time_point{};
-  const auto progress = [&](int done, int total) {
-    const auto now = std::chrono::steady_clock::now();
-    if (done < total && now - last < std::chrono::milliseconds(tty ? 200 : 5000)) return;
-    last = now;
-    const double s = std::chrono::duration<double>(now - start).count();
-    std::fprintf(stderr,
-                 "%ssynth: %d/%d vertex frames (%.1f s)%s",
-                 tty ? "\r" : "",
-                 done,
-                 total,
-                 s,
-                 tty ? (done >= total ? "\n" : "") : "\n");
-    std::fflush(stderr);
-  };
+  const SweepWriterOptions writer = WriterOptions(args);
+  const SweepProgressFn progress = ProgressPrinter("vertex frames", start);
   std::fprintf(stderr,
                "synth: %s: mesh scene, %s level set at %.3g mm, %s volume, %llu paths per "
                "frame, %llu per truth frame\n",
@@ -81,21 +114,10 @@ int RunMeshSynth(const SynthArgs& args,
                std::string(VolumeGeneratorName(scene.volume.generator)).c_str(),
                static_cast<unsigned long long>(scene.transport.paths),
                static_cast<unsigned long long>(scene.transport.truth_paths));
-  auto previous_int = std::signal(SIGINT, OnSynthInterrupt);
-  auto previous_term = std::signal(SIGTERM, OnSynthInterrupt);
-  int status = kExitOk;
   MeshSweepSummary summary;
-  try {
+  const int status = RunInterruptible([&] {
     summary = SynthesizeMeshSweep(scene, scene_text, args.out_dir, writer, progress);
-  } catch (const ConfigError& e) {
-    PrintError("synth", e.what());
-    status = kExitUsage;
-  } catch (const DataError& e) {
-    PrintError("synth", e.what());
-    status = kExitBadData;
-  }
-  std::signal(SIGINT, previous_int);
-  std::signal(SIGTERM, previous_term);
+  });
   if (status != kExitOk) return status;
   const double seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
@@ -161,27 +183,8 @@ int RunSynthCommand(const SynthArgs& args) {
     PrintError("synth", e.what());
     return kExitUsage;
   }
-  SweepWriterOptions writer;
-  writer.threads = args.threads;
-  writer.overwrite = args.force;
-  g_stop.store(false);
-  writer.stop = &g_stop;
-  const bool tty = isatty(STDERR_FILENO) != 0;
-  auto last = std::chrono::steady_clock::time_point{};
-  const auto progress = [&](int done, int total) {
-    const auto now = std::chrono::steady_clock::now();
-    if (done < total && now - last < std::chrono::milliseconds(tty ? 200 : 5000)) return;
-    last = now;
-    const double s = std::chrono::duration<double>(now - start).count();
-    std::fprintf(stderr,
-                 "%ssynth: %d/%d frames (%.1f s)%s",
-                 tty ? "\r" : "",
-                 done,
-                 total,
-                 s,
-                 tty ? (done >= total ? "\n" : "") : "\n");
-    std::fflush(stderr);
-  };
+  const SweepWriterOptions writer = WriterOptions(args);
+  const SweepProgressFn progress = ProgressPrinter("frames", start);
   const int truth_images =
       static_cast<int>(scene.truth.diffuse) + static_cast<int>(scene.truth.patterns.size());
   std::string truth_note;
@@ -203,21 +206,9 @@ int RunSynthCommand(const SynthArgs& args) {
                scene.sweep.pixel_pitch_mm,
                static_cast<unsigned long long>(scene.transport.paths),
                truth_note.c_str());
-  auto previous_int = std::signal(SIGINT, OnSynthInterrupt);
-  auto previous_term = std::signal(SIGTERM, OnSynthInterrupt);
-  int status = kExitOk;
   SweepWriteSummary summary;
-  try {
-    summary = SynthesizeSweep(scene, scene_text, args.out_dir, writer, progress);
-  } catch (const ConfigError& e) {
-    PrintError("synth", e.what());
-    status = kExitUsage;
-  } catch (const DataError& e) {
-    PrintError("synth", e.what());
-    status = kExitBadData;
-  }
-  std::signal(SIGINT, previous_int);
-  std::signal(SIGTERM, previous_term);
+  const int status = RunInterruptible(
+      [&] { summary = SynthesizeSweep(scene, scene_text, args.out_dir, writer, progress); });
   if (status != kExitOk) return status;
   const double seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();

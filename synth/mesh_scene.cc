@@ -1,4 +1,5 @@
 #include "synth/mesh_scene.h"
+#include "synth/staged_directory.h"
 
 #include "storage/errors.h"
 #include "storage/exr_io.h"
@@ -42,26 +43,7 @@ std::string Padded(int value, int digits) {
   return buffer;
 }
 
-// ".NAME" + suffix + PID: a hidden sibling of NAME owned by this process.
-std::string Hidden(const std::string& name, const std::string& suffix) {
-  return "." + name + suffix + std::to_string(getpid());
-}
 
-// Removes a directory tree on scope exit unless released.
-class TreeGuard {
- public:
-  explicit TreeGuard(fs::path path) : path_(std::move(path)) {}
-  ~TreeGuard() {
-    if (!path_.empty()) {
-      std::error_code ignored;
-      fs::remove_all(path_, ignored);
-    }
-  }
-  void Release() { path_.clear(); }
-
- private:
-  fs::path path_;
-};
 
 }  // namespace
 
@@ -249,16 +231,7 @@ MeshSweepSummary SynthesizeMeshSweep(const MeshSceneOptions& scene,
   std::string why;
   if (!scene.Check(&why)) throw ConfigError("mesh scene: " + why);
   if (writer.threads < 0) throw std::invalid_argument("SynthesizeMeshSweep: threads must be >= 0");
-  const fs::path out = fs::path(out_dir).lexically_normal();
-  const fs::path target = out.filename().empty() ? out.parent_path() : out;
-  std::error_code ec;
-  if (fs::exists(target, ec)) {
-    const bool empty_dir = fs::is_directory(target, ec) && fs::is_empty(target, ec);
-    if (!empty_dir && !writer.overwrite) {
-      throw ConfigError(out_dir + ": already exists and is not empty (overwrite is off)");
-    }
-    if (!fs::is_directory(target, ec)) throw ConfigError(out_dir + ": exists and is not a folder");
-  }
+  StagedDirectory::CheckTarget(out_dir, writer.overwrite);
 
   const std::unique_ptr<const MeshObject> object = MeshObject::Build(scene);
   const LevelSet& level_set = object->level_set;
@@ -286,17 +259,8 @@ MeshSweepSummary SynthesizeMeshSweep(const MeshSceneOptions& scene,
   const std::vector<PointLight> relights =
       RelightLights(mesh, normals, areas, caster, scene.sweep.relight_distance);
 
-  const fs::path parent = target.has_parent_path() ? target.parent_path() : fs::path(".");
-  fs::create_directories(parent, ec);
-  if (ec) throw DataError(parent.string() + ": cannot create (" + ec.message() + ")");
-  const std::string name = target.filename().string();
-  const fs::path temp = parent / Hidden(name, ".tmp-");
-  fs::remove_all(temp, ec);
-  fs::create_directories(temp / "frames", ec);
-  fs::create_directories(temp / "truth" / "heldout", ec);
-  fs::create_directories(temp / "truth" / "relight", ec);
-  if (ec) throw DataError(temp.string() + ": cannot create (" + ec.message() + ")");
-  TreeGuard guard(temp);
+  StagedDirectory staged(out_dir, {"frames", "truth/heldout", "truth/relight"});
+  const fs::path& temp = staged.path();
 
   MeshTransportOptions frame_transport = scene.transport;
   frame_transport.threads = 1;  // frames are the unit of parallelism
@@ -413,24 +377,7 @@ MeshSweepSummary SynthesizeMeshSweep(const MeshSceneOptions& scene,
   manifest.saturation = scene.camera.saturation;
   WriteSweepManifest(temp.string(), manifest);
 
-  // Into place: an existing OUT is moved aside first and removed only once the new one is there.
-  if (fs::exists(target, ec)) {
-    const fs::path old = parent / Hidden(name, ".old-");
-    fs::remove_all(old, ec);
-    fs::rename(target, old, ec);
-    if (ec) throw DataError(out_dir + ": cannot replace (" + ec.message() + ")");
-    fs::rename(temp, target, ec);
-    if (ec) {
-      std::error_code ignored;
-      fs::rename(old, target, ignored);
-      throw DataError(out_dir + ": cannot replace (" + ec.message() + ")");
-    }
-    fs::remove_all(old, ec);
-  } else {
-    fs::rename(temp, target, ec);
-    if (ec) throw DataError(out_dir + ": cannot create (" + ec.message() + ")");
-  }
-  guard.Release();
+  staged.Commit();
 
   summary.vertices = n;
   summary.triangles = mesh.num_triangles();

@@ -1,4 +1,5 @@
 #include "synth/sweep_writer.h"
+#include "synth/staged_directory.h"
 #include "synth/split_mix.h"
 
 #include "storage/errors.h"
@@ -44,14 +45,6 @@ std::string Padded(int value, int digits) {
   return buffer;
 }
 
-// ".NAME" + suffix + PID: a hidden sibling of NAME owned by this process.
-std::string Hidden(const std::string& name, const std::string& suffix) {
-  std::string out = ".";
-  out.append(name);
-  out.append(suffix);
-  out.append(std::to_string(getpid()));
-  return out;
-}
 
 void WriteText(const fs::path& path, const std::string& text) {
   std::ofstream file(path, std::ios::trunc);
@@ -60,21 +53,6 @@ void WriteText(const fs::path& path, const std::string& text) {
   if (!file) throw DataError(path.string() + ": cannot write");
 }
 
-// Removes a directory tree on scope exit unless released.
-class TreeGuard {
- public:
-  explicit TreeGuard(fs::path path) : path_(std::move(path)) {}
-  ~TreeGuard() {
-    if (!path_.empty()) {
-      std::error_code ignored;
-      fs::remove_all(path_, ignored);
-    }
-  }
-  void Release() { path_.clear(); }
-
- private:
-  fs::path path_;
-};
 
 void CheckRendered(const Frame& f,
                    const SweepPlan& plan,
@@ -136,27 +114,9 @@ SweepWriteSummary WriteSweep(const std::string& out_dir,
   std::string why;
   if (!camera.Check(&why)) throw std::invalid_argument("WriteSweep: camera: " + why);
   if (!options.Check(&why)) throw std::invalid_argument("WriteSweep: " + why);
-  const fs::path out = fs::path(out_dir).lexically_normal();
-  const fs::path target = out.filename().empty() ? out.parent_path() : out;
-  std::error_code ec;
-  if (fs::exists(target, ec)) {
-    const bool empty_dir = fs::is_directory(target, ec) && fs::is_empty(target, ec);
-    if (!empty_dir && !options.overwrite) {
-      throw ConfigError(out_dir + ": already exists and is not empty (overwrite is off)");
-    }
-    if (!fs::is_directory(target, ec)) throw ConfigError(out_dir + ": exists and is not a folder");
-  }
-  const fs::path parent = target.has_parent_path() ? target.parent_path() : fs::path(".");
-  fs::create_directories(parent, ec);
-  if (ec) throw DataError(parent.string() + ": cannot create (" + ec.message() + ")");
-
-  const std::string name = target.filename().string();
-  const fs::path temp = parent / Hidden(name, ".tmp-");
-  fs::remove_all(temp, ec);
-  fs::create_directories(temp / "frames", ec);
-  fs::create_directories(temp / "truth" / "heldout", ec);
-  if (ec) throw DataError(temp.string() + ": cannot create (" + ec.message() + ")");
-  TreeGuard guard(temp);
+  StagedDirectory::CheckTarget(out_dir, options.overwrite);
+  StagedDirectory staged(out_dir, {"frames", "truth/heldout"});
+  const fs::path& temp = staged.path();
 
   SweepManifest manifest = manifest_info;
   manifest.format = kSweepFormat;
@@ -245,24 +205,7 @@ SweepWriteSummary WriteSweep(const std::string& out_dir,
   }
   WriteSweepManifest(temp.string(), manifest);
 
-  // Into place: an existing OUT is moved aside first and removed only once the new one is there.
-  if (fs::exists(target, ec)) {
-    const fs::path old = parent / Hidden(name, ".old-");
-    fs::remove_all(old, ec);
-    fs::rename(target, old, ec);
-    if (ec) throw DataError(out_dir + ": cannot replace (" + ec.message() + ")");
-    fs::rename(temp, target, ec);
-    if (ec) {
-      std::error_code ignored;
-      fs::rename(old, target, ignored);
-      throw DataError(out_dir + ": cannot replace (" + ec.message() + ")");
-    }
-    fs::remove_all(old, ec);
-  } else {
-    fs::rename(temp, target, ec);
-    if (ec) throw DataError(out_dir + ": cannot create (" + ec.message() + ")");
-  }
-  guard.Release();
+  staged.Commit();
 
   summary.frames = num_frames;
   summary.heldout = num_heldout;
