@@ -875,38 +875,13 @@ void WriteReport(const RunFile& run,
   report["heldout"] = heldout;
 
   // Provenance.
-  json counters = json::object();
-  for (const std::string& name : info.counter_names) counters[name] = run.GetCounter(name);
-  json frames = json::object();
-  for (const FrameRecord& r : run.ReadFrames()) {
-    const std::string s = ToString(r.status);
-    frames[s] = frames.value(s, 0) + 1;
-  }
-  report["provenance"] = {{"sweep_dir", args.sweep_dir},
-                          {"sweep_fingerprint", info.sweep_fingerprint},
-                          {"config", info.config_fingerprint},
-                          {"lucent_version", LUCENT_VERSION},
-                          {"run_commits", run.commit_count()},
-                          {"counters", counters},
-                          {"frames", frames}};
-  files->push_back("report.json");
-  files->push_back("report.html");
-  report["files"] = *files;
+  report["provenance"] = ProvenanceJson(run, args.sweep_dir);
 
-  {
-    std::ofstream out(dir / "report.json");
-    out << report.dump(1) << "\n";
-    if (!out) throw DataError((dir / "report.json").string() + ": cannot be written");
-  }
+  WriteReportJson(dir, &report, files);
 
   // The page.
   std::ostringstream h;
-  h << "<!DOCTYPE html>\n<html><head><meta charset=\"utf-8\"><title>Lucent report: "
-    << Html(run.path()) << "</title>\n<style>body{font-family:sans-serif;max-width:1300px;"
-    << "margin:1em auto;padding:0 1em}table{border-collapse:collapse}td,th{border:1px solid #bbb;"
-    << "padding:2px 8px;text-align:right}th{background:#eee}td:first-child{text-align:left}"
-    << "figure{display:inline-block;margin:6px;vertical-align:top}pre{background:#f4f4f4;"
-    << "padding:6px;white-space:pre-wrap}.note{color:#555}</style></head><body>\n";
+  HtmlHead(h, run.path());
   h << "<h1>Lucent report</h1>\n<p>Run file <code>" << Html(run.path()) << "</code>: " << info.width
     << " &times; " << info.height << " px at " << Num(info.pixel_pitch_mm) << " mm, channels";
   for (const std::string& c : info.channels) h << " " << Html(c);
@@ -992,11 +967,8 @@ void WriteReport(const RunFile& run,
     << Html(best) << " (solid, averaged over 16 directions) and the dipoles (dashed).</p>\n";
   for (const json& f : fig3) figure(f["file"], f["label"].get<std::string>() + " logE point");
   h << "<h2>Provenance</h2>\n<table>";
-  for (const auto& [name, value] : counters.items())
-    h << "<tr><td>" << Html(name) << "</td><td>" << value.get<int64_t>() << "</td></tr>";
-  for (const auto& [name, value] : frames.items())
-    h << "<tr><td>frames " << Html(name) << "</td><td>" << value.get<int64_t>() << "</td></tr>";
-  h << "<tr><td>commits</td><td>" << run.commit_count() << "</td></tr></table>\n";
+  HtmlProvenanceRows(h, report["provenance"]);
+  h << "</table>\n";
   h << "<h3>Sweep" << (args.sweep_dir.empty() ? "" : " " + Html(args.sweep_dir))
     << "</h3>\n<details><summary>its fingerprint: manifest, every frame's name and size"
     << "</summary><pre>" << Html(info.sweep_fingerprint)
@@ -1005,6 +977,52 @@ void WriteReport(const RunFile& run,
   std::ofstream out(dir / "report.html");
   out << h.str();
   if (!out) throw DataError((dir / "report.html").string() + ": cannot be written");
+}
+
+json ProvenanceJson(const RunFile& run, const std::string& sweep_dir) {
+  const RunInfo& info = run.info();
+  json counters = json::object();
+  for (const std::string& name : info.counter_names) counters[name] = run.GetCounter(name);
+  json frames = json::object();
+  for (const FrameRecord& r : run.ReadFrames()) {
+    const std::string s = ToString(r.status);
+    frames[s] = frames.value(s, 0) + 1;
+  }
+  return {{"sweep_dir", sweep_dir},
+          {"sweep_fingerprint", info.sweep_fingerprint},
+          {"config", info.config_fingerprint},
+          {"lucent_version", LUCENT_VERSION},
+          {"run_commits", run.commit_count()},
+          {"counters", counters},
+          {"frames", frames}};
+}
+
+void WriteReportJson(const std::filesystem::path& dir,
+                     json* report,
+                     std::vector<std::string>* files) {
+  files->push_back("report.json");
+  files->push_back("report.html");
+  (*report)["files"] = *files;
+  std::ofstream out(dir / "report.json");
+  out << report->dump(1) << "\n";
+  if (!out) throw DataError((dir / "report.json").string() + ": cannot be written");
+}
+
+void HtmlProvenanceRows(std::ostream& h, const json& provenance) {
+  for (const auto& [name, value] : provenance["counters"].items())
+    h << "<tr><td>" << Html(name) << "</td><td>" << value.get<int64_t>() << "</td></tr>";
+  for (const auto& [name, value] : provenance["frames"].items())
+    h << "<tr><td>frames " << Html(name) << "</td><td>" << value.get<int64_t>() << "</td></tr>";
+  h << "<tr><td>commits</td><td>" << provenance["run_commits"].get<int64_t>() << "</td></tr>";
+}
+
+void HtmlHead(std::ostream& h, const std::string& run_path) {
+  h << "<!DOCTYPE html>\n<html><head><meta charset=\"utf-8\"><title>Lucent report: "
+    << Html(run_path) << "</title>\n<style>body{font-family:sans-serif;max-width:1300px;"
+    << "margin:1em auto;padding:0 1em}table{border-collapse:collapse}td,th{border:1px solid #bbb;"
+    << "padding:2px 8px;text-align:right}th{background:#eee}td:first-child{text-align:left}"
+    << "figure{display:inline-block;margin:6px;vertical-align:top}pre{background:#f4f4f4;"
+    << "padding:6px;white-space:pre-wrap}.note{color:#555}</style></head><body>\n";
 }
 
 }  // namespace report

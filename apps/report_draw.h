@@ -8,9 +8,11 @@
 #include "storage/run_file.h"
 #include "storage/sweep_manifest.h"
 
+#include <nlohmann/json.hpp>
 #include <opencv2/core.hpp>
 
 #include <filesystem>
+#include <ostream>
 #include <string>
 #include <vector>
 
@@ -50,6 +52,18 @@ cv::Mat Fig3Picture(const Fig3Point& f,
                     const std::string& title);
 // Text escaped for HTML.
 std::string Html(const std::string& text);
+
+// report["provenance"]: the sweep, fingerprints, version, commits, counters, frames per status.
+nlohmann::json ProvenanceJson(const RunFile& run, const std::string& sweep_dir);
+// Adds report.json and report.html to `files`, stores the list in report["files"] and writes
+// dir/report.json; DataError when it cannot.
+void WriteReportJson(const std::filesystem::path& dir,
+                     nlohmann::json* report,
+                     std::vector<std::string>* files);
+// The provenance table's rows (counters, frames per status, commits) of ProvenanceJson's record.
+void HtmlProvenanceRows(std::ostream& h, const nlohmann::json& provenance);
+// The page's head and style, up to and including <body>.
+void HtmlHead(std::ostream& h, const std::string& run_path);
 
 // The state of the optional --sweep: usable (readable and the run's own), or why not.
 struct SweepState {

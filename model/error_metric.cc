@@ -134,63 +134,50 @@ std::ostream& operator<<(std::ostream& os, const HeldOutError& error) {
 
 namespace {
 
-template <typename T>
-HeldOutError HeldOut(const T* predicted,
-                     const T* truth,
-                     int width,
-                     int height,
-                     int num_channels,
-                     double spot_x_px,
-                     double spot_y_px,
-                     const HeldOutOptions& options) {
-  if (width < 0 || height < 0 || num_channels < 1)
-    throw std::invalid_argument("ComputeHeldOutError: bad frame size");
-  if (!std::isfinite(spot_x_px) || !std::isfinite(spot_y_px))
-    throw std::invalid_argument("ComputeHeldOutError: spot position is not finite");
-  std::string why;
-  if (!options.Check(&why)) throw std::invalid_argument("ComputeHeldOutError: " + why);
-
+// The held-out error over n points of num_channels values, skipping the points `near_spot` says.
+template <typename T, typename NearSpot>
+HeldOutError HeldOutMasked(const T* predicted,
+                           const T* truth,
+                           int64_t n,
+                           int num_channels,
+                           const NearSpot& near_spot,
+                           const HeldOutOptions& options) {
   const double lower = kHeldOutNoiseFloorFactor * options.noise_floor;
-  const double min_dist_sq = kHeldOutMinSpotDistancePx * kHeldOutMinSpotDistancePx;
   HeldOutError result;
   result.channel.resize(num_channels);
   std::vector<double> sum_sq(num_channels, 0.0);
-  for (int r = 0; r < height; ++r) {
-    for (int c = 0; c < width; ++c) {
-      const double dx = c + 0.5 - spot_x_px;
-      const double dy = r + 0.5 - spot_y_px;
-      const bool near_spot = dx * dx + dy * dy < min_dist_sq;
-      for (int ch = 0; ch < num_channels; ++ch) {
-        HeldOutChannelError& e = result.channel[ch];
-        if (near_spot) {
-          ++e.num_near_spot;
-          continue;
-        }
-        const size_t k = (static_cast<size_t>(r) * width + c) * num_channels + ch;
-        const double t = static_cast<double>(truth[k]);
-        if (!std::isfinite(t) || !(t > 0.0)) {
-          ++e.num_invalid_truth;
-          continue;
-        }
-        if (t < lower) {
-          ++e.num_below_floor;
-          continue;
-        }
-        if (t >= options.saturation) {
-          ++e.num_saturated;
-          continue;
-        }
-        const double p = static_cast<double>(predicted[k]);
-        double log_e;
-        if (std::isfinite(p) && p > 0.0) {
-          log_e = std::log(p) - std::log(t);
-        } else {
-          log_e = kBadPredictionLogError;
-          ++e.num_bad_prediction;
-        }
-        sum_sq[ch] += log_e * log_e;
-        ++e.num_scored;
+  for (int64_t i = 0; i < n; ++i) {
+    const bool near = near_spot(i);
+    for (int ch = 0; ch < num_channels; ++ch) {
+      HeldOutChannelError& e = result.channel[ch];
+      if (near) {
+        ++e.num_near_spot;
+        continue;
       }
+      const size_t k = static_cast<size_t>(i) * num_channels + ch;
+      const double t = static_cast<double>(truth[k]);
+      if (!std::isfinite(t) || !(t > 0.0)) {
+        ++e.num_invalid_truth;
+        continue;
+      }
+      if (t < lower) {
+        ++e.num_below_floor;
+        continue;
+      }
+      if (t >= options.saturation) {
+        ++e.num_saturated;
+        continue;
+      }
+      const double p = static_cast<double>(predicted[k]);
+      double log_e;
+      if (std::isfinite(p) && p > 0.0) {
+        log_e = std::log(p) - std::log(t);
+      } else {
+        log_e = kBadPredictionLogError;
+        ++e.num_bad_prediction;
+      }
+      sum_sq[ch] += log_e * log_e;
+      ++e.num_scored;
     }
   }
   double total_sq = 0.0;
@@ -208,6 +195,31 @@ HeldOutError HeldOut(const T* predicted,
   }
   if (all.num_scored > 0) all.log_rms = std::sqrt(total_sq / static_cast<double>(all.num_scored));
   return result;
+}
+
+template <typename T>
+HeldOutError HeldOut(const T* predicted,
+                     const T* truth,
+                     int width,
+                     int height,
+                     int num_channels,
+                     double spot_x_px,
+                     double spot_y_px,
+                     const HeldOutOptions& options) {
+  if (width < 0 || height < 0 || num_channels < 1)
+    throw std::invalid_argument("ComputeHeldOutError: bad frame size");
+  if (!std::isfinite(spot_x_px) || !std::isfinite(spot_y_px))
+    throw std::invalid_argument("ComputeHeldOutError: spot position is not finite");
+  std::string why;
+  if (!options.Check(&why)) throw std::invalid_argument("ComputeHeldOutError: " + why);
+  const double min_dist_sq = kHeldOutMinSpotDistancePx * kHeldOutMinSpotDistancePx;
+  const auto near_spot = [&](int64_t i) {
+    const double dx = static_cast<double>(i % std::max(width, 1)) + 0.5 - spot_x_px;
+    const double dy = static_cast<double>(i / std::max(width, 1)) + 0.5 - spot_y_px;
+    return dx * dx + dy * dy < min_dist_sq;
+  };
+  return HeldOutMasked(predicted, truth, static_cast<int64_t>(width) * height, num_channels,
+                       near_spot, options);
 }
 
 }  // namespace
@@ -232,6 +244,22 @@ HeldOutError ComputeHeldOutError(const double* predicted,
                                  double spot_y_px,
                                  const HeldOutOptions& options) {
   return HeldOut(predicted, truth, width, height, num_channels, spot_x_px, spot_y_px, options);
+}
+
+HeldOutError ComputeHeldOutError(const float* predicted,
+                                 const float* truth,
+                                 const std::vector<bool>& near_spot,
+                                 int num_channels,
+                                 const HeldOutOptions& options) {
+  if (num_channels < 1) throw std::invalid_argument("ComputeHeldOutError: bad frame size");
+  std::string why;
+  if (!options.Check(&why)) throw std::invalid_argument("ComputeHeldOutError: " + why);
+  return HeldOutMasked(predicted,
+                       truth,
+                       static_cast<int64_t>(near_spot.size()),
+                       num_channels,
+                       [&near_spot](int64_t i) { return static_cast<bool>(near_spot[i]); },
+                       options);
 }
 
 }  // namespace lucent

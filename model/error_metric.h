@@ -148,6 +148,14 @@ HeldOutError ComputeHeldOutError(const float* predicted,
                                  double spot_x_px,
                                  double spot_y_px,
                                  const HeldOutOptions& options);
+// The same for points that are not a pixel grid (a mesh's vertex frames, nodes/mesh_render.h):
+// near_spot.size() points of num_channels values each, and the points near_spot marks are not
+// scored (counted as near the spot) instead of those within 1.5 px of a spot.
+HeldOutError ComputeHeldOutError(const float* predicted,
+                                 const float* truth,
+                                 const std::vector<bool>& near_spot,
+                                 int num_channels,
+                                 const HeldOutOptions& options);
 // As above for frames of doubles.
 HeldOutError ComputeHeldOutError(const double* predicted,
                                  const double* truth,

@@ -317,60 +317,13 @@ HeldOutError ComputeMeshHeldOutError(const TriangleMesh& mesh,
     throw std::invalid_argument("ComputeMeshHeldOutError: lit vertex out of range");
   std::string why;
   if (!options.Check(&why)) throw std::invalid_argument("ComputeMeshHeldOutError: " + why);
-  const int channels = truth.num_channels();
-  const double lower = kHeldOutNoiseFloorFactor * options.noise_floor;
   const double min_dist = kMeshHeldOutMinDistanceEdges * MeanEdgeLength(mesh);
-  HeldOutError result;
-  result.channel.resize(channels);
-  std::vector<double> sum_sq(channels, 0.0);
-  for (int o = 0; o < n; ++o) {
-    const bool near =
-        lit_vertex >= 0 && Norm(mesh.positions[o] - mesh.positions[lit_vertex]) < min_dist;
-    for (int ch = 0; ch < channels; ++ch) {
-      HeldOutChannelError& e = result.channel[ch];
-      if (near) {
-        ++e.num_near_spot;
-        continue;
-      }
-      const double t = truth.at(o, 0, ch);
-      if (!std::isfinite(t) || !(t > 0.0)) {
-        ++e.num_invalid_truth;
-        continue;
-      }
-      if (t < lower) {
-        ++e.num_below_floor;
-        continue;
-      }
-      if (t >= options.saturation) {
-        ++e.num_saturated;
-        continue;
-      }
-      const double p = predicted.at(o, 0, ch);
-      double log_e = kBadPredictionLogError;
-      if (std::isfinite(p) && p > 0.0) {
-        log_e = std::log(p) - std::log(t);
-      } else {
-        ++e.num_bad_prediction;
-      }
-      sum_sq[ch] += log_e * log_e;
-      ++e.num_scored;
-    }
-  }
-  double total_sq = 0.0;
-  HeldOutChannelError& all = result.overall;
-  for (int ch = 0; ch < channels; ++ch) {
-    HeldOutChannelError& e = result.channel[ch];
-    if (e.num_scored > 0) e.log_rms = std::sqrt(sum_sq[ch] / static_cast<double>(e.num_scored));
-    total_sq += sum_sq[ch];
-    all.num_scored += e.num_scored;
-    all.num_bad_prediction += e.num_bad_prediction;
-    all.num_near_spot += e.num_near_spot;
-    all.num_invalid_truth += e.num_invalid_truth;
-    all.num_below_floor += e.num_below_floor;
-    all.num_saturated += e.num_saturated;
-  }
-  if (all.num_scored > 0) all.log_rms = std::sqrt(total_sq / static_cast<double>(all.num_scored));
-  return result;
+  std::vector<bool> near(n, false);
+  if (lit_vertex >= 0)
+    for (int o = 0; o < n; ++o)
+      near[o] = Norm(mesh.positions[o] - mesh.positions[lit_vertex]) < min_dist;
+  return ComputeHeldOutError(
+      predicted.pixels.data(), truth.pixels.data(), near, truth.num_channels(), options);
 }
 
 HeldOutSummary EvaluateMeshHeldOut(const TriangleMesh& mesh,
@@ -381,10 +334,7 @@ HeldOutSummary EvaluateMeshHeldOut(const TriangleMesh& mesh,
   const std::filesystem::path truth = std::filesystem::path(sweep_dir) / "truth";
   const std::vector<MeshLightRow> rows =
       ReadMeshLightsCsv((truth / "heldout.csv").string(), "id", mesh.num_vertices());
-  const int channels = NumChannels(field);
-  std::vector<double> sum(channels + 1, 0.0);
-  std::vector<int64_t> count(channels + 1, 0);
-  HeldOutSummary out;
+  HeldOutPool pool(NumChannels(field));
   for (const MeshLightRow& row : rows) {
     char name[16];
     std::snprintf(name, sizeof name, "%04d.exr", row.frame);
@@ -397,21 +347,9 @@ HeldOutSummary EvaluateMeshHeldOut(const TriangleMesh& mesh,
     const Frame predicted = PredictMeshHeldOut(mesh, field, row.vertex);
     const HeldOutError e =
         ComputeMeshHeldOutError(mesh, predicted, true_frame, row.vertex, options);
-    for (int ch = 0; ch <= channels; ++ch) {
-      const HeldOutChannelError& c = ch < channels ? e.channel[ch] : e.overall;
-      if (c.num_scored == 0) continue;
-      sum[ch] += c.log_rms * c.log_rms * static_cast<double>(c.num_scored);
-      count[ch] += c.num_scored;
-    }
-    out.num_bad_prediction += e.overall.num_bad_prediction;
-    ++out.frames;
+    pool.Add(e);
   }
-  const double nan = std::numeric_limits<double>::quiet_NaN();
-  for (int ch = 0; ch < channels; ++ch)
-    out.channel_log_rms.push_back(count[ch] ? std::sqrt(sum[ch] / count[ch]) : nan);
-  out.log_rms = count[channels] ? std::sqrt(sum[channels] / count[channels]) : nan;
-  out.num_scored = count[channels];
-  return out;
+  return pool.Summary();
 }
 
 // --- the rasteriser ---

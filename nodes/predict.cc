@@ -143,15 +143,39 @@ std::ostream& operator<<(std::ostream& os, const HeldOutSummary& s) {
             << ", bad=" << s.num_bad_prediction << "}";
 }
 
+HeldOutPool::HeldOutPool(int num_channels)
+    : channels_(num_channels), sum_(num_channels + 1, 0.0), count_(num_channels + 1, 0) {}
+
+void HeldOutPool::Add(const HeldOutError& e) {
+  for (int ch = 0; ch <= channels_; ++ch) {
+    const HeldOutChannelError& c = ch < channels_ ? e.channel[ch] : e.overall;
+    if (c.num_scored == 0) continue;
+    sum_[ch] += c.log_rms * c.log_rms * static_cast<double>(c.num_scored);
+    count_[ch] += c.num_scored;
+  }
+  bad_ += e.overall.num_bad_prediction;
+  ++frames_;
+}
+
+HeldOutSummary HeldOutPool::Summary() const {
+  HeldOutSummary out;
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  for (int ch = 0; ch < channels_; ++ch)
+    out.channel_log_rms.push_back(count_[ch] ? std::sqrt(sum_[ch] / count_[ch]) : nan);
+  out.log_rms = count_[channels_] ? std::sqrt(sum_[channels_] / count_[channels_]) : nan;
+  out.num_scored = count_[channels_];
+  out.num_bad_prediction = bad_;
+  out.frames = frames_;
+  return out;
+}
+
 HeldOutSummary EvaluateHeldOut(const FittedField& field,
                                const std::string& sweep_dir,
                                const HeldOutOptions& options) {
   const std::filesystem::path truth = std::filesystem::path(sweep_dir) / "truth";
   const std::vector<SpotRow> spots = ReadSpotsCsv((truth / "heldout.csv").string());
   const int channels = static_cast<int>(field.channels.size());
-  std::vector<double> sum(channels + 1, 0.0);
-  std::vector<int64_t> count(channels + 1, 0);
-  HeldOutSummary out;
+  HeldOutPool pool(channels);
   for (const SpotRow& spot : spots) {
     char name[16];
     std::snprintf(name, sizeof name, "%04d.exr", spot.id);
@@ -170,21 +194,9 @@ HeldOutSummary EvaluateHeldOut(const FittedField& field,
                                                spot.x_px,
                                                spot.y_px,
                                                options);
-    for (int ch = 0; ch <= channels; ++ch) {
-      const HeldOutChannelError& c = ch < channels ? e.channel[ch] : e.overall;
-      if (c.num_scored == 0) continue;
-      sum[ch] += c.log_rms * c.log_rms * static_cast<double>(c.num_scored);
-      count[ch] += c.num_scored;
-    }
-    out.num_bad_prediction += e.overall.num_bad_prediction;
-    ++out.frames;
+    pool.Add(e);
   }
-  const double nan = std::numeric_limits<double>::quiet_NaN();
-  for (int ch = 0; ch < channels; ++ch)
-    out.channel_log_rms.push_back(count[ch] ? std::sqrt(sum[ch] / count[ch]) : nan);
-  out.log_rms = count[channels] ? std::sqrt(sum[channels] / count[channels]) : nan;
-  out.num_scored = count[channels];
-  return out;
+  return pool.Summary();
 }
 
 }  // namespace lucent

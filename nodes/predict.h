@@ -83,6 +83,22 @@ struct HeldOutSummary {
 
 std::ostream& operator<<(std::ostream& os, const HeldOutSummary& summary);
 
+// Pools the held-out errors of several frames into one HeldOutSummary: the RMS over every scored
+// pixel (per channel and over all channels) of all frames added.
+class HeldOutPool {
+ public:
+  explicit HeldOutPool(int num_channels);
+  void Add(const HeldOutError& error);
+  HeldOutSummary Summary() const;
+
+ private:
+  int channels_;
+  std::vector<double> sum_;
+  std::vector<int64_t> count_;
+  int frames_ = 0;
+  int64_t bad_ = 0;
+};
+
 // Predicts every held-out spot of `sweep_dir` and scores it against its true frame. DataError
 // when the sweep has no truth/heldout.csv or a frame is missing or of another size.
 HeldOutSummary EvaluateHeldOut(const FittedField& field,
