@@ -569,28 +569,9 @@ void WriteReport(const RunFile& run,
       {"best_variant", best}};
 
   // Table 1.
-  json table = json::array();
   std::vector<Table1Row> rows;
-  for (int v = 0; v < nv; ++v) {
-    rows.push_back(ComputeTable1Row(points[v], summary[v]));
-    const Table1Row& r = rows.back();
-    std::ostringstream kind;
-    kind << r.spec.kind;
-    table.push_back({{"variant", r.spec.name},
-                     {"kind", kind.str()},
-                     {"num_segments", r.spec.num_segments},
-                     {"shared_falloff", r.spec.shared_falloff},
-                     {"mean_log_error", r.summary.mean_log_error},
-                     {"recomputed_mean_log_error", r.recomputed_mean_log_error},
-                     {"points_in_mean", r.points_in_mean},
-                     {"fitted", r.summary.num_fitted},
-                     {"failed", r.summary.num_failed},
-                     {"interpolated", r.summary.num_interpolated},
-                     {"no_samples", r.summary.num_no_samples},
-                     {"mean_terms", r.summary.mean_num_terms},
-                     {"ms_per_point", r.summary.ms_per_point}});
-  }
-  report["table1"] = table;
+  for (int v = 0; v < nv; ++v) rows.push_back(ComputeTable1Row(points[v], summary[v]));
+  report["table1"] = Table1Json(rows);
 
   // Maps.
   json maps = json::array();
@@ -977,6 +958,28 @@ void WriteReport(const RunFile& run,
   std::ofstream out(dir / "report.html");
   out << h.str();
   if (!out) throw DataError((dir / "report.html").string() + ": cannot be written");
+}
+
+json Table1Json(const std::vector<Table1Row>& rows) {
+  json table = json::array();
+  for (const Table1Row& r : rows) {
+    std::ostringstream kind;
+    kind << r.spec.kind;
+    table.push_back({{"variant", r.spec.name},
+                     {"kind", kind.str()},
+                     {"num_segments", r.spec.num_segments},
+                     {"shared_falloff", r.spec.shared_falloff},
+                     {"mean_log_error", r.summary.mean_log_error},
+                     {"recomputed_mean_log_error", r.recomputed_mean_log_error},
+                     {"points_in_mean", r.points_in_mean},
+                     {"fitted", r.summary.num_fitted},
+                     {"failed", r.summary.num_failed},
+                     {"interpolated", r.summary.num_interpolated},
+                     {"no_samples", r.summary.num_no_samples},
+                     {"mean_terms", r.summary.mean_num_terms},
+                     {"ms_per_point", r.summary.ms_per_point}});
+  }
+  return table;
 }
 
 json ProvenanceJson(const RunFile& run, const std::string& sweep_dir) {

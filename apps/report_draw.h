@@ -53,6 +53,8 @@ cv::Mat Fig3Picture(const Fig3Point& f,
 // Text escaped for HTML.
 std::string Html(const std::string& text);
 
+// report["table1"]: one record per variant (the paper's Table 1 and its counts).
+nlohmann::json Table1Json(const std::vector<Table1Row>& rows);
 // report["provenance"]: the sweep, fingerprints, version, commits, counters, frames per status.
 nlohmann::json ProvenanceJson(const RunFile& run, const std::string& sweep_dir);
 // Adds report.json and report.html to `files`, stores the list in report["files"] and writes

@@ -306,28 +306,9 @@ void WriteMeshReport(const RunFile& run,
       {"best_variant", best}};
 
   // Table 1 (per vertex: the lit points of a mesh run are its vertices).
-  json table = json::array();
   std::vector<Table1Row> rows;
-  for (int v = 0; v < nv; ++v) {
-    rows.push_back(ComputeTable1Row(points[v], summary[v]));
-    const Table1Row& r = rows.back();
-    std::ostringstream kind;
-    kind << r.spec.kind;
-    table.push_back({{"variant", r.spec.name},
-                     {"kind", kind.str()},
-                     {"num_segments", r.spec.num_segments},
-                     {"shared_falloff", r.spec.shared_falloff},
-                     {"mean_log_error", r.summary.mean_log_error},
-                     {"recomputed_mean_log_error", r.recomputed_mean_log_error},
-                     {"points_in_mean", r.points_in_mean},
-                     {"fitted", r.summary.num_fitted},
-                     {"failed", r.summary.num_failed},
-                     {"interpolated", r.summary.num_interpolated},
-                     {"no_samples", r.summary.num_no_samples},
-                     {"mean_terms", r.summary.mean_num_terms},
-                     {"ms_per_point", r.summary.ms_per_point}});
-  }
-  report["table1"] = table;
+  for (int v = 0; v < nv; ++v) rows.push_back(ComputeTable1Row(points[v], summary[v]));
+  report["table1"] = Table1Json(rows);
 
   // Maps on the mesh.
   json maps = json::array();
