@@ -17,20 +17,6 @@ constexpr double kPi = 3.14159265358979323846;
 
 }  // namespace
 
-Vec3 operator+(const Vec3& a, const Vec3& b) { return {a[0] + b[0], a[1] + b[1], a[2] + b[2]}; }
-Vec3 operator-(const Vec3& a, const Vec3& b) { return {a[0] - b[0], a[1] - b[1], a[2] - b[2]}; }
-Vec3 operator*(double s, const Vec3& a) { return {s * a[0], s * a[1], s * a[2]}; }
-double Dot(const Vec3& a, const Vec3& b) { return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]; }
-Vec3 Cross(const Vec3& a, const Vec3& b) {
-  return {a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]};
-}
-double Norm(const Vec3& a) { return std::sqrt(Dot(a, a)); }
-Vec3 Normalized(const Vec3& a) {
-  const double n = Norm(a);
-  if (!(n > 0.0)) return {0, 0, 1};
-  return (1.0 / n) * a;
-}
-
 bool TriangleMesh::Check(std::string* why) const {
   std::ostringstream os;
   if (triangles.empty()) {

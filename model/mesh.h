@@ -15,6 +15,7 @@
 //                  of a laser of unit power at vertex i (truth and render use this one sum).
 
 #include <array>
+#include <cmath>
 #include <cstdint>
 #include <memory>
 #include <optional>
@@ -40,14 +41,26 @@ struct TriangleMesh {
 
 std::ostream& operator<<(std::ostream& os, const TriangleMesh& mesh);
 
-Vec3 operator+(const Vec3& a, const Vec3& b);
-Vec3 operator-(const Vec3& a, const Vec3& b);
-Vec3 operator*(double s, const Vec3& a);
-double Dot(const Vec3& a, const Vec3& b);
-Vec3 Cross(const Vec3& a, const Vec3& b);
-double Norm(const Vec3& a);
+// Vector arithmetic, inline: the Monte Carlo walk inside a mesh calls these per step
+// (out of line they were 12-17 % of its time, docs/performance.md "Mesh scenes").
+inline Vec3 operator+(const Vec3& a, const Vec3& b) {
+  return {a[0] + b[0], a[1] + b[1], a[2] + b[2]};
+}
+inline Vec3 operator-(const Vec3& a, const Vec3& b) {
+  return {a[0] - b[0], a[1] - b[1], a[2] - b[2]};
+}
+inline Vec3 operator*(double s, const Vec3& a) { return {s * a[0], s * a[1], s * a[2]}; }
+inline double Dot(const Vec3& a, const Vec3& b) { return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]; }
+inline Vec3 Cross(const Vec3& a, const Vec3& b) {
+  return {a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]};
+}
+inline double Norm(const Vec3& a) { return std::sqrt(Dot(a, a)); }
 // a / |a|; (0, 0, 1) for a zero vector.
-Vec3 Normalized(const Vec3& a);
+inline Vec3 Normalized(const Vec3& a) {
+  const double n = Norm(a);
+  if (!(n > 0.0)) return {0, 0, 1};
+  return (1.0 / n) * a;
+}
 
 // A sphere of `subdivisions` loop subdivisions of an icosahedron (10 * 4^s + 2 vertices), centred
 // at the origin: the test mesh of the fit and render tests (synth builds its meshes from level
