@@ -543,17 +543,7 @@ void WriteReport(const RunFile& run,
   const std::string best = BestVariant(run);
   const int best_index = run.VariantIndex(best);
   // The exponential variant with the lowest mean error: the maps of terms and fall-offs.
-  int best_exp = -1;
-  double best_exp_error = std::numeric_limits<double>::infinity();
-  for (int v = 0; v < nv; ++v) {
-    if (info.variants[v].kind != VariantKind::kExponential) continue;
-    double e = 0.0;
-    for (double x : summary[v].mean_log_error) e += x;
-    if (best_exp < 0 || e < best_exp_error) {
-      best_exp = v;
-      best_exp_error = e;
-    }
-  }
+  const int best_exp = BestExponentialVariant(info, summary);
 
   json report = {
       {"format", kReportFormat},
@@ -958,6 +948,21 @@ void WriteReport(const RunFile& run,
   std::ofstream out(dir / "report.html");
   out << h.str();
   if (!out) throw DataError((dir / "report.html").string() + ": cannot be written");
+}
+
+int BestExponentialVariant(const RunInfo& info, const std::vector<VariantSummary>& summary) {
+  int best = -1;
+  double best_error = std::numeric_limits<double>::infinity();
+  for (size_t v = 0; v < info.variants.size(); ++v) {
+    if (info.variants[v].kind != VariantKind::kExponential) continue;
+    double e = 0.0;
+    for (double x : summary[v].mean_log_error) e += x;
+    if (best < 0 || e < best_error) {
+      best = static_cast<int>(v);
+      best_error = e;
+    }
+  }
+  return best;
 }
 
 json Table1Json(const std::vector<Table1Row>& rows) {

@@ -53,6 +53,9 @@ cv::Mat Fig3Picture(const Fig3Point& f,
 // Text escaped for HTML.
 std::string Html(const std::string& text);
 
+// The exponential variant with the lowest mean logE over its channels (the maps of terms and
+// fall-offs show it); -1 when the run has none.
+int BestExponentialVariant(const RunInfo& info, const std::vector<VariantSummary>& summary);
 // report["table1"]: one record per variant (the paper's Table 1 and its counts).
 nlohmann::json Table1Json(const std::vector<Table1Row>& rows);
 // report["provenance"]: the sweep, fingerprints, version, commits, counters, frames per status.

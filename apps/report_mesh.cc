@@ -266,17 +266,7 @@ void WriteMeshReport(const RunFile& run,
   for (int v = 0; v < nv; ++v) points.push_back(ReadVariantPoints(run, v));
   const std::string best = BestVariant(run);
   const int best_index = run.VariantIndex(best);
-  int best_exp = -1;
-  double best_exp_error = std::numeric_limits<double>::infinity();
-  for (int v = 0; v < nv; ++v) {
-    if (info.variants[v].kind != VariantKind::kExponential) continue;
-    double e = 0.0;
-    for (double x : summary[v].mean_log_error) e += x;
-    if (best_exp < 0 || e < best_exp_error) {
-      best_exp = v;
-      best_exp_error = e;
-    }
-  }
+  const int best_exp = BestExponentialVariant(info, summary);
   const MeshCanvas canvas = MakeCanvas(mesh);
   const std::array<Vec3, 2> bounds = Bounds(mesh);
 

@@ -82,17 +82,16 @@ int RunInterruptible(const std::function<void()>& synthesize) {
   return status;
 }
 
-// `lucent synth` of a mesh scene (synth/mesh_scene.h): the scene text is read and parses as YAML.
-int RunMeshSynth(const SynthArgs& args,
-                 const std::string& scene_text,
-                 const std::string& where,
-                 std::chrono::steady_clock::time_point start) {
-  MeshSceneOptions scene;
+// Parses a scene with `parse`, applies --seed and checks it: kExitOk, or the exit status of a
+// bad scene with its message printed (every scene error is a usage error, before any work).
+template <typename Scene, typename ParseFn>
+int ParseChecked(const ParseFn& parse, const SynthArgs& args, const std::string& where,
+                 Scene* scene) {
   try {
-    scene = ParseMeshScene(YamlMap::LoadFile(args.scene_path));
-    if (args.seed >= 0) scene = WithSeed(scene, static_cast<uint64_t>(args.seed));
+    *scene = parse();
+    if (args.seed >= 0) *scene = WithSeed(*scene, static_cast<uint64_t>(args.seed));
     std::string why;
-    if (!scene.Check(&why)) {
+    if (!scene->Check(&why)) {
       PrintError("synth", where + ": " + why);
       return kExitUsage;
     }
@@ -103,6 +102,15 @@ int RunMeshSynth(const SynthArgs& args,
     PrintError("synth", e.what());
     return kExitUsage;
   }
+  return kExitOk;
+}
+
+// `lucent synth` of a mesh scene (synth/mesh_scene.h), already parsed and checked.
+int RunMeshSynth(const SynthArgs& args,
+                 const MeshSceneOptions& scene,
+                 const std::string& scene_text,
+                 const std::string& where,
+                 std::chrono::steady_clock::time_point start) {
   const SweepWriterOptions writer = WriterOptions(args);
   const SweepProgressFn progress = ProgressPrinter("vertex frames", start);
   std::fprintf(stderr,
@@ -149,40 +157,39 @@ int RunMeshSynth(const SynthArgs& args,
 
 int RunSynthCommand(const SynthArgs& args) {
   const auto start = std::chrono::steady_clock::now();
-  SceneOptions scene;
   std::string scene_text;
   const std::string where = args.scene_path.empty() ? "<built-in default scene>" : args.scene_path;
-  try {
-    if (args.scene_path.empty()) {
-      scene_text = kDefaultSceneYaml;
-      scene = ParseScene(YamlMap::FromString(scene_text, where));
-    } else {
-      std::ifstream in(args.scene_path, std::ios::binary);
-      if (!in) {
-        PrintError("synth", args.scene_path + ": cannot be read");
-        return kExitUsage;
-      }
-      std::ostringstream text;
-      text << in.rdbuf();
-      scene_text = text.str();
-      if (IsMeshScene(YamlMap::LoadFile(args.scene_path))) {
-        return RunMeshSynth(args, scene_text, where, start);
-      }
-      scene = LoadScene(args.scene_path);
-    }
-    if (args.seed >= 0) scene = WithSeed(scene, static_cast<uint64_t>(args.seed));
-    std::string why;
-    if (!scene.Check(&why)) {
-      PrintError("synth", where + ": " + why);
+  if (args.scene_path.empty()) {
+    scene_text = kDefaultSceneYaml;
+  } else {
+    std::ifstream in(args.scene_path, std::ios::binary);
+    if (!in) {
+      PrintError("synth", args.scene_path + ": cannot be read");
       return kExitUsage;
     }
+    std::ostringstream text;
+    text << in.rdbuf();
+    scene_text = text.str();
+  }
+  // The text is parsed once: the scene kind and its keys come from the same mapping.
+  YamlMap map;
+  try {
+    map = YamlMap::FromString(scene_text, where);
   } catch (const ConfigError& e) {
     PrintError("synth", e.what());
     return kExitUsage;
-  } catch (const DataError& e) {
-    PrintError("synth", e.what());
-    return kExitUsage;
   }
+  if (IsMeshScene(map)) {
+    MeshSceneOptions scene;
+    if (const int status = ParseChecked([&] { return ParseMeshScene(map); }, args, where, &scene);
+        status != kExitOk)
+      return status;
+    return RunMeshSynth(args, scene, scene_text, where, start);
+  }
+  SceneOptions scene;
+  if (const int status = ParseChecked([&] { return ParseScene(map); }, args, where, &scene);
+      status != kExitOk)
+    return status;
   const SweepWriterOptions writer = WriterOptions(args);
   const SweepProgressFn progress = ProgressPrinter("frames", start);
   const int truth_images =

@@ -701,6 +701,9 @@ FitRunSummary RunFit(const FitRunOptions& options) {
   constexpr int kMaxInterpolationPx = 3;
   for (int v = 0; v < num_variants; ++v) {
     const std::vector<PointStatus> statuses = run.ReadPointStatuses(v);
+    // Which vertices a failed one may copy from (mesh runs): the statuses as read, once.
+    std::vector<bool> fitted(is_mesh ? statuses.size() : 0);
+    for (size_t q = 0; q < fitted.size(); ++q) fitted[q] = statuses[q] == PointStatus::kFitted;
     int64_t updated = 0;
     for (int p : lit) {
       if (statuses[p] != PointStatus::kFailed) continue;
@@ -709,9 +712,6 @@ FitRunSummary RunFit(const FitRunOptions& options) {
       if (is_mesh) {
         // The nearest fitted vertex through the mesh, at most as many edges away as the planar
         // search reaches pixels.
-        std::vector<bool> fitted(statuses.size());
-        for (size_t q = 0; q < statuses.size(); ++q)
-          fitted[q] = statuses[q] == PointStatus::kFitted;
         best = NearestFittedVertex(*surface, fitted, p, kMaxInterpolationPx);
       }
       for (int dy = -kMaxInterpolationPx; dy <= kMaxInterpolationPx && !is_mesh; ++dy)
