@@ -790,8 +790,10 @@ FitRunSummary RunFit(const FitRunOptions& options) {
       if (xo < 0) continue;
       for (int v = 0; v < num_variants; ++v)
         for (int ch = 0; ch < channels; ++ch) {
+          const double value = s.value[i * channels + ch];
+          if (std::isnan(value)) continue;  // not a sample of this channel
           const double rd = EvalVariant(info.variants[v], p.results[v], ch, s.r_mm[i], s.theta[i]);
-          if (std::isfinite(rd) && rd > 0.0) est[v].Add(xo, ch, s.value[i * channels + ch], rd);
+          if (std::isfinite(rd) && rd > 0.0) est[v].Add(xo, ch, value, rd);
         }
     }
   });

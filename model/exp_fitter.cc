@@ -44,6 +44,17 @@ bool FitLine(const Eigen::ArrayXd& r, const Eigen::ArrayXd& z, double* alpha, do
   return std::isfinite(*alpha) && std::isfinite(*beta);
 }
 
+// Whether some channel entry of data is missing (SolveData::channel_weight).
+bool Masked(const SolveData& data) { return data.channel_weight.size() > 0; }
+
+// The weight of each row: its row weight times the mean of its channel weights.
+Eigen::ArrayXd RowWeights(const SolveData& data) {
+  Eigen::ArrayXd w = data.sqrt_weight.size() > 0 ? Eigen::ArrayXd(data.sqrt_weight.square())
+                                                 : Eigen::ArrayXd::Ones(data.size());
+  if (Masked(data)) w *= data.channel_weight.rowwise().sum() / data.channels();
+  return w;
+}
+
 // Start values by peeling exponentials off the log-profile from the tail inwards: the slowest
 // term is a line through the far samples; it is subtracted, and the next term is a line through
 // the residual of the next window towards the spot. Windows are quadratically spaced in r since
@@ -178,8 +189,9 @@ int RedundantTerm(const SolveData& data, const ExpFitOptions& options, Params* p
     double fewest = options.min_term_samples;
     for (int k = 0; k < p->n; ++k) {
       const Eigen::ArrayXd visible = ((t.col(k) - log_m).exp() >= kVisibleShare).cast<double>();
-      const double support =
-          data.sqrt_weight.size() > 0 ? (visible * data.sqrt_weight.square()).sum() : visible.sum();
+      const double support = data.sqrt_weight.size() > 0 || Masked(data)
+                                 ? (visible * RowWeights(data)).sum()
+                                 : visible.sum();
       if (support < fewest) {
         fewest = support;
         worst = k;
@@ -266,7 +278,9 @@ SolveData Subset(const SolveData& data, const std::vector<int>& rows) {
   if (data.log_gain.size()) s.log_gain.resize(m);
   if (data.log_offset.size()) s.log_offset.resize(m);
   if (data.sqrt_weight.size()) s.sqrt_weight.resize(m);
+  if (Masked(data)) s.channel_weight.resize(m, data.channels());
   for (int j = 0; j < m; ++j) {
+    if (Masked(data)) s.channel_weight.row(j) = data.channel_weight.row(rows[j]);
     if (data.sqrt_weight.size()) s.sqrt_weight[j] = data.sqrt_weight[rows[j]];
     s.r[j] = data.r[rows[j]];
     s.target.row(j) = data.target.row(rows[j]);
@@ -279,7 +293,9 @@ SolveData Subset(const SolveData& data, const std::vector<int>& rows) {
 // Largest n the data can determine: 2 distinct distances and 2 residuals per term.
 int SupportedTerms(const SolveData& data, int max_terms) {
   const int distinct = DistinctDistances(data.r, 2 * max_terms);
-  const int by_residuals = (data.size() * data.channels() - (data.channels() - 1)) / 2;
+  const int entries = Masked(data) ? static_cast<int>((data.channel_weight > 0.0).count())
+                                   : data.size() * data.channels();
+  const int by_residuals = (entries - (data.channels() - 1)) / 2;
   return std::min({max_terms, distinct / 2, by_residuals});
 }
 
@@ -334,14 +350,76 @@ Eigen::ArrayXd RowResiduals(const SolveData& data, const Params& p) {
   Eigen::VectorXd res(cost.NumResiduals());
   cost(p.x.data(), res.data(), nullptr);
   Eigen::Map<Eigen::ArrayXXd> by_channel(res.data(), data.size(), data.channels());
+  // Missing entries have residual 0 (weight 0): the mean is over the row's own channels.
+  if (Masked(data))
+    return (by_channel.square().rowwise().sum() / data.channel_weight.rowwise().sum().max(1e-300))
+        .sqrt();
   return (by_channel.square().rowwise().sum() / data.channels()).sqrt();
 }
 
 // The combined log target of a shared fit: per row, the mean over channels of target - sigma.
 Eigen::ArrayXd CombinedTarget(const SolveData& data, const std::vector<double>& log_scale) {
+  if (Masked(data)) {  // the mean over the row's own channels
+    Eigen::ArrayXd z = Eigen::ArrayXd::Zero(data.size());
+    for (int ch = 0; ch < data.channels(); ++ch)
+      z += data.channel_weight.col(ch) * (data.target.col(ch) - log_scale[ch]);
+    return z / data.channel_weight.rowwise().sum().max(1e-300);
+  }
   Eigen::ArrayXd z = data.target.col(0);
   for (int ch = 1; ch < data.channels(); ++ch) z += data.target.col(ch) - log_scale[ch];
   return z / data.channels();
+}
+
+// GroupByDistance for data with missing channel entries: per channel the weighted mean of the
+// entries it has (row weight times channel weight), and that weight summed as the merged row's
+// channel weight (no row weight); the constant of the merge is Eq. 4's over the entries.
+SolveData GroupMasked(const SolveData& data,
+                      const std::vector<int>& rows,
+                      const RadialBins& bins,
+                      double* constant_cost) {
+  const int channels = data.channels();
+  std::vector<double> r, target, weight;
+  *constant_cost = 0.0;
+  auto row_weight = [&](int i) {
+    return data.sqrt_weight.size() > 0 ? data.sqrt_weight[i] * data.sqrt_weight[i] : 1.0;
+  };
+  for (size_t begin = 0; begin < rows.size();) {
+    size_t end = begin + 1;
+    const double r0 = data.r[rows[begin]];
+    if (bins.active()) {
+      const int bin = bins.Of(r0);
+      while (end < rows.size() && bins.Of(data.r[rows[end]]) == bin) ++end;
+    } else {
+      while (end < rows.size() && data.r[rows[end]] == r0) ++end;
+    }
+    double mean_r = 0.0;
+    for (size_t j = begin; j < end; ++j) mean_r += data.r[rows[j]];
+    r.push_back(bins.active() ? mean_r / static_cast<double>(end - begin) : r0);
+    for (int ch = 0; ch < channels; ++ch) {
+      double w_sum = 0.0, mean = 0.0;
+      for (size_t j = begin; j < end; ++j) {
+        const double w = row_weight(rows[j]) * data.channel_weight(rows[j], ch);
+        w_sum += w;
+        mean += w * data.target(rows[j], ch);
+      }
+      mean = w_sum > 0.0 ? mean / w_sum : 0.0;
+      for (size_t j = begin; j < end; ++j) {
+        const double dev = data.target(rows[j], ch) - mean;
+        *constant_cost += 0.5 * row_weight(rows[j]) * data.channel_weight(rows[j], ch) * dev * dev;
+      }
+      target.push_back(mean);
+      weight.push_back(w_sum);
+    }
+    begin = end;
+  }
+  SolveData grouped;
+  grouped.objective = data.objective;
+  const int m = static_cast<int>(r.size());
+  using RowMajor = Eigen::Array<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+  grouped.r = Eigen::Map<Eigen::ArrayXd>(r.data(), m);
+  grouped.target = Eigen::Map<RowMajor>(target.data(), m, channels);
+  grouped.channel_weight = Eigen::Map<RowMajor>(weight.data(), m, channels);
+  return grouped;
 }
 
 // The rows of `data` picked by `rows` (sorted by distance), merged into weighted rows: samples
@@ -355,6 +433,7 @@ SolveData GroupByDistance(const SolveData& data,
                           const RadialBins& bins,
                           double* constant_cost) {
   const int channels = data.channels();
+  if (Masked(data)) return GroupMasked(data, rows, bins, constant_cost);
   std::vector<double> r, w, target;
   r.reserve(rows.size());
   *constant_cost = 0.0;
@@ -413,6 +492,20 @@ double CostAt(const SolveData& data, const Params& p) {
   return 0.5 * res.squaredNorm();
 }
 
+// The mean offset of channel ch's log target from the first channel's, over the rows that hold
+// both (without any, the difference of the two channels' own means).
+double InitialLogScale(const SolveData& data, int ch) {
+  if (!Masked(data)) return (data.target.col(ch) - data.target.col(0)).mean();
+  const Eigen::ArrayXd both = data.channel_weight.col(ch) * data.channel_weight.col(0);
+  if (both.sum() > 0.0)
+    return (both * (data.target.col(ch) - data.target.col(0))).sum() / both.sum();
+  auto mean = [&](int c) {
+    const double w = data.channel_weight.col(c).sum();
+    return w > 0.0 ? (data.channel_weight.col(c) * data.target.col(c)).sum() / w : 0.0;
+  };
+  return mean(ch) - mean(0);
+}
+
 // Isotropic fit of all rows of data (any number of channels with shared fall-off).
 CoreFit FitCore(const SolveData& all,
                 const ExpFitOptions& options,
@@ -423,8 +516,7 @@ CoreFit FitCore(const SolveData& all,
   const bool log_objective = all.objective == FitObjective::kLog;
   // Initial per-channel log-scales: mean offset of each channel from the first.
   fit.log_scale.assign(channels, 0.0);
-  for (int ch = 1; ch < channels; ++ch)
-    fit.log_scale[ch] = (all.target.col(ch) - all.target.col(0)).mean();
+  for (int ch = 1; ch < channels; ++ch) fit.log_scale[ch] = InitialLogScale(all, ch);
 
   const int n = SupportedTerms(all, options.max_terms);
   if (n < 1) {
@@ -539,7 +631,8 @@ CoreFit FitCore(const SolveData& all,
         const double w = inliers.sqrt_weight.size() > 0 ? inliers.sqrt_weight[i] : 1.0;
         for (int ch = 0; ch < inliers.channels(); ++ch) {
           const double e = inliers.target(i, ch) - log_scale[ch] - (alpha + beta * inliers.r[i]);
-          line_cost += 0.5 * w * w * e * e;
+          const double entry = Masked(inliers) ? inliers.channel_weight(i, ch) : 1.0;
+          line_cost += 0.5 * w * w * entry * e * e;
         }
       }
       if (std::isfinite(line_cost) && line_cost < fit.report.final_cost * (1.0 - 1e-9)) {
@@ -567,7 +660,11 @@ ExpProfile ToProfile(const Params& p) {
   return profile;
 }
 
-// Builds SolveData from raw samples, dropping invalid rows (counted in *invalid).
+// Builds SolveData from raw samples. A value is valid when finite (and > 0 for the log
+// objective) at a finite distance >= 0. Without `any_channel` a row is kept only when every
+// channel is valid; with it (several channels with one fall-off, Eq. 5) when some channel is,
+// and the missing entries get channel weight 0 (SolveData::channel_weight, set only when some
+// kept entry is missing). *invalid counts the samples with some invalid channel.
 SolveData MakeSolveData(const double* r,
                         const double* value,
                         int n,
@@ -575,27 +672,38 @@ SolveData MakeSolveData(const double* r,
                         int channels,
                         FitObjective objective,
                         std::vector<int>* kept,
-                        int* invalid) {
+                        int* invalid,
+                        bool any_channel = false) {
   const bool log_objective = objective == FitObjective::kLog;
+  auto valid = [&](double v) { return std::isfinite(v) && (!log_objective || v > 0.0); };
   kept->clear();
+  *invalid = 0;
+  bool missing = false;
   for (int i = 0; i < n; ++i) {
-    bool ok = std::isfinite(r[i]) && r[i] >= 0.0;
-    for (int ch = 0; ch < channels && ok; ++ch) {
-      const double v = value[i * stride + ch];
-      ok = std::isfinite(v) && (!log_objective || v > 0.0);
+    const bool r_ok = std::isfinite(r[i]) && r[i] >= 0.0;
+    int good = 0;
+    for (int ch = 0; ch < channels; ++ch) good += valid(value[i * stride + ch]) ? 1 : 0;
+    if (!r_ok || good < channels) ++*invalid;
+    if (r_ok && (good == channels || (any_channel && good > 0))) {
+      kept->push_back(i);
+      missing = missing || good < channels;
     }
-    if (ok) kept->push_back(i);
   }
-  *invalid = n - static_cast<int>(kept->size());
   SolveData data;
   data.objective = objective;
   const int m = static_cast<int>(kept->size());
   data.r.resize(m);
   data.target.resize(m, channels);
+  if (missing) data.channel_weight.resize(m, channels);
   for (int j = 0; j < m; ++j) {
     const int i = (*kept)[j];
     data.r[j] = r[i];
-    for (int ch = 0; ch < channels; ++ch) data.target(j, ch) = value[i * stride + ch];
+    for (int ch = 0; ch < channels; ++ch) {
+      const double v = value[i * stride + ch];
+      const bool ok = valid(v);
+      data.target(j, ch) = ok ? v : 1.0;  // a placeholder of weight 0
+      if (missing) data.channel_weight(j, ch) = ok ? 1.0 : 0.0;
+    }
   }
   if (log_objective) data.target = data.target.log();  // vectorised
   return data;
@@ -630,8 +738,10 @@ double AnisotropicCost(const SolveData& data,
                        const Eigen::ArrayXd& log_m,
                        const std::vector<double>& log_scale) {
   double cost = 0.0;
-  for (int ch = 0; ch < data.channels(); ++ch)
-    cost += 0.5 * (log_m + log_scale[ch] - data.target.col(ch)).square().sum();
+  for (int ch = 0; ch < data.channels(); ++ch) {
+    const Eigen::ArrayXd e2 = (log_m + log_scale[ch] - data.target.col(ch)).square();
+    cost += 0.5 * (Masked(data) ? (e2 * data.channel_weight.col(ch)).sum() : e2.sum());
+  }
   return cost;
 }
 
@@ -825,6 +935,11 @@ Eigen::ArrayXd AnisotropicResiduals(const SolveData& data,
                                     const AnisotropicSet& set) {
   const Eigen::ArrayXd log_m = AnisotropicLogModel(data, theta, set.segments);
   Eigen::ArrayXd e = Eigen::ArrayXd::Zero(data.size());
+  if (Masked(data)) {  // RMS over the row's own channels
+    for (int ch = 0; ch < data.channels(); ++ch)
+      e += data.channel_weight.col(ch) * (log_m + set.log_scale[ch] - data.target.col(ch)).square();
+    return (e / data.channel_weight.rowwise().sum().max(1e-300)).sqrt();
+  }
   for (int ch = 0; ch < data.channels(); ++ch)
     e += (log_m + set.log_scale[ch] - data.target.col(ch)).square();
   return (e / data.channels()).sqrt();
@@ -903,7 +1018,15 @@ AnisotropicSet FitAnisotropicSet(const SolveData& data,
     // log-scales) with a sweep of the shapes on the updated combined target.
     for (int pass = 0; pass < 2; ++pass) {
       const Eigen::ArrayXd log_m = AnisotropicLogModel(inliers, inlier_theta, set.segments);
-      for (int ch = 1; ch < channels; ++ch) log_scale[ch] = (inliers.target.col(ch) - log_m).mean();
+      for (int ch = 1; ch < channels; ++ch) {
+        if (!Masked(inliers)) {
+          log_scale[ch] = (inliers.target.col(ch) - log_m).mean();
+        } else if (inliers.channel_weight.col(ch).sum() > 0.0) {
+          log_scale[ch] =
+              (inliers.channel_weight.col(ch) * (inliers.target.col(ch) - log_m)).sum() /
+              inliers.channel_weight.col(ch).sum();
+        }
+      }
       column.target = CombinedTarget(inliers, log_scale);
       set.segments =
           FitSegments(column, inlier_theta, set.segments, one_sweep, &set.reports, &set.iterations);
@@ -1061,28 +1184,45 @@ PointFit FitPointModel(const PointSamples& samples,
   fit.model.shared_falloff = options.shared_falloff;
   fit.model.channel_scale.assign(channels, 1.0);
 
-  // A sample counts only if it is valid in every channel, so all variants see the same samples.
-  std::vector<int> kept;
-  int invalid = 0;
-  const SolveData all = MakeSolveData(samples.r_mm.data(),
-                                      samples.value.data(),
-                                      n,
-                                      channels,
-                                      channels,
-                                      options.objective,
-                                      &kept,
-                                      &invalid);
-  if (all.size() == 0) {
-    fit.report = FailedReport(
-        n > 0 ? FitFailure::kNoValidSamples : FitFailure::kTooFewSamples, options, invalid);
-    return fit;
-  }
-  std::vector<double> theta(all.size(), 0.0);
-  if (!samples.theta.empty())
-    for (int j = 0; j < all.size(); ++j) theta[j] = samples.theta[kept[j]];
-
-  // Profile sets: one (shared fall-off, all channels) or one per channel.
+  // Profile sets: one (shared fall-off, all channels) or one per channel. Every channel has its
+  // own samples (PointSamples): a per-channel set fits the samples valid in its channel, a shared
+  // set every sample valid in some channel, each channel's residuals over its own samples.
   const int sets = options.shared_falloff ? 1 : channels;
+  std::vector<SolveData> set_data(sets);
+  std::vector<std::vector<double>> set_theta(sets);
+  int invalid = 0;
+  for (int set = 0; set < sets; ++set) {
+    std::vector<int> kept;
+    int set_invalid = 0;
+    set_data[set] = MakeSolveData(samples.r_mm.data(),
+                                  samples.value.data() + (options.shared_falloff ? 0 : set),
+                                  n,
+                                  channels,
+                                  options.shared_falloff ? channels : 1,
+                                  options.objective,
+                                  &kept,
+                                  &set_invalid,
+                                  /*any_channel=*/true);
+    if (set_data[set].size() == 0) {
+      fit.report = FailedReport(
+          n > 0 ? FitFailure::kNoValidSamples : FitFailure::kTooFewSamples, options, set_invalid);
+      return fit;
+    }
+    set_theta[set].assign(set_data[set].size(), 0.0);
+    if (!samples.theta.empty())
+      for (size_t j = 0; j < kept.size(); ++j) set_theta[set][j] = samples.theta[kept[j]];
+  }
+  // The point's report counts the samples not valid in every channel.
+  const bool log_objective = options.objective == FitObjective::kLog;
+  for (int i = 0; i < n; ++i) {
+    bool ok = std::isfinite(samples.r_mm[i]) && samples.r_mm[i] >= 0.0;
+    for (int ch = 0; ch < channels && ok; ++ch) {
+      const double v = samples.value[static_cast<size_t>(i) * channels + ch];
+      ok = std::isfinite(v) && (!log_objective || v > 0.0);
+    }
+    invalid += ok ? 0 : 1;
+  }
+
   fit.report.converged = true;
   fit.report.num_terms_requested = options.max_terms;
   fit.report.num_invalid = invalid;
@@ -1095,10 +1235,8 @@ PointFit FitPointModel(const PointSamples& samples,
     start->shared_falloff = options.shared_falloff;
   }
   for (int set = 0; set < sets; ++set) {
-    SolveData data;
-    data.objective = all.objective;
-    data.r = all.r;
-    data.target = options.shared_falloff ? all.target : Eigen::ArrayXXd(all.target.col(set));
+    const SolveData& data = set_data[set];
+    const std::vector<double>& theta = set_theta[set];
     // An anisotropic fit starts from the isotropic one and its inliers; since to an isotropic
     // model the anisotropy itself can look like outliers, the final rejection below is made
     // again from all samples against the anisotropic model.

@@ -129,13 +129,20 @@ struct ExpFitOptions {
 
 std::ostream& operator<<(std::ostream& os, const ExpFitOptions& options);
 
-// The samples of one lit point xi: distances, directions and measured values.
+// Most channels a sample holds (R, G, B).
+inline constexpr int kMaxSampleChannels = 3;
+
+// The samples of one lit point xi: distances, directions and measured values. Each channel has
+// its own samples: a value that is not finite or not positive (the binning stores NaN) is not a
+// sample of its channel, and the sample still counts for the others (issue 13: no channel loses
+// its tail because another is darker).
 struct PointSamples {
   // Distance |xo - xi| per sample in mm.
   std::vector<double> r_mm;
   // Direction of (xo - xi) per sample in [0, 2 pi); may be empty for isotropic fits.
   std::vector<double> theta;
-  // Measured values, sample-major: value[i * num_channels + ch].
+  // Measured values, sample-major: value[i * num_channels + ch]; NaN where sample i is not a
+  // sample of channel ch.
   std::vector<double> value;
   // Channels per sample (1..3).
   int num_channels = 1;

@@ -129,6 +129,105 @@ TEST(ExpFitter, PerChannelFitsEachChannel) {
   ExpectProfileNear(fit.model.profiles[2], ExpProfile{{2.0}, {0.7}}, 1e-6);
 }
 
+PointModel AnisotropicTruthForMasks();
+
+// Marks the values of channel ch beyond r_max as "not a sample of this channel" (NaN), as the
+// binning does for a channel that has fallen below its noise threshold.
+void DropTail(int ch, double r_max, PointSamples* s) {
+  for (int i = 0; i < s->size(); ++i)
+    if (s->r_mm[i] > r_max)
+      s->value[i * s->num_channels + ch] = std::numeric_limits<double>::quiet_NaN();
+}
+
+TEST(ExpFitter, EveryChannelFitsItsOwnSamples) {
+  // Channel 2 ends at 1 mm, channel 1 at 2 mm, channel 0 reaches 3 mm: each per-channel fit sees
+  // its own range, exactly, and channel 0 keeps its tail (a sample of another channel's NaN is
+  // still channel 0's sample).
+  PointSamples s = GridSamples(0.15, 3.0, 3);
+  const ExpProfile slow{{2.0}, {0.7}};
+  const PointModel truth = MakeIsotropicModel({slow, kTwoTerms, kOneTerm});
+  Synthesize(truth, 0.0, 3, &s);
+  DropTail(2, 1.0, &s);
+  DropTail(1, 2.0, &s);
+  ExpFitOptions options;
+  options.max_terms = 3;
+  for (SampleBudget budget : {SampleBudget::kAll, SampleBudget::kRadialBins}) {
+    options.sample_budget = budget;
+    const PointFit fit = FitPointModel(s, options);
+    ASSERT_TRUE(fit.report.converged) << fit.report;
+    ASSERT_EQ(fit.model.profiles.size(), 3u);
+    const double tol = budget == SampleBudget::kAll ? 1e-6 : 2e-3;
+    ExpectProfileNear(fit.model.profiles[0], slow, tol);
+    ExpectProfileNear(fit.model.profiles[1], kTwoTerms, 10 * tol);
+    ExpectProfileNear(fit.model.profiles[2], kOneTerm, tol);
+    // The samples not valid in every channel are counted, not lost.
+    int partial = 0;
+    for (int i = 0; i < s.size(); ++i) partial += s.r_mm[i] > 1.0 ? 1 : 0;
+    EXPECT_EQ(fit.report.num_invalid, partial);
+  }
+}
+
+TEST(ExpFitter, SharedFalloffUsesEveryChannelsOwnSamples) {
+  // Eq. 5 on samples whose channels end at different distances: each channel's residuals run
+  // over its own samples, so the shared profile and the scales come back exactly, and the fit
+  // equals the one of the complete data (noise-free) to the solver's precision.
+  for (double noise : {0.0, 0.02}) {
+    PointSamples s = GridSamples(0.15, 3.0, 3);
+    PointModel truth;
+    truth.num_channels = 3;
+    truth.shared_falloff = true;
+    truth.channel_scale = {1.0, 0.7, 0.4};
+    truth.profiles = {kTwoTerms};
+    Synthesize(truth, noise, 11, &s);
+    PointSamples cut = s;
+    DropTail(2, 0.8, &cut);
+    DropTail(1, 1.6, &cut);
+    for (SampleBudget budget : {SampleBudget::kAll, SampleBudget::kRadialBins}) {
+      ExpFitOptions options;
+      options.max_terms = 2;
+      options.shared_falloff = true;
+      options.sample_budget = budget;
+      const PointFit fit = FitPointModel(cut, options);
+      ASSERT_TRUE(fit.report.converged) << fit.report;
+      ASSERT_EQ(fit.model.profiles.size(), 1u);
+      const double tol = noise == 0.0 ? (budget == SampleBudget::kAll ? 1e-6 : 3e-3) : 0.05;
+      ExpectProfileNear(fit.model.profiles[0], kTwoTerms, tol);
+      for (int ch = 0; ch < 3; ++ch)
+        EXPECT_NEAR(fit.model.channel_scale[ch],
+                    truth.channel_scale[ch],
+                    (noise == 0.0 ? 10 * tol : 0.01) * truth.channel_scale[ch]);
+      // The tail (samples beyond 1.6 mm hold channel 0 alone) is used: its samples are inliers.
+      EXPECT_EQ(fit.report.num_samples + fit.report.num_outliers, cut.size()) << fit.report;
+      EXPECT_LT(LogErrorAgainstTruth(fit.model, truth, s), noise == 0.0 ? 1e-5 : 0.006);
+    }
+  }
+}
+
+TEST(ExpFitter, SharedAnisotropicFitUsesEveryChannelsOwnSamples) {
+  // Eq. 5 with 8 segments (the recovery test's settings) on samples whose blue ends at 1 mm and
+  // green at 2 mm: as accurate as the fit of the complete samples.
+  PointSamples full = GridSamples(0.1, 3.0, 3);
+  const PointModel truth = AnisotropicTruthForMasks();
+  Synthesize(truth, 0.0, 5, &full);
+  PointSamples cut = full;
+  DropTail(2, 1.0, &cut);
+  DropTail(1, 2.0, &cut);
+  ExpFitOptions options;
+  options.max_terms = 2;
+  options.num_segments = 8;
+  options.shared_falloff = true;
+  options.segment_sweeps = 8;
+  const PointFit fit = FitPointModel(cut, options);
+  ASSERT_TRUE(fit.report.converged) << fit.report;
+  const PointFit reference = FitPointModel(full, options);
+  ASSERT_TRUE(reference.report.converged) << reference.report;
+  for (int ch = 0; ch < 3; ++ch)
+    EXPECT_NEAR(fit.model.channel_scale[ch], truth.channel_scale[ch], 1e-3);
+  const double error = LogErrorAgainstTruth(fit.model, truth, full);
+  const double reference_error = LogErrorAgainstTruth(reference.model, truth, full);
+  EXPECT_LT(error, /*max_log_error=*/1e-4) << "complete samples: " << reference_error;
+}
+
 // An anisotropic truth: segment l has a profile of 1..3 terms with direction-dependent scales
 // and fall-offs (a preferred direction, as in veined marble).
 PointModel AnisotropicTruth(int num_segments, int channels, bool shared, int terms = 2) {
@@ -156,6 +255,8 @@ PointModel AnisotropicTruth(int num_segments, int channels, bool shared, int ter
 }
 
 class AnisotropicRecovery : public ::testing::TestWithParam<std::tuple<bool, double, int>> {};
+
+PointModel AnisotropicTruthForMasks() { return AnisotropicTruth(8, 3, /*shared=*/true); }
 
 TEST_P(AnisotropicRecovery, RecoversEverySegment) {
   const auto [shared, noise, terms] = GetParam();

@@ -10,7 +10,6 @@
 
 #include <algorithm>
 #include <cmath>
-
 #include <vector>
 
 namespace lucent::internal {
@@ -25,6 +24,11 @@ struct SolveData {
   Eigen::ArrayXd log_offset;
   // Square roots of the row weights (empty: all 1); a row of merged samples weighs their count.
   Eigen::ArrayXd sqrt_weight;
+  // N x C weights of single entries on top of the row weights (empty: all 1): 0 where row i is
+  // not a sample of channel ch (its target is then a placeholder), the count of a channel's
+  // samples in a merged row. Only fits of several channels with a shared fall-off (Eq. 5) have
+  // it, and only when some entry is missing.
+  Eigen::ArrayXXd channel_weight;
   FitObjective objective = FitObjective::kLog;
 
   int size() const { return static_cast<int>(r.size()); }
@@ -59,7 +63,9 @@ class ExpSumCost {
         q_(rows_, num_terms),
         log_m_(rows_),
         tmp_(rows_),
-        sum_(rows_) {}
+        sum_(rows_) {
+    if (data.channel_weight.size() > 0) sqrt_channel_weight_ = data.channel_weight.sqrt();
+  }
 
   int NumResiduals() const { return rows_ * channels_; }
   int NumParameters() const { return 2 * n_ + channels_ - 1; }
@@ -108,6 +114,7 @@ class ExpSumCost {
         res = tmp_ - data_.target.col(ch);
       }
       if (data_.sqrt_weight.size() > 0) res *= data_.sqrt_weight;
+      if (sqrt_channel_weight_.size() > 0) res *= sqrt_channel_weight_.col(ch);
     }
     if (jacobian == nullptr) return true;
 
@@ -131,21 +138,33 @@ class ExpSumCost {
       for (int k = 0; k < n_; ++k) q_.col(k) *= data_.sqrt_weight;
     const int num_rows = NumResiduals();
     Eigen::Map<Eigen::MatrixXd> jac(jacobian, num_rows, NumParameters());
+    const bool masked = sqrt_channel_weight_.size() > 0;
     for (int ch = 0; ch < channels_; ++ch) {
       const int row0 = ch * rows_;
       tmp_.setZero();
       for (int k = 0; k < n_; ++k) {
-        jac.col(k).segment(row0, rows_) = q_.col(k).matrix();
         tmp_ += q_.col(k);  // running sum over k <= j
-        jac.col(n_ + k).segment(row0, rows_) = (-eu[k] * data_.r * tmp_).matrix();
+        if (masked) {
+          jac.col(k).segment(row0, rows_) = (q_.col(k) * sqrt_channel_weight_.col(ch)).matrix();
+          jac.col(n_ + k).segment(row0, rows_) =
+              (-eu[k] * data_.r * tmp_ * sqrt_channel_weight_.col(ch)).matrix();
+        } else {
+          jac.col(k).segment(row0, rows_) = q_.col(k).matrix();
+          jac.col(n_ + k).segment(row0, rows_) = (-eu[k] * data_.r * tmp_).matrix();
+        }
       }
       for (int s = 1; s < channels_; ++s) {
-        if (s != ch)
-          jac.col(2 * n_ + s - 1).segment(row0, rows_).setZero();
-        else if (data_.sqrt_weight.size() > 0)
-          jac.col(2 * n_ + s - 1).segment(row0, rows_) = data_.sqrt_weight.matrix();
-        else
-          jac.col(2 * n_ + s - 1).segment(row0, rows_).setOnes();
+        auto col = jac.col(2 * n_ + s - 1).segment(row0, rows_);
+        if (s != ch) {
+          col.setZero();
+        } else if (data_.sqrt_weight.size() > 0) {
+          col = data_.sqrt_weight.matrix();
+          if (masked) col.array() *= sqrt_channel_weight_.col(ch);
+        } else if (masked) {
+          col = sqrt_channel_weight_.col(ch).matrix();
+        } else {
+          col.setOnes();
+        }
       }
     }
     return true;
@@ -163,6 +182,7 @@ class ExpSumCost {
   mutable Eigen::ArrayXd tmp_;
   mutable Eigen::ArrayXd sum_;
   mutable Eigen::VectorXd last_x_;
+  Eigen::ArrayXXd sqrt_channel_weight_;
   mutable bool evaluated_ = false;
 };
 

@@ -190,13 +190,15 @@ double TrueCost(const SolveData& data, int num_terms, const Eigen::VectorXd& x) 
 
 // The row scaling log rho_i and right-hand side b_i of the projection (module comment) for data,
 // with the channel log-scales of x; false where it does not apply (the absolute objective has
-// no channel scales to combine several channels with).
+// no channel scales to combine several channels with; data with missing channel entries have no
+// single combined row target).
 bool ProjectionRows(const SolveData& data,
                     const Eigen::VectorXd& x,
                     int n,
                     Eigen::ArrayXd* log_rho,
                     Eigen::VectorXd* b) {
   const int rows = data.size();
+  if (data.channel_weight.size() > 0) return false;
   const bool has_weight = data.sqrt_weight.size() > 0;
   const bool has_offset = data.log_offset.size() > 0;
   *log_rho = has_weight ? Eigen::ArrayXd(data.sqrt_weight.log()) : Eigen::ArrayXd::Zero(rows);

@@ -33,12 +33,14 @@ constexpr KnownVariant kKnown[] = {
     {"dipole_better", VariantKind::kDipole, 1, false},
 };
 
-// True when every sample has the same value in every channel.
+// True when every sample has the same value in every channel (NaN, not a sample, equals NaN).
 bool ChannelsIdentical(const PointSamples& s) {
   if (s.num_channels < 2) return false;
   for (int i = 0; i < s.size(); ++i)
     for (int ch = 1; ch < s.num_channels; ++ch)
-      if (s.value[i * s.num_channels + ch] != s.value[i * s.num_channels]) return false;
+      if (const double a = s.value[i * s.num_channels + ch], b = s.value[i * s.num_channels];
+          a != b && !(std::isnan(a) && std::isnan(b)))
+        return false;
   return true;
 }
 

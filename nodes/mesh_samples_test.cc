@@ -1,11 +1,13 @@
 #include "nodes/mesh_samples.h"
 
-#include <gtest/gtest.h>
-
-#include <cmath>
-
 #include "nodes/test_mesh_sweep.h"
 #include "storage/errors.h"
+
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <vector>
 
 namespace lucent {
 namespace {
@@ -37,33 +39,67 @@ TEST(MeshSamples, BinsChordDistancesTangentAnglesAndSkipsTheLitVertex) {
   for (int v = 0; v < s.num_vertices(); ++v)
     for (int ch = 0; ch < 3; ++ch)
       f.at(v, 0, ch) = static_cast<float>(TestMeshValue(o, s.mesh, s.frames, lit, v, ch));
-  f.at(3, 0, 1) = NAN;
-  f.at(4, 0, 2) = 1e9;
+  // Two vertices near the lit one, bright in every channel: one loses channel 1 to a NaN, the
+  // other channel 2 to saturation.
+  std::vector<int> near;
+  for (int v = 0; v < s.num_vertices(); ++v)
+    if (v != lit) near.push_back(v);
+  std::sort(near.begin(), near.end(), [&](int a, int c) {
+    return Norm(s.mesh.positions[a] - s.mesh.positions[lit]) <
+           Norm(s.mesh.positions[c] - s.mesh.positions[lit]);
+  });
+  const int nan_vertex = near[0], saturated_vertex = near[1];
+  f.at(nan_vertex, 0, 1) = NAN;
+  f.at(saturated_vertex, 0, 2) = 1e9;
   SampleBinningOptions b;
   b.noise_floor = 1e-4;
   b.saturation = 1e8;
   b.num_segments = 8;
   const BinnedSamples out = BinMeshSamples(f, s, lit, s.mesh.positions[lit], b);
   EXPECT_EQ(out.excluded, 1);
-  EXPECT_EQ(out.non_finite, 1);
-  EXPECT_EQ(out.saturated, 1);
+  // Every channel has its own samples: nan_vertex stays a sample of channels 0 and 2,
+  // saturated_vertex of 0 and 1 (issue 13); a vertex is dropped only when no channel is valid.
+  EXPECT_EQ(out.non_finite, 0);
+  EXPECT_EQ(out.saturated, 0);
+  EXPECT_GE(out.partial, 2);
   EXPECT_EQ(out.considered, s.num_vertices());
-  EXPECT_EQ(out.size() + out.below_noise + 3, s.num_vertices());
+  EXPECT_EQ(out.size() + out.below_noise + 1, s.num_vertices());
   int expected = 0;
   for (int v = 0; v < s.num_vertices(); ++v) {
-    bool valid = v != lit && v != 3 && v != 4;
-    for (int ch = 0; ch < 3; ++ch) valid = valid && f.at(v, 0, ch) > 3.0 * b.noise_floor;
-    expected += valid ? 1 : 0;
+    bool valid = false;
+    for (int ch = 0; ch < 3; ++ch)
+      valid = valid || (std::isfinite(f.at(v, 0, ch)) && f.at(v, 0, ch) > 3.0 * b.noise_floor &&
+                        f.at(v, 0, ch) < b.saturation);
+    expected += v != lit && valid ? 1 : 0;
   }
   EXPECT_EQ(out.size(), expected);
   EXPECT_GT(out.size(), 50);
+  int seen = 0;
+  for (int i = 0; i < out.size(); ++i) {
+    if (out.pixel[i] == nan_vertex) {
+      EXPECT_TRUE(std::isnan(out.samples.value[i * 3 + 1]));
+      EXPECT_EQ(out.samples.value[i * 3 + 2], f.at(nan_vertex, 0, 2));
+      ++seen;
+    }
+    if (out.pixel[i] == saturated_vertex) {
+      EXPECT_TRUE(std::isnan(out.samples.value[i * 3 + 2]));
+      EXPECT_EQ(out.samples.value[i * 3 + 1], f.at(saturated_vertex, 0, 1));
+      ++seen;
+    }
+  }
+  EXPECT_EQ(seen, 2);
   for (int i = 0; i < out.size(); ++i) {
     const int v = out.pixel[i];
     ASSERT_NE(v, lit);
     const Vec3 d = s.mesh.positions[v] - s.mesh.positions[lit];
     EXPECT_DOUBLE_EQ(out.samples.r_mm[i], Norm(d));
     EXPECT_DOUBLE_EQ(out.samples.theta[i], TangentAngle(s.frames[lit], d));
-    EXPECT_EQ(out.samples.value[i * 3 + 1], f.at(v, 0, 1));
+    const float g = f.at(v, 0, 1);
+    if (std::isfinite(g) && g > 3.0 * b.noise_floor) {
+      EXPECT_EQ(out.samples.value[i * 3 + 1], g);
+    } else {
+      EXPECT_TRUE(std::isnan(out.samples.value[i * 3 + 1])) << "vertex " << v;
+    }
     if (i > 0) EXPECT_GE(out.segment[i], out.segment[i - 1]);
   }
   Frame wrong = Frame::Zeros(s.num_vertices() + 1, 1, o.channels);

@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <cmath>
 #include <numeric>
+#include <stdexcept>
 
 namespace lucent {
 
@@ -42,7 +43,7 @@ std::ostream& operator<<(std::ostream& os, const BinnedSamples& b) {
   os << "BinnedSamples{" << b.size() << " samples x " << b.samples.num_channels << " channels of "
      << b.considered << " pixels; dropped: non_finite=" << b.non_finite
      << ", saturated=" << b.saturated << ", below_noise=" << b.below_noise
-     << ", excluded=" << b.excluded << "; per segment";
+     << ", excluded=" << b.excluded << "; partial=" << b.partial << "; per segment";
   for (size_t l = 0; l + 1 < b.segment_begin.size(); ++l)
     os << " " << b.segment_begin[l + 1] - b.segment_begin[l];
   return os << "}";
@@ -52,36 +53,50 @@ SampleCollector::SampleCollector(int channels, const SampleBinningOptions& optio
     : channels_(channels),
       num_segments_(options.num_segments),
       saturation_(static_cast<float>(std::min(options.saturation, 3.0e38))),
-      threshold_(options.noise_threshold * options.noise_floor) {}
+      threshold_(options.noise_threshold * options.noise_floor) {
+  if (channels < 1 || channels > kMaxSampleChannels)
+    throw std::invalid_argument("SampleCollector: " + std::to_string(channels) +
+                                " channels, not 1.." + std::to_string(kMaxSampleChannels));
+}
 
 bool SampleCollector::Offer(
     const float* p, double r_mm, double theta, int32_t pixel, BinnedSamples* out) {
+  // Each channel on its own: a value is a sample of its channel when finite, below saturation
+  // and above the noise threshold; the others are stored as NaN (not a sample of that channel).
   bool non_finite = false, saturated = false, below = false;
+  int valid = 0;
+  float kept[kMaxSampleChannels];
   for (int ch = 0; ch < channels_; ++ch) {
+    kept[ch] = std::numeric_limits<float>::quiet_NaN();
     if (!std::isfinite(p[ch])) {
       non_finite = true;
     } else if (p[ch] >= saturation_) {
       saturated = true;
     } else if (!(p[ch] > threshold_) || !(p[ch] > 0.0f)) {
       below = true;
+    } else {
+      kept[ch] = p[ch];
+      ++valid;
     }
   }
-  if (non_finite) {
-    ++out->non_finite;
-  } else if (saturated) {
-    ++out->saturated;
-  } else if (below) {
-    ++out->below_noise;
-  } else {
-    r_mm_.push_back(r_mm);
-    theta_.push_back(theta);
-    for (int ch = 0; ch < channels_; ++ch) value_.push_back(p[ch]);
-    pixel_.push_back(pixel);
-    segment_.push_back(static_cast<int16_t>(
-        std::min(num_segments_ - 1, static_cast<int>(theta * num_segments_ / kTwoPi))));
-    return true;
+  if (valid == 0) {
+    if (non_finite) {
+      ++out->non_finite;
+    } else if (saturated) {
+      ++out->saturated;
+    } else {
+      ++out->below_noise;
+    }
+    return false;
   }
-  return false;
+  if (valid < channels_) ++out->partial;
+  r_mm_.push_back(r_mm);
+  theta_.push_back(theta);
+  for (int ch = 0; ch < channels_; ++ch) value_.push_back(kept[ch]);
+  pixel_.push_back(pixel);
+  segment_.push_back(static_cast<int16_t>(
+      std::min(num_segments_ - 1, static_cast<int>(theta * num_segments_ / kTwoPi))));
+  return true;
 }
 
 void SampleCollector::Finish(BinnedSamples* out) {

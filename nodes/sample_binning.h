@@ -7,13 +7,15 @@
 // and the detected spot at (x_s, y_s) (SPEC.md §1):
 //   dx = c + 0.5 - x_s,  dy = r + 0.5 - y_s,
 //   r_mm = pixel_pitch_mm * sqrt(dx^2 + dy^2),   theta = atan2(dy, dx) in [0, 2 pi)
-// and the values of all channels. A sample is valid only when EVERY channel is: finite, above
-// noise_threshold x noise_floor (and > 0, since the error metric takes its log), below
+// and the values of all channels. Each channel decides on its own (issue 13: a darker channel
+// must not cost another its tail): a value is a sample of its channel when it is finite, above
+// noise_threshold x noise_floor (and > 0, since the error metric takes its log) and below
 // saturation; the lit pixel is excluded when asked (SPEC.md §4: the valid samples lie "outside
-// the lit pixel"). All-or-nothing, because the fits of Eq. 5 share one fall-off over the
-// channels of a sample and PointSamples holds every channel of every sample; a pixel that fails
-// in one channel is lost for all (counted once, under the first failing reason in the order
-// non-finite, saturated, below noise).
+// the lit pixel"). A pixel is kept when at least one channel is a sample; its other channels are
+// stored as NaN, which every consumer (the fitters, Eq. 6, Eq. 8, the run file) reads as "not a
+// sample of this channel". A pixel with no valid channel is counted once, under the first
+// failing reason in the order non-finite, saturated, below noise; `partial` counts the kept
+// pixels that miss some channel.
 //
 // Direction index: with L = num_segments the sample lies between the segment centres
 // l = floor(theta L / (2 pi)) and l + 1 (mod L), so it feeds the hats of those two; samples are
@@ -77,6 +79,8 @@ struct BinnedSamples {
   int64_t saturated = 0;
   int64_t below_noise = 0;
   int64_t excluded = 0;
+  // Kept pixels of which some channel is not a sample (stored as NaN).
+  int64_t partial = 0;
 
   int size() const { return samples.size(); }
 };
@@ -87,13 +91,14 @@ std::ostream& operator<<(std::ostream& os, const BinnedSamples& binned);
 // sample path of BinSamples and of the mesh binning (nodes/mesh_samples.h).
 class SampleCollector {
  public:
-  // Starts an empty collection of samples of `channels` values; the thresholds are those of
-  // `options` (noise_threshold x noise_floor, saturation; num_segments for the index).
+  // Starts an empty collection of samples of `channels` values (1..kMaxSampleChannels;
+  // std::invalid_argument otherwise); the thresholds are those of `options` (noise_threshold x
+  // noise_floor, saturation; num_segments for the index).
   SampleCollector(int channels, const SampleBinningOptions& options);
 
-  // Judges one pixel's values (every channel must be finite, below saturation and above the
-  // noise threshold) and keeps it as a sample at (r_mm, theta) of exit pixel `pixel`, or counts
-  // why it was dropped in *out. Returns true when kept.
+  // Judges one pixel's values channel by channel (finite, below saturation, above the noise
+  // threshold) and keeps it as a sample at (r_mm, theta) of exit pixel `pixel` when some channel
+  // is valid (the others NaN), or counts why it was dropped in *out. Returns true when kept.
   bool Offer(const float* values, double r_mm, double theta, int32_t pixel, BinnedSamples* out);
 
   // Moves the kept samples into *out (samples, pixel, segment, segment_begin), stably ordered

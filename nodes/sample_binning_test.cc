@@ -6,6 +6,7 @@
 
 #include <gtest/gtest.h>
 
+#include <array>
 #include <cmath>
 #include <limits>
 #include <sstream>
@@ -126,25 +127,75 @@ TEST(SampleBinning, RadiusLimitsInPixelsAndMillimetres) {
   ExpectCountersAddUp(by_mm);
 }
 
-TEST(SampleBinning, EveryChannelMustBeValid) {
+TEST(SampleBinning, EveryChannelHasItsOwnSamples) {
   SampleBinningOptions options;
   options.noise_floor = 0.01;
   options.noise_threshold = 3.0;  // values must exceed 0.03
   options.saturation = 10.0;
   options.exclude_lit_pixel = false;
-  Frame frame = Constant(4, 1, 3, 1.0f);
-  frame.at(0, 0, 1) = 0.03f;                                    // at the threshold: below
-  frame.at(1, 0, 2) = 10.0f;                                    // at saturation
-  frame.at(2, 0, 0) = std::numeric_limits<float>::quiet_NaN();  // non-finite ...
-  frame.at(2, 0, 1) = 20.0f;                                    // ... counted as such first
+  Frame frame = Constant(7, 1, 3, 1.0f);
+  const float nan = std::numeric_limits<float>::quiet_NaN();
+  frame.at(0, 0, 1) = 0.03f;  // at the threshold: below, in channel 1 alone
+  frame.at(1, 0, 2) = 10.0f;  // at saturation, channel 2 alone
+  frame.at(2, 0, 0) = nan;    // non-finite in 0, saturated in 1: channel 2 is left
+  frame.at(2, 0, 1) = 20.0f;
+  for (int ch = 0; ch < 3; ++ch) {
+    frame.at(4, 0, ch) = ch == 0 ? nan : 20.0f;   // no valid channel: counted as non-finite
+    frame.at(5, 0, ch) = ch == 0 ? 20.0f : 0.0f;  // ... as saturated
+    frame.at(6, 0, ch) = 0.01f;                   // ... as below noise
+  }
   const BinnedSamples b = BinSamples(frame, 3.5, 0.5, 3, 0, options);
-  EXPECT_EQ(b.size(), 1) << b;
-  EXPECT_EQ(b.below_noise, 1) << b;
-  EXPECT_EQ(b.saturated, 1) << b;
+  EXPECT_EQ(b.size(), 4) << b;
+  EXPECT_EQ(b.partial, 3) << b;
   EXPECT_EQ(b.non_finite, 1) << b;
+  EXPECT_EQ(b.saturated, 1) << b;
+  EXPECT_EQ(b.below_noise, 1) << b;
   EXPECT_EQ(b.excluded, 0) << b;
-  ASSERT_EQ(b.pixel.size(), 1u);
-  EXPECT_EQ(b.pixel[0], 3);
+  ASSERT_EQ(b.pixel.size(), 4u);
+  const std::vector<int32_t> pixels{0, 1, 2, 3};
+  EXPECT_EQ(b.pixel, pixels);
+  const std::vector<std::array<bool, 3>> valid{
+      {true, false, true}, {true, true, false}, {false, false, true}, {true, true, true}};
+  for (int i = 0; i < 4; ++i)
+    for (int ch = 0; ch < 3; ++ch) {
+      const double v = b.samples.value[i * 3 + ch];
+      EXPECT_EQ(std::isfinite(v), valid[i][ch]) << "pixel " << i << " channel " << ch;
+      if (valid[i][ch]) {
+        EXPECT_EQ(v, frame.at(i, 0, ch));
+      }
+    }
+  ExpectCountersAddUp(b);
+}
+
+TEST(SampleBinning, NoChannelLosesItsTailToADarkerOne) {
+  // Red reaches four times as far as blue: red's samples must reach as far as red stands above
+  // the threshold, whatever blue does (issue 13: the all-channels rule cut red at blue's reach).
+  SpotSceneOptions scene;
+  scene.width = 64;
+  scene.height = 8;
+  scene.reflection_power = 0.0;
+  scene.read_noise = 0.0;
+  scene.glow_power = 10.0;
+  scene.glow_profiles = {
+      ExpProfile{{1.0}, {2.0}}, ExpProfile{{1.0}, {4.0}}, ExpProfile{{1.0}, {8.0}}};
+  const Frame frame = RenderSpotFrame(scene, 4.5, 4.5, 1);
+  SampleBinningOptions options;
+  options.noise_floor = 1e-4;
+  const BinnedSamples b = BinSamples(frame, 4.5, 4.5, 4, 4, options);
+  double reach[3] = {0.0, 0.0, 0.0};
+  for (int i = 0; i < b.size(); ++i)
+    for (int ch = 0; ch < 3; ++ch)
+      if (std::isfinite(b.samples.value[i * 3 + ch]))
+        reach[ch] = std::max(reach[ch], b.samples.r_mm[i]);
+  // Each channel reaches where its glow crosses the threshold (ln(c pitch^2 / 3e-4) / d, less
+  // than a pixel's pitch short of it).
+  const double pitch2 = scene.pixel_pitch_mm * scene.pixel_pitch_mm;
+  for (int ch = 0; ch < 3; ++ch) {
+    const double d = scene.glow_profiles[ch].falloff_per_mm[0];
+    const double expected = std::log(scene.glow_power * pitch2 / 3e-4) / d;
+    EXPECT_NEAR(reach[ch], std::min(expected, 5.95), /*max_abs_error=*/0.1) << "channel " << ch;
+  }
+  EXPECT_GT(reach[0], 3.0 * reach[2]);
   ExpectCountersAddUp(b);
 }
 
@@ -173,9 +224,16 @@ TEST(SampleBinning, NoisyFrameSamplesLieBetweenThresholdAndSaturation) {
   EXPECT_GT(b.below_noise, 0) << b;
   EXPECT_GT(b.saturated, 0) << b;
   ExpectCountersAddUp(b);
-  for (double v : b.samples.value) {
-    EXPECT_GT(v, 3e-4);
-    EXPECT_LT(v, 0.05);
+  for (int i = 0; i < b.size(); ++i) {
+    int valid = 0;
+    for (int ch = 0; ch < 3; ++ch) {
+      const double v = b.samples.value[i * 3 + ch];
+      if (std::isnan(v)) continue;  // not a sample of this channel
+      ++valid;
+      EXPECT_GT(v, 3e-4);
+      EXPECT_LT(v, 0.05);
+    }
+    EXPECT_GT(valid, 0) << "sample " << i << " holds no channel";
   }
 }
 

@@ -39,8 +39,10 @@
 namespace lucent {
 
 // The format tag stored in the root attribute "format".
+// lucent-run/3: every channel has its own samples (a sample value is NaN where the pixel is not
+// a sample of that channel; lucent-run/2 kept a pixel only when every channel was valid).
 // lucent-run/2: one texture per variant (lucent-run/1 had one texture, the best variant's).
-inline constexpr const char* kRunFileFormat = "lucent-run/2";
+inline constexpr const char* kRunFileFormat = "lucent-run/3";
 // The longest frame name the frames table stores (bytes).
 inline constexpr int kMaxFrameNameBytes = 127;
 // The longest variant or counter name (bytes).
@@ -275,7 +277,8 @@ class RunFile {
   std::vector<int32_t> ReadSelection() const;
 
   // --- samples ---
-  // Stores the samples of one point (values are rounded to float32 as RoundToStored does).
+  // Stores the samples of one point (values are rounded to float32 as RoundToStored does; NaN,
+  // "not a sample of this channel", is stored as NaN).
   // Each point is written once (std::logic_error otherwise); a point id out of range or samples
   // with another channel count are std::invalid_argument.
   void WritePointSamples(int point, const PointSamples& samples);

@@ -235,8 +235,8 @@ TEST(RunFile, MeshRunsKeepTheirGeometry) {
   info.height = 1;
   info.pixel_pitch_mm = 1.0;
   geometry.frame_vertex = {3, -1, 7};
-  geometry.frame_position_mm = {geometry.mesh.positions[3], {kNaN, kNaN, kNaN},
-                                geometry.mesh.positions[7]};
+  geometry.frame_position_mm = {
+      geometry.mesh.positions[3], {kNaN, kNaN, kNaN}, geometry.mesh.positions[7]};
   info.mesh = geometry;
   {
     RunFile run = RunFile::Create(path, info);
@@ -436,8 +436,8 @@ TEST(RunFile, RefusesMissingForeignAndCorruptFiles) {
   RunFile::Create(foreign, info, force);  // The caller said so.
   EXPECT_EQ(RunFile::OpenReadOnly(foreign).commit_count(), 1);
 
-  // A run file of the older format (lucent-run/1 had one texture): named as such, and a new
-  // run may replace it.
+  // A run file of the older format (lucent-run/2 kept a sample only when every channel was
+  // valid): named as such, and a new run may replace it.
   const std::string older = TempPath("older");
   { RunFile::Create(older, info).Commit(); }
   {
@@ -445,7 +445,7 @@ TEST(RunFile, RefusesMissingForeignAndCorruptFiles) {
     ASSERT_GE(f, 0);
     hid_t a = H5Aopen(f, "format", H5P_DEFAULT);
     hid_t t = H5Aget_type(a);
-    const char* v1 = "lucent-run/1";
+    const char* v1 = "lucent-run/2";
     EXPECT_GE(H5Awrite(a, t, &v1), 0);
     H5Tclose(t);
     H5Aclose(a);
@@ -453,8 +453,8 @@ TEST(RunFile, RefusesMissingForeignAndCorruptFiles) {
   }
   EXPECT_THAT([&] { RunFile::OpenReadOnly(older); },
               testing::ThrowsMessage<DataError>(HasSubstr(
-                  older + ": run file of another format version ('lucent-run/1', expected "
-                          "'lucent-run/2'); fit the sweep again")));
+                  older + ": run file of another format version ('lucent-run/2', expected "
+                          "'lucent-run/3'); fit the sweep again")));
   RunFile::Create(older, info);
   EXPECT_EQ(RunFile::OpenReadOnly(older).commit_count(), 1);
 
