@@ -2,19 +2,18 @@
 
 #include "apps/fit_command.h"
 
-#include <unistd.h>
+#include "apps/commands.h"
+#include "graph/fit_run.h"
+#include "nodes/fit_config.h"
+#include "storage/errors.h"
+#include "storage/sweep_manifest.h"
 
 #include <atomic>
 #include <chrono>
 #include <csignal>
 #include <cstdio>
 #include <string>
-
-#include "apps/commands.h"
-#include "graph/fit_run.h"
-#include "nodes/fit_config.h"
-#include "storage/errors.h"
-#include "storage/sweep_manifest.h"
+#include <unistd.h>
 
 namespace lucent {
 
@@ -74,9 +73,10 @@ class ProgressPrinter {
 };
 
 void PrintTable(const FitRunSummary& s, const std::vector<std::string>& channels) {
-  std::printf("\nMean reconstruction error logE per lit point (SPEC.md section 4; the paper's "
-              "Table 1 reads so), %lld lit points\n\n",
-              static_cast<long long>(s.points));
+  std::printf(
+      "\nMean reconstruction error logE per lit point (SPEC.md section 4; the paper's "
+      "Table 1 reads so), %lld lit points\n\n",
+      static_cast<long long>(s.points));
   std::printf("| %-14s |", "variant");
   for (const std::string& c : channels) std::printf(" %8s |", c.c_str());
   std::printf(" %6s | %6s | %6s | %5s |\n", "fitted", "failed", "interp", "n");
@@ -162,6 +162,21 @@ int RunFitCommand(const FitArgs& args) {
     return kExitInterrupted;
   }
   PrintTable(summary, options.manifest.channels);
+  // The skipped frames by name and reason (SPEC.md §5: listed, so the user knows which file to
+  // fix), the first few and then a count; `lucent export RUN.h5 spots` lists them all.
+  for (const FrameRecord& f : summary.skipped_frames)
+    std::fprintf(stderr,
+                 "fit: skipped %s: %s%s%s\n",
+                 f.name.c_str(),
+                 std::string(ToString(f.status)).c_str(),
+                 f.reason.empty() ? "" : ": ",
+                 f.reason.c_str());
+  if (summary.frames_skipped > static_cast<int64_t>(summary.skipped_frames.size()))
+    std::fprintf(stderr,
+                 "fit: ... and %lld more skipped frames (lucent export %s spots lists them)\n",
+                 static_cast<long long>(summary.frames_skipped -
+                                        static_cast<int64_t>(summary.skipped_frames.size())),
+                 args.run_path.c_str());
   const int64_t skipped = summary.frames_no_spot + summary.frames_multiple_spots +
                           summary.frames_saturated_blob + summary.frames_unreadable +
                           summary.frames_bad_data + summary.frames_outside;

@@ -89,7 +89,7 @@ Command RegisterExport(CLI::App* app) {
       ->type_name("FILE")
       ->required();
   sub->add_option(
-         "WHAT", args->what, "spots (CSV frame,x_px,y_px,status), params or texture (EXR maps)")
+         "WHAT", args->what, "spots (CSV frame,x_px,y_px,status,name,reason), params or texture (EXR maps)")
       ->required()
       ->check(CLI::IsMember({"spots", "params", "texture"}));
   sub->add_option("--out",

@@ -327,7 +327,13 @@ int RunExportCommand(const ExportArgs& args) {
         if (f >= 0 && f < static_cast<int32_t>(used.size())) used[f] = 1;
     std::ostringstream csv;
     csv.precision(9);
-    csv << "frame,x_px,y_px,status\n";
+    // SPEC.md's four columns, then the frame's name and, for a skipped frame, why (quoted).
+    csv << "frame,x_px,y_px,status,name,reason\n";
+    auto quoted = [](const std::string& text) {
+      std::string q = "\"";
+      for (char c : text) q += c == '"' ? std::string("\"\"") : std::string(1, c);
+      return q + "\"";
+    };
     for (const FrameRecord& f : frames) {
       std::string status = ToString(f.status);
       if (f.status == FrameStatus::kSpot) {
@@ -340,7 +346,7 @@ int RunExportCommand(const ExportArgs& args) {
       if (std::isfinite(f.spot_x_px)) csv << f.spot_x_px;
       csv << ",";
       if (std::isfinite(f.spot_y_px)) csv << f.spot_y_px;
-      csv << "," << status << "\n";
+      csv << "," << status << "," << quoted(f.name) << "," << quoted(f.reason) << "\n";
     }
     WriteTextAtomically(args.out_path, csv.str());
     std::fprintf(stderr, "export: %zu frames -> %s\n", frames.size(), args.out_path.c_str());

@@ -122,27 +122,109 @@ std::string MissingChannel(const ExrHeaderInfo& header,
   return {};
 }
 
-// Decodes one frame and checks it against the field; nullopt with *status set when it is bad.
+// "W x H at (X, Y)": a data window in words.
+std::string WindowText(int width, int height, int origin_x, int origin_y) {
+  return std::to_string(width) + " x " + std::to_string(height) + " at (" +
+         std::to_string(origin_x) + ", " + std::to_string(origin_y) + ")";
+}
+
+// A DataError's message without the "PATH: " it starts with (the frames table names the frame).
+std::string WithoutPath(const std::string& message, const std::string& path) {
+  return message.rfind(path + ": ", 0) == 0 ? message.substr(path.size() + 2) : message;
+}
+
+// Decodes one frame and checks it against the field; nullopt with *status (and *reason, in
+// words) set when it is bad.
 std::optional<Frame> DecodeFrame(const std::string& path,
                                  const std::vector<std::string>& channels,
                                  const Field& field,
-                                 FrameStatus* status) {
+                                 FrameStatus* status,
+                                 std::string* reason = nullptr) {
   try {
     const ExrHeaderInfo header = ReadExrHeader(path);
     if (header.width != field.width || header.height != field.height ||
         header.origin_x != field.origin_x || header.origin_y != field.origin_y) {
       *status = FrameStatus::kBadData;
+      if (reason)
+        *reason = "data window " +
+                  WindowText(header.width, header.height, header.origin_x, header.origin_y) +
+                  ", not the sweep's " +
+                  WindowText(field.width, field.height, field.origin_x, field.origin_y);
       return std::nullopt;
     }
-    if (!MissingChannel(header, channels, path, "").empty()) {
+    if (const std::string missing = MissingChannel(header, channels, path, "sweep.yaml");
+        !missing.empty()) {
       *status = FrameStatus::kBadData;
+      if (reason) *reason = WithoutPath(missing, path);
       return std::nullopt;
     }
     return ReadExrFrame(path, channels);
-  } catch (const DataError&) {
+  } catch (const DataError& e) {
     *status = FrameStatus::kUnreadable;
+    if (reason) *reason = WithoutPath(e.what(), path);
     return std::nullopt;
   }
+}
+
+// The field of a sweep (RunFit's step 0): the declared data window, or the window most frames
+// share (a mesh's frames are N x 1 at the origin the frames share). DataError when no frame's
+// header reads with the manifest's channels.
+Field SweepField(const std::vector<std::string>& paths,
+                 const SweepManifest& manifest,
+                 const std::string& sweep_yaml,
+                 const MeshSurface* surface) {
+  std::map<std::tuple<int, int, int, int>, std::pair<int64_t, int64_t>> windows;  // count, first
+  std::string first_problem;
+  for (size_t i = 0; i < paths.size(); ++i) {
+    ExrHeaderInfo header;
+    try {
+      header = ReadExrHeader(paths[i]);
+    } catch (const DataError& e) {
+      if (first_problem.empty()) first_problem = e.what();
+      continue;
+    }
+    const std::string missing = MissingChannel(header, manifest.channels, paths[i], sweep_yaml);
+    if (!missing.empty()) {
+      if (first_problem.empty()) first_problem = missing;
+      continue;
+    }
+    auto [it, added] = windows.try_emplace(
+        std::tuple{header.width, header.height, header.origin_x, header.origin_y},
+        std::pair<int64_t, int64_t>{0, static_cast<int64_t>(i)});
+    ++it->second.first;
+  }
+  if (windows.empty()) throw DataError(first_problem);
+  auto best = windows.begin();
+  for (auto it = windows.begin(); it != windows.end(); ++it)
+    if (it->second.first > best->second.first ||
+        (it->second.first == best->second.first && it->second.second < best->second.second))
+      best = it;
+  const auto [width, height, origin_x, origin_y] = best->first;
+  if (surface != nullptr) return Field{surface->num_vertices(), 1, origin_x, origin_y};
+  if (manifest.data_window) {
+    const std::vector<int>& w = *manifest.data_window;
+    return Field{w[2] - w[0] + 1, w[3] - w[1] + 1, w[0], w[1]};
+  }
+  return Field{width, height, origin_x, origin_y};
+}
+
+// Why detection skipped a frame, in words.
+std::string DetectionReason(const SpotDetection& spot) {
+  switch (spot.status) {
+    case SpotStatus::kFound:
+      return {};
+    case SpotStatus::kNoSpot:
+      return "no spot (laser off or occluded?)";
+    case SpotStatus::kTwoSpots:
+      return "more than one spot";
+    case SpotStatus::kSaturatedBlobTooLarge:
+      return "saturated blob of " + std::to_string(spot.saturated_area_px) +
+             " px, too large for a spot";
+    case SpotStatus::kTooManyBadPixels:
+      return "too many bad pixels (" + std::to_string(spot.non_finite_values) +
+             " non-finite values, " + std::to_string(spot.hot_pixels) + " hot pixels)";
+  }
+  return std::string(ToString(spot.status));
 }
 
 // The pixel xo of a stored sample: its centre lies at spot + r (cos theta, sin theta) / pitch.
@@ -306,29 +388,11 @@ FitRunSummary RunFit(const FitRunOptions& options) {
   auto stopped = [stop] { return stop && stop->load(); };
   Progress progress(options.progress);
 
-  // 0. The field from the first frame whose header reads and has the manifest's channels (a
-  // single bad frame is skipped, SPEC.md §5, even the first); a sweep where no frame does is
-  // refused here with the first frame's own message, rather than every frame being skipped.
-  ExrHeaderInfo header;
-  std::string first_problem;
-  for (const std::string& path : paths) {
-    try {
-      header = ReadExrHeader(path);
-    } catch (const DataError& e) {
-      if (first_problem.empty()) first_problem = e.what();
-      continue;
-    }
-    const std::string missing = MissingChannel(header, manifest.channels, path, sweep_yaml);
-    if (missing.empty()) {
-      first_problem.clear();
-      break;
-    }
-    if (first_problem.empty()) first_problem = missing;
-  }
-  if (!first_problem.empty()) throw DataError(first_problem);
-  // A mesh's vertex frames are N x 1 whatever the first frame says: one of another size is bad.
-  const Field field = is_mesh ? Field{surface->num_vertices(), 1, header.origin_x, header.origin_y}
-                              : Field{header.width, header.height, header.origin_x, header.origin_y};
+  // 0. The field: the data window sweep.yaml declares, or else the one most frames share whose
+  // headers read and have the manifest's channels (ties: the earliest), so that an odd frame is
+  // skipped (SPEC.md §5), even the first. A sweep where no frame reads is refused here with the
+  // first frame's own message, rather than every frame being skipped.
+  const Field field = SweepField(paths, manifest, sweep_yaml, is_mesh ? &*surface : nullptr);
   const double saturation =
       manifest.saturation ? *manifest.saturation : std::numeric_limits<double>::infinity();
 
@@ -420,7 +484,8 @@ FitRunSummary RunFit(const FitRunOptions& options) {
       record.index = static_cast<int32_t>(i);
       record.name = FrameName(options.sweep_dir, paths[i]);
       FrameStatus status = FrameStatus::kSpot;
-      const std::optional<Frame> frame = DecodeFrame(paths[i], manifest.channels, field, &status);
+      const std::optional<Frame> frame =
+          DecodeFrame(paths[i], manifest.channels, field, &status, &record.reason);
       if (!frame) {
         record.status = status;
         return record;
@@ -438,6 +503,7 @@ FitRunSummary RunFit(const FitRunOptions& options) {
       }
       const SpotDetection spot = DetectSpot(*frame, detect);
       record.status = ToFrameStatus(spot.status);
+      record.reason = DetectionReason(spot);
       if (spot.found()) {
         record.spot_x_px = spot.x_px;
         record.spot_y_px = spot.y_px;
@@ -468,6 +534,11 @@ FitRunSummary RunFit(const FitRunOptions& options) {
   }
   const std::vector<FrameRecord> frames = run.ReadFrames();
   for (const FrameRecord& f : frames) {
+    if (f.status != FrameStatus::kSpot) {
+      ++summary.frames_skipped;
+      if (summary.skipped_frames.size() < static_cast<size_t>(kListedSkippedFrames))
+        summary.skipped_frames.push_back(f);
+    }
     switch (f.status) {
       case FrameStatus::kSpot:
         ++summary.frames_spot;

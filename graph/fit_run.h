@@ -22,16 +22,16 @@
 // writers, order-independent sums, samples rounded to their stored precision before fitting),
 // a resumed run ends with the same parameters as an uninterrupted one.
 
+#include "nodes/fit_config.h"
+#include "storage/run_file.h"
+#include "storage/sweep_manifest.h"
+
 #include <atomic>
 #include <cstdint>
 #include <functional>
 #include <ostream>
 #include <string>
 #include <vector>
-
-#include "nodes/fit_config.h"
-#include "storage/run_file.h"
-#include "storage/sweep_manifest.h"
 
 namespace lucent {
 
@@ -63,6 +63,9 @@ struct FitRunOptions {
 };
 
 // Counts of one run (this invocation and what the run file held before, together).
+// How many skipped frames FitRunSummary lists by name and reason (the summary of `lucent fit`).
+inline constexpr int kListedSkippedFrames = 10;
+
 struct FitRunSummary {
   int64_t frames = 0;
   // Frames per detection outcome, and of those with a spot: used, superseded, outside the field.
@@ -75,6 +78,10 @@ struct FitRunSummary {
   int64_t frames_used = 0;
   int64_t frames_superseded = 0;
   int64_t frames_outside = 0;
+  // Frames skipped (every status but a spot), and the first kListedSkippedFrames of them in
+  // sweep order, each with its name and reason (the run file's frames table has them all).
+  int64_t frames_skipped = 0;
+  std::vector<FrameRecord> skipped_frames;
   // Lit points (pixels with a winning frame) and the field size.
   int64_t points = 0;
   int64_t pixels = 0;

@@ -558,11 +558,12 @@ std::ostream& operator<<(std::ostream& os, FrameStatus status) { return os << To
 bool operator==(const FrameRecord& a, const FrameRecord& b) {
   return a.index == b.index && a.name == b.name && a.status == b.status &&
          SameBits(a.spot_x_px, b.spot_x_px) && SameBits(a.spot_y_px, b.spot_y_px) &&
-         SameBits(a.quality, b.quality);
+         SameBits(a.quality, b.quality) && a.reason == b.reason;
 }
 std::ostream& operator<<(std::ostream& os, const FrameRecord& r) {
   return os << "FrameRecord{" << r.index << " '" << r.name << "' " << r.status << " ("
-            << r.spot_x_px << ", " << r.spot_y_px << ") q=" << r.quality << "}";
+            << r.spot_x_px << ", " << r.spot_y_px << ") q=" << r.quality
+            << (r.reason.empty() ? "" : " reason '" + r.reason + "'") << "}";
 }
 
 std::ostream& operator<<(std::ostream& os, const SampleRange& r) {
@@ -646,7 +647,7 @@ struct RunFile::Impl {
   // Record types and the offsets of their fields.
   Hid frame_type, sample_type, index_type, state_type, progress_type, summary_type;
   struct {
-    size_t index, name, status, x, y, quality;
+    size_t index, name, status, x, y, quality, reason;
   } fo{};
   struct {
     size_t point, r, theta, value;
@@ -708,6 +709,8 @@ struct RunFile::Impl {
       fo.x = t.Add("spot_x_px", H5T_NATIVE_DOUBLE);
       fo.y = t.Add("spot_y_px", H5T_NATIVE_DOUBLE);
       fo.quality = t.Add("quality", H5T_NATIVE_DOUBLE);
+      Hid reason = FixedString(kMaxFrameReasonBytes + 1);
+      fo.reason = t.Add("reason", reason.get());
       frame_type = t.Build();
     }
     {
@@ -1414,6 +1417,9 @@ void RunFile::AppendFrame(const FrameRecord& r) {
   Put<double>(rec.data(), m.fo.x, r.spot_x_px);
   Put<double>(rec.data(), m.fo.y, r.spot_y_px);
   Put<double>(rec.data(), m.fo.quality, r.quality);
+  std::memcpy(rec.data() + m.fo.reason,
+              r.reason.data(),
+              std::min(r.reason.size(), static_cast<size_t>(kMaxFrameReasonBytes)));
   const hsize_t n = static_cast<hsize_t>(m.frames_written) + 1;
   Must(H5Dset_extent(m.ds_frames.get(), &n), m.path, "cannot extend frames");
   RowsIo(true, m.ds_frames.get(), m.frame_type.get(), n - 1, 1, rec.data(), m.path, "frames");
@@ -1440,6 +1446,8 @@ std::vector<FrameRecord> RunFile::ReadFrames() const {
     r.spot_x_px = Get<double>(rec, m.fo.x);
     r.spot_y_px = Get<double>(rec, m.fo.y);
     r.quality = Get<double>(rec, m.fo.quality);
+    const char* reason = reinterpret_cast<const char*>(rec + m.fo.reason);
+    r.reason.assign(reason, strnlen(reason, kMaxFrameReasonBytes + 1));
   }
   return out;
 }

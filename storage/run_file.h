@@ -45,6 +45,8 @@ namespace lucent {
 inline constexpr const char* kRunFileFormat = "lucent-run/3";
 // The longest frame name the frames table stores (bytes).
 inline constexpr int kMaxFrameNameBytes = 127;
+// The longest reason the frames table stores for a skipped frame (bytes; longer ones are cut).
+inline constexpr int kMaxFrameReasonBytes = 159;
 // The longest variant or counter name (bytes).
 inline constexpr int kMaxRunNameBytes = 63;
 // The most variants a run file holds (each texture has a done bit in the progress record).
@@ -163,6 +165,9 @@ struct FrameRecord {
   double spot_y_px = std::numeric_limits<double>::quiet_NaN();
   // Detection quality figure (larger is better); NaN without a spot.
   double quality = std::numeric_limits<double>::quiet_NaN();
+  // Why the frame was skipped, in words ("missing channel 'B' (has R, G)"); empty with a spot.
+  // Stored cut to kMaxFrameReasonBytes.
+  std::string reason;
 };
 
 bool operator==(const FrameRecord& a, const FrameRecord& b);

@@ -46,7 +46,8 @@ std::pair<std::string, std::string> FirstProblem(const SweepManifest& m) {
       return {"pixel_pitch_mm", kPitchInMesh};
     }
     if (m.mesh.empty()) return {"mesh", "missing required key (the PLY file of a mesh sweep)"};
-    if (m.lights.empty()) return {"lights", "missing required key (the lights CSV of a mesh sweep)"};
+    if (m.lights.empty())
+      return {"lights", "missing required key (the lights CSV of a mesh sweep)"};
   }
   if (m.channels.empty()) return {"channels", "the list is empty, give 1-3 channel names"};
   if (m.channels.size() > 3) {
@@ -119,8 +120,8 @@ SweepManifest Parse(const std::string& sweep_dir, const YamlMap& map) {
     if (map.Has("pixel_pitch_mm")) map.Fail("pixel_pitch_mm", kPitchInMesh);
     map.Require("mesh", &m.mesh);
     map.Require("lights", &m.lights);
-    for (const auto& [key, entry, path] :
-         {std::tuple{"mesh", &m.mesh, &m.mesh_path}, std::tuple{"lights", &m.lights, &m.lights_path}}) {
+    for (const auto& [key, entry, path] : {std::tuple{"mesh", &m.mesh, &m.mesh_path},
+                                           std::tuple{"lights", &m.lights, &m.lights_path}}) {
       if (entry->empty()) map.Fail(key, "the path is empty");
       *path = (fs::path(sweep_dir) / *entry).string();
       std::error_code ec;
@@ -131,6 +132,30 @@ SweepManifest Parse(const std::string& sweep_dir, const YamlMap& map) {
   double value = 0.0;
   if (map.Get("noise_floor", &value)) m.noise_floor = value;
   if (map.Get("saturation", &value)) m.saturation = value;
+  if (map.Has("data_window")) {
+    std::vector<double> numbers;
+    try {
+      map.Get("data_window", &numbers);
+    } catch (const ConfigError&) {
+      map.Fail("data_window", "expected [x_min, y_min, x_max, y_max], four integers");
+    }
+    if (numbers.size() != 4)
+      map.Fail("data_window",
+               "expected [x_min, y_min, x_max, y_max], four integers, got " +
+                   std::to_string(numbers.size()) + " numbers");
+    std::vector<int> window;
+    for (double v : numbers) {
+      if (!(std::abs(v) < 1e9) || v != std::floor(v))
+        map.Fail("data_window", "expected integers, got " + ShortestDouble(v));
+      window.push_back(static_cast<int>(v));
+    }
+    if (window[2] < window[0] || window[3] < window[1])
+      map.Fail("data_window", "x_max and y_max must not lie below x_min and y_min");
+    if (static_cast<int64_t>(window[2] - window[0] + 1) * (window[3] - window[1] + 1) > (1 << 28))
+      map.Fail("data_window", "the window is larger than 2^28 pixels");
+    if (m.kind == SweepKind::kMesh) map.Fail("data_window", "a mesh sweep's frames are N x 1");
+    m.data_window = window;
+  }
   if (!map.Has("frames")) map.Fail("frames", "missing required key");
   std::vector<std::string> listed;
   bool is_glob = false;
@@ -180,6 +205,9 @@ std::ostream& operator<<(std::ostream& os, const SweepManifest& m) {
   if (!m.frames_glob.empty()) os << " (" << m.frames_glob << ")";
   if (m.noise_floor) os << ", noise_floor " << *m.noise_floor;
   if (m.saturation) os << ", saturation " << *m.saturation;
+  if (m.data_window)
+    os << ", data_window [" << (*m.data_window)[0] << ", " << (*m.data_window)[1] << ", "
+       << (*m.data_window)[2] << ", " << (*m.data_window)[3] << "]";
   return os << "}";
 }
 
@@ -233,6 +261,11 @@ void WriteSweepManifest(const std::string& sweep_dir, const SweepManifest& m) {
     out << YAML::Key << "noise_floor" << YAML::Value << ShortestDouble(*m.noise_floor);
   if (m.saturation)
     out << YAML::Key << "saturation" << YAML::Value << ShortestDouble(*m.saturation);
+  if (m.data_window) {
+    out << YAML::Key << "data_window" << YAML::Value << YAML::Flow << YAML::BeginSeq;
+    for (int v : *m.data_window) out << v;
+    out << YAML::EndSeq;
+  }
   out << YAML::EndMap;
 
   const std::string temp = path + ".tmp-" + std::to_string(getpid());

@@ -9,6 +9,9 @@
 //                                # relative to sweep.yaml
 //   noise_floor: 0.002           # optional, >= 0, in frame units
 //   saturation: 60000            # optional, > 0 (and above noise_floor), in frame units
+//   data_window: [0, 0, 31, 31]  # optional: the frames' OpenEXR data window [x_min, y_min,
+//                                # x_max, y_max] (inclusive); without it the window most frames
+//                                # share; frames of another window are skipped
 //
 // Every problem with the manifest is a DataError (exit status 1), unknown keys and mistyped values
 // included: the manifest is part of the sweep's data, not a configuration the user passes to a
@@ -59,6 +62,9 @@ struct SweepManifest {
   std::optional<double> noise_floor;
   // Values at or above it are unusable, when the manifest gives it.
   std::optional<double> saturation;
+  // The frames' data window [x_min, y_min, x_max, y_max] (inclusive, OpenEXR's), when the
+  // manifest declares it.
+  std::optional<std::vector<int>> data_window;
 };
 
 std::ostream& operator<<(std::ostream& os, const SweepManifest& manifest);

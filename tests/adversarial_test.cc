@@ -181,7 +181,7 @@ AdversarialRun AdversarialTest::Run() {
   const RunResult e = RunLucent({"export", run_, "spots", "--out", csv});
   EXPECT_EQ(e.exit_code, 0) << e;
   for (const std::vector<std::string>& row : testing::ReadCsv(csv))
-    if (row.size() == 4 && row[0] != "frame") a.rows[std::stoi(row[0])] = row;
+    if (row.size() >= 4 && row[0] != "frame") a.rows[std::stoi(row[0])] = row;
   for (const auto& [k, row] : a.rows) ++a.count[row[3]];
   for (const auto& [name, k] : {std::pair{"hot pixels", d.hot_pixels},
                                 std::pair{"two spots", d.two_spots},

@@ -98,7 +98,7 @@ class FitBadInputTest : public ::testing::Test {
     const RunResult r = RunLucent({"export", run_, "spots", "--out", csv});
     EXPECT_EQ(r.exit_code, 0) << r;
     for (const std::vector<std::string>& row : testing::ReadCsv(csv))
-      if (row.size() == 4 && row[0] == std::to_string(index)) return row[3];
+      if (row.size() >= 4 && row[0] == std::to_string(index)) return row[3];
     return "(not listed)";
   }
   // The index of a frame with a spot that no other frame repeats, away from frame 0.
@@ -154,6 +154,113 @@ TEST_F(FitBadInputTest, AFrameWithAnotherDataWindowIsSkippedAndCounted) {
   WriteExrFrame(s.manifest.frames[k], f);
   ExpectSkipped(Fit(s.dir), "1 bad data");
   EXPECT_EQ(ExportedStatus(k), "bad_data");
+}
+
+TEST_F(FitBadInputTest, AFirstFrameWithASmallerDataWindowIsSkippedNotTakenForTheField) {
+  // The field is the window most frames share: the odd first frame (5 x 6 pixels) is skipped,
+  // named with its window, and every other frame is fitted on the 12 x 12 field.
+  const testing::TestSweep s = Sweep();
+  const std::string first = s.manifest.frames[0];
+  const Frame f = ReadExrFrame(first, s.manifest.channels);
+  Frame small = Frame::Zeros(5, 6, s.manifest.channels);
+  for (int y = 0; y < 6; ++y)
+    for (int x = 0; x < 5; ++x)
+      for (int ch = 0; ch < 3; ++ch) small.at(x, y, ch) = f.at(x, y, ch);
+  WriteExrFrame(first, small);
+  const RunResult r = Fit(s.dir);
+  ExpectSkipped(r, "1 bad data");
+  EXPECT_THAT(r.err,
+              HasSubstr("fit: skipped frames/000000.exr: bad_data: data window 5 x 6 at (0, 0), "
+                        "not the sweep's 12 x 12 at (0, 0)"))
+      << r;
+  EXPECT_EQ(ExportedStatus(0), "bad_data");
+  const RunFile run = RunFile::OpenReadOnly(run_);
+  EXPECT_EQ(run.info().width, 12);
+  EXPECT_EQ(run.info().height, 12);
+  int spots = 0;
+  for (const FrameRecord& record : run.ReadFrames()) spots += record.status == FrameStatus::kSpot;
+  int planned = 0;
+  for (const SweepFrame& frame : s.plan.frames) planned += frame.has_spot && frame.index != 0;
+  EXPECT_EQ(spots, planned);
+}
+
+TEST_F(FitBadInputTest, ADeclaredDataWindowIsTheField) {
+  // sweep.yaml declares the window: a frame of another is skipped even where most frames are so.
+  const testing::TestSweep s = Sweep();
+  std::string text = kManifest;
+  WriteText(SweepManifestPath(s.dir), text + "data_window: [0, 0, 11, 11]\n");
+  const int k = SpotFrame(s);
+  Frame f = ReadExrFrame(s.manifest.frames[k], s.manifest.channels);
+  f.origin_x = 1;
+  WriteExrFrame(s.manifest.frames[k], f);
+  ExpectSkipped(Fit(s.dir), "1 bad data");
+  EXPECT_EQ(ExportedStatus(k), "bad_data");
+  // A declared window no frame has leaves nothing to fit: refused with one line (the run file
+  // keeps the frames table, every frame skipped as bad_data with its window, for export).
+  fs::remove(run_);
+  WriteText(SweepManifestPath(s.dir), text + "data_window: [0, 0, 15, 15]\n");
+  const RunResult none = Fit(s.dir);
+  EXPECT_EQ(none.exit_code, kExitBadData) << none;
+  ASSERT_EQ(ErrorLines(none.err).size(), 1u) << none;
+  EXPECT_THAT(ErrorLines(none.err)[0], HasSubstr("no frame shows a laser spot")) << none;
+  fs::remove(run_);
+  // A malformed one is the manifest's fault, named by key.
+  WriteText(SweepManifestPath(s.dir), text + "data_window: [0, 0, 11]\n");
+  ExpectRefused(Fit(s.dir), kExitBadData, {"sweep.yaml", "data_window", "four integers"});
+  WriteText(SweepManifestPath(s.dir), text + "data_window: [4, 0, 2, 11]\n");
+  ExpectRefused(Fit(s.dir), kExitBadData, {"sweep.yaml", "data_window"});
+}
+
+TEST_F(FitBadInputTest, SkippedFramesAreListedByNameAndReason) {
+  // A truncated frame and a frame missing a channel: the summary names each file and why, and
+  // the run file keeps the reason (lucent export spots).
+  const testing::TestSweep s = Sweep();
+  std::vector<int> spot_frames;
+  for (const SweepFrame& f : s.plan.frames)
+    if (f.has_spot && f.index >= 3) spot_frames.push_back(f.index);
+  ASSERT_GE(spot_frames.size(), 2u);
+  const int truncated = spot_frames[0], missing = spot_frames[1];
+  fs::resize_file(s.manifest.frames[truncated], fs::file_size(s.manifest.frames[truncated]) / 2);
+  WriteExrFrame(s.manifest.frames[missing], ReadExrFrame(s.manifest.frames[missing], {"R", "G"}));
+  const RunResult r = Fit(s.dir);
+  ExpectSkipped(r, "1 unreadable, 1 bad data");
+  auto name = [&](int index) {
+    return fs::path(s.manifest.frames[index]).lexically_relative(s.dir).generic_string();
+  };
+  EXPECT_THAT(r.err, HasSubstr("fit: skipped " + name(truncated) + ": unreadable: ")) << r;
+  EXPECT_THAT(r.err,
+              HasSubstr("fit: skipped " + name(missing) +
+                        ": bad_data: missing channel 'B' named in sweep.yaml (has G, R)"))
+      << r;
+  EXPECT_THAT(r.err, HasSubstr(": no_spot: no spot")) << r;  // the blank frame
+  const RunFile run = RunFile::OpenReadOnly(run_);
+  const std::vector<FrameRecord> frames = run.ReadFrames();
+  EXPECT_EQ(frames[missing].reason, "missing channel 'B' named in sweep.yaml (has G, R)");
+  EXPECT_FALSE(frames[truncated].reason.empty());
+  EXPECT_EQ(frames[truncated].reason.find(s.manifest.frames[truncated]), std::string::npos)
+      << "the reason repeats the path: " << frames[truncated].reason;
+  const std::string csv = (fs::path(root_) / "spots.csv").string();
+  ASSERT_EQ(RunLucent({"export", run_, "spots", "--out", csv}).exit_code, 0);
+  const std::string text = ReadBytes(csv);
+  EXPECT_THAT(text, HasSubstr("\"" + name(missing) + "\",\"missing channel 'B' named in"));
+}
+
+TEST_F(FitBadInputTest, ManySkippedFramesAreListedTenThenCounted) {
+  const testing::TestSweep s = Sweep();
+  int truncated = 0;
+  for (const SweepFrame& f : s.plan.frames)
+    if (f.has_spot && f.index >= 3 && truncated < 12) {
+      fs::resize_file(s.manifest.frames[f.index], 64);
+      ++truncated;
+    }
+  const RunResult r = Fit(s.dir);
+  ExpectSkipped(r, "12 unreadable");
+  int listed = 0;
+  for (size_t at = r.err.find("fit: skipped "); at != std::string::npos;
+       at = r.err.find("fit: skipped ", at + 1))
+    ++listed;
+  EXPECT_EQ(listed, 10) << r;
+  EXPECT_THAT(r.err, HasSubstr("fit: ... and 3 more skipped frames")) << r;  // 12 + 1 blank
 }
 
 TEST_F(FitBadInputTest, AFrameWithoutASpotIsSkippedAndCounted) {

@@ -366,7 +366,8 @@ TEST_F(FitPipelineTest, ExportListsEveryFrameAndTheSpotsMatchTheTruth) {
   const std::vector<std::vector<std::string>> rows = testing::ReadCsv(csv);
   const SweepPlan& plan = aniso_->plan;
   ASSERT_EQ(rows.size(), plan.frames.size() + 1);
-  EXPECT_EQ(rows[0], (std::vector<std::string>{"frame", "x_px", "y_px", "status"}));
+  EXPECT_EQ(rows[0],
+            (std::vector<std::string>{"frame", "x_px", "y_px", "status", "name", "reason"}));
   const std::vector<std::vector<std::string>> truth_rows =
       testing::ReadCsv((fs::path(aniso_->dir) / "truth" / "spots.csv").string());
   std::map<int, std::pair<double, double>> truth;  // frame -> spot
@@ -378,7 +379,7 @@ TEST_F(FitPipelineTest, ExportListsEveryFrameAndTheSpotsMatchTheTruth) {
   // Spots whose detection window (sigma 1 px) stays clear of the border.
   constexpr double kInnerMarginPx = 3.0;
   for (size_t i = 1; i < rows.size(); ++i) {
-    ASSERT_EQ(rows[i].size(), 4u) << i;
+    ASSERT_GE(rows[i].size(), 6u) << i;
     const SweepFrame& f = plan.frames[i - 1];
     EXPECT_EQ(rows[i][0], std::to_string(f.index));
     ++statuses[rows[i][3]];
