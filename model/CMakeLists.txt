@@ -1,6 +1,7 @@
 # model/: pure math (Eigen and Ceres only).
 lucent_add_library(lucent_model
   SRCS
+    burley.cc
     dipole.cc
     dipole_fitter.cc
     error_metric.cc
@@ -20,6 +21,7 @@ lucent_add_library(lucent_model_fixtures
     stress_profiles.cc
   DEPS lucent_model)
 
+lucent_add_test(burley SRCS burley_test.cc DEPS lucent_model)
 lucent_add_test(dipole SRCS dipole_test.cc DEPS lucent_model)
 lucent_add_test(dipole_fitter SRCS dipole_fitter_test.cc DEPS lucent_model)
 lucent_add_test(error_metric SRCS error_metric_test.cc DEPS lucent_model)
