@@ -1,4 +1,5 @@
 #include "synth/sweep_plan.h"
+
 #include "synth/split_mix.h"
 
 #include <algorithm>
@@ -17,7 +18,15 @@ constexpr int kMaxHeldout = 10000;
 constexpr int kHeldoutAttempts = 100000;
 
 // Independent streams of random numbers of one seed.
-enum Stream : uint64_t { kJitter = 1, kRepeatPick, kRepeatAngle, kOrder, kHeldout };
+enum Stream : uint64_t {
+  kJitter = 1,
+  kRepeatPick,
+  kRepeatAngle,
+  kOrder,
+  kHeldout,
+  kBadPlace,
+  kBadOrder
+};
 
 // A uniform number in [0, 1) of (seed, stream, counter).
 double Uniform(uint64_t seed, Stream stream, uint64_t counter) {
@@ -67,13 +76,25 @@ bool SweepOptions::Check(std::string* why) const {
     return fail("repeat_offset_px must be in [0, 0.5)");
   }
   if (blank_frames < 0) return fail("blank_frames must be >= 0");
+  if (decoy_frames < 0) return fail("decoy_frames must be >= 0");
+  if (double_spot_frames < 0) return fail("double_spot_frames must be >= 0");
+  if (off_field_frames < 0) return fail("off_field_frames must be >= 0");
+  if (!(double_spot_min_distance_px >= 1.0 &&
+        double_spot_min_distance_px <= 0.5 * std::max(width_px, height_px))) {
+    return fail("double_spot_min_distance_px must be in [1, half the field's larger side]");
+  }
+  if (!(off_field_max_px > 0.5 && off_field_max_px <= 64.0)) {
+    return fail("off_field_max_px must be in (0.5, 64]");
+  }
   if (heldout < 0 || heldout > kMaxHeldout) return fail("heldout must be in [0, 10000]");
   if (!(heldout_min_distance_px >= 0.0 && heldout_min_distance_px < 0.5)) {
     return fail("heldout_min_distance_px must be in [0, 0.5)");
   }
   const int64_t lit =
       int64_t{LitCount(width_px, margin_px, step_px)} * LitCount(height_px, margin_px, step_px);
-  if (static_cast<double>(lit) * (1.0 + repeat_fraction) + blank_frames >= kMaxFrames) {
+  const double bad =
+      static_cast<double>(blank_frames) + decoy_frames + double_spot_frames + off_field_frames;
+  if (static_cast<double>(lit) * (1.0 + repeat_fraction) + bad >= kMaxFrames) {
     return fail("the sweep would have more than 999999 frames");
   }
   return true;
@@ -88,10 +109,29 @@ std::ostream& operator<<(std::ostream& os, const SweepOptions& o) {
             << o.seed << "}";
 }
 
+const char* FrameKindName(FrameKind kind) {
+  switch (kind) {
+    case FrameKind::kSpot:
+      return "spot";
+    case FrameKind::kBlank:
+      return "blank";
+    case FrameKind::kDecoy:
+      return "decoy";
+    case FrameKind::kDoubleSpot:
+      return "double_spot";
+    case FrameKind::kOffField:
+      return "off_field";
+  }
+  return "?";
+}
+
 std::ostream& operator<<(std::ostream& os, const SweepFrame& f) {
   os << "SweepFrame{" << f.index << ", ";
-  if (!f.has_spot) return os << "no spot}";
-  return os << "(" << f.x_px << ", " << f.y_px << ") px}";
+  if (f.kind == FrameKind::kBlank) return os << "no spot}";
+  if (f.kind != FrameKind::kSpot) os << FrameKindName(f.kind) << " ";
+  os << "(" << f.x_px << ", " << f.y_px << ") px";
+  if (std::isfinite(f.x2_px)) os << ", (" << f.x2_px << ", " << f.y2_px << ") px";
+  return os << "}";
 }
 
 std::ostream& operator<<(std::ostream& os, const HeldoutSpot& s) {
@@ -136,19 +176,67 @@ SweepPlan PlanSweep(const SweepOptions& o) {
     f.y_px = std::floor(spots[i].y_px) + 0.5 + o.repeat_offset_px * std::sin(angle);
     spots.push_back(f);
   }
-  // The blanks, spread evenly (or shuffled in with the rest).
-  const size_t with_spot = spots.size();
-  const size_t total = with_spot + o.blank_frames;
+  // The bad frames in a random order, spread evenly (or shuffled in with the rest).
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  std::vector<SweepFrame> bad;
   SweepFrame blank;
   blank.has_spot = false;
-  blank.x_px = blank.y_px = std::numeric_limits<double>::quiet_NaN();
-  plan.frames.reserve(total);
-  for (size_t i = 0, b = 0; i < with_spot || b < static_cast<size_t>(o.blank_frames);) {
-    // Blank b goes after (b + 1) * with_spot / (blanks + 1) spot frames.
-    const size_t due = (b + 1) * with_spot / (o.blank_frames + 1);
-    if (b < static_cast<size_t>(o.blank_frames) && i >= due) {
-      plan.frames.push_back(blank);
-      ++b;
+  blank.kind = FrameKind::kBlank;
+  blank.x_px = blank.y_px = nan;
+  bad.assign(o.blank_frames, blank);
+  uint64_t place = 0;
+  auto uniform_x = [&] { return o.width_px * Uniform(o.seed, kBadPlace, place++); };
+  auto uniform_y = [&] { return o.height_px * Uniform(o.seed, kBadPlace, place++); };
+  for (int i = 0; i < o.decoy_frames; ++i) {
+    SweepFrame f = blank;
+    f.kind = FrameKind::kDecoy;
+    f.x2_px = uniform_x();
+    f.y2_px = uniform_y();
+    if (i % 2 == 1) {
+      f.x_px = uniform_x();
+      f.y_px = uniform_y();
+    }
+    bad.push_back(f);
+  }
+  const double apart2 = o.double_spot_min_distance_px * o.double_spot_min_distance_px;
+  for (int i = 0; i < o.double_spot_frames; ++i) {
+    SweepFrame f = blank;
+    f.kind = FrameKind::kDoubleSpot;
+    f.x_px = uniform_x();
+    f.y_px = uniform_y();
+    // Check() keeps the distance below half the larger side, so a place is found quickly.
+    do {
+      f.x2_px = uniform_x();
+      f.y2_px = uniform_y();
+    } while ((f.x2_px - f.x_px) * (f.x2_px - f.x_px) + (f.y2_px - f.y_px) * (f.y2_px - f.y_px) <
+             apart2);
+    bad.push_back(f);
+  }
+  for (int i = 0; i < o.off_field_frames; ++i) {
+    SweepFrame f = blank;
+    f.kind = FrameKind::kOffField;
+    const size_t side = Pick(o.seed, kBadPlace, place++, 4);
+    // Beyond the border by (0.5, off_field_max_px]: the spot's own pixel is outside.
+    const double beyond =
+        0.5 + (o.off_field_max_px - 0.5) * (1.0 - Uniform(o.seed, kBadPlace, place++));
+    f.x_px = uniform_x();
+    f.y_px = uniform_y();
+    if (side == 0) f.x_px = -beyond;
+    if (side == 1) f.x_px = o.width_px + beyond;
+    if (side == 2) f.y_px = -beyond;
+    if (side == 3) f.y_px = o.height_px + beyond;
+    bad.push_back(f);
+  }
+  // Only blanks: their order does not matter (and the plan stays as it was before the other kinds).
+  if (bad.size() > static_cast<size_t>(o.blank_frames)) Shuffle(&bad, o.seed, kBadOrder);
+  const size_t with_spot = spots.size();
+  const size_t num_bad = bad.size();
+  plan.frames.reserve(with_spot + num_bad);
+  for (size_t i = 0, b = 0; i < with_spot || b < num_bad;) {
+    // Bad frame b goes after (b + 1) * with_spot / (bad + 1) spot frames.
+    const size_t due = (b + 1) * with_spot / (num_bad + 1);
+    if (b < num_bad && i >= due) {
+      plan.frames.push_back(bad[b++]);
     } else {
       plan.frames.push_back(spots[i++]);
     }

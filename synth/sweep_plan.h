@@ -12,6 +12,16 @@
 // blanks spread evenly, unless shuffle permutes them all; a frame's index is its place in that
 // order (the file frames/NNNNNN.exr).
 //
+// The bad frames a new user's rig produces join the blanks (all default to none):
+//   decoy        a bright stray glint that is not a laser spot (a Gaussian blob without glow,
+//                centre uniform in the field); every second decoy frame also shows a laser spot
+//   double_spot  two laser spots in one frame, at least double_spot_min_distance_px apart
+//   off_field    one laser spot whose centre lies outside the field, up to off_field_max_px beyond
+//                a border chosen at random, so that only its glow crosses into the field
+// Their positions are uniform in the field (the spot of a decoy frame too); they and the blanks
+// are spread evenly in a random order among the spot frames. Only frames with exactly one laser
+// spot inside the field (kind kSpot) have has_spot set.
+//
 // Held-out spots are sub-pixel positions inside the margins that are at least
 // heldout_min_distance_px from every spot of the sweep: the honest test of SPEC.md §4.
 //
@@ -19,6 +29,7 @@
 // same plan.
 
 #include <cstdint>
+#include <limits>
 #include <ostream>
 #include <string>
 #include <vector>
@@ -44,6 +55,16 @@ struct SweepOptions {
   double repeat_offset_px = 0.3;
   // Frames without a spot.
   int blank_frames = 0;
+  // Frames with a decoy glint (every second one with a laser spot too).
+  int decoy_frames = 0;
+  // Frames with two laser spots.
+  int double_spot_frames = 0;
+  // Frames whose one laser spot is centred outside the field.
+  int off_field_frames = 0;
+  // Smallest distance of the two spots of a double-spot frame in pixels, >= 1.
+  double double_spot_min_distance_px = 4.0;
+  // Largest distance of an off-field spot's centre beyond the border in pixels, in (0.5, 64].
+  double off_field_max_px = 3.0;
   // Held-out spot positions (not in the sweep), at most 10000.
   int heldout = 8;
   // Smallest distance of a held-out spot from every spot of the sweep in pixels, in [0, 0.5).
@@ -59,15 +80,37 @@ struct SweepOptions {
 
 std::ostream& operator<<(std::ostream& os, const SweepOptions& options);
 
+// What a frame shows.
+enum class FrameKind {
+  // Exactly one laser spot, centred inside the field: the frames of truth/spots.csv.
+  kSpot,
+  // No spot (laser off).
+  kBlank,
+  // A stray glint at (x2_px, y2_px), and a laser spot at (x_px, y_px) unless those are NaN.
+  kDecoy,
+  // Two laser spots, at (x_px, y_px) and (x2_px, y2_px).
+  kDoubleSpot,
+  // One laser spot centred at (x_px, y_px) outside the field.
+  kOffField,
+};
+
+// "spot", "blank", "decoy", "double_spot", "off_field" (the names of truth/bad_frames.csv).
+const char* FrameKindName(FrameKind kind);
+
 // One frame of the sweep.
 struct SweepFrame {
   // Place in the sweep: the frame file frames/NNNNNN.exr.
   int index = 0;
-  // False for a frame without a spot (then x_px and y_px are NaN).
+  // True only for kind kSpot: exactly one laser spot, inside the field.
   bool has_spot = true;
-  // Spot centre in pixels.
+  // What the frame shows.
+  FrameKind kind = FrameKind::kSpot;
+  // Centre of the (first) laser spot in pixels; NaN when the frame shows none.
   double x_px = 0.0;
   double y_px = 0.0;
+  // The second spot of a double-spot frame or a decoy's glint in pixels; NaN otherwise.
+  double x2_px = std::numeric_limits<double>::quiet_NaN();
+  double y2_px = std::numeric_limits<double>::quiet_NaN();
 };
 
 std::ostream& operator<<(std::ostream& os, const SweepFrame& frame);

@@ -169,6 +169,73 @@ TEST(SweepPlan, HeldOutSpotsStayAwayFromEverySweepSpot) {
   }
 }
 
+TEST(SweepPlan, BadFramesOfEveryKindAreWhereTheirKindSays) {
+  for (uint64_t seed : {1u, 7u, 42u}) {
+    SweepOptions o = Dense();
+    o.seed = seed;
+    o.blank_frames = 2;
+    o.decoy_frames = 5;
+    o.double_spot_frames = 3;
+    o.off_field_frames = 4;
+    o.double_spot_min_distance_px = 5.0;
+    o.off_field_max_px = 2.5;
+    o.shuffle = seed == 7;
+    ASSERT_TRUE(o.Check(nullptr));
+    const SweepPlan plan = PlanSweep(o);
+    ASSERT_EQ(plan.frames.size(), 16u * 12u + 14u) << plan;
+    std::map<FrameKind, int> count;
+    int decoys_with_spot = 0;
+    auto inside = [&](double x, double y) {
+      return x >= 0 && x < o.width_px && y >= 0 && y < o.height_px;
+    };
+    for (const SweepFrame& f : plan.frames) {
+      SCOPED_TRACE(testing::Message() << "seed " << seed << ": " << f);
+      ++count[f.kind];
+      EXPECT_EQ(f.has_spot, f.kind == FrameKind::kSpot);
+      switch (f.kind) {
+        case FrameKind::kSpot:
+          EXPECT_TRUE(inside(f.x_px, f.y_px));
+          EXPECT_TRUE(std::isnan(f.x2_px));
+          break;
+        case FrameKind::kBlank:
+          EXPECT_TRUE(std::isnan(f.x_px) && std::isnan(f.x2_px));
+          break;
+        case FrameKind::kDecoy:
+          EXPECT_TRUE(inside(f.x2_px, f.y2_px));
+          if (std::isfinite(f.x_px)) {
+            EXPECT_TRUE(inside(f.x_px, f.y_px));
+            ++decoys_with_spot;
+          }
+          break;
+        case FrameKind::kDoubleSpot:
+          EXPECT_TRUE(inside(f.x_px, f.y_px) && inside(f.x2_px, f.y2_px));
+          EXPECT_GE(std::hypot(f.x2_px - f.x_px, f.y2_px - f.y_px), 5.0);
+          break;
+        case FrameKind::kOffField: {
+          EXPECT_FALSE(inside(f.x_px, f.y_px));
+          // Beyond one border by (0.5, 2.5] px, inside the field's span along it.
+          const double beyond =
+              std::max({-f.x_px, f.x_px - o.width_px, -f.y_px, f.y_px - o.height_px});
+          EXPECT_GT(beyond, 0.5);
+          EXPECT_LE(beyond, 2.5);
+          break;
+        }
+      }
+    }
+    EXPECT_EQ(count[FrameKind::kBlank], 2);
+    EXPECT_EQ(count[FrameKind::kDecoy], 5);
+    EXPECT_EQ(decoys_with_spot, 2);
+    EXPECT_EQ(count[FrameKind::kDoubleSpot], 3);
+    EXPECT_EQ(count[FrameKind::kOffField], 4);
+    // Without the new kinds the plan is the one of blanks alone.
+    SweepOptions plain = o;
+    plain.decoy_frames = plain.double_spot_frames = plain.off_field_frames = 0;
+    int spots = 0;
+    for (const SweepFrame& f : PlanSweep(plain).frames) spots += f.has_spot;
+    EXPECT_EQ(spots, count[FrameKind::kSpot]);
+  }
+}
+
 TEST(SweepPlan, CheckRejectsOutOfRangeOptions) {
   std::string why;
   SweepOptions o;
@@ -190,6 +257,16 @@ TEST(SweepPlan, CheckRejectsOutOfRangeOptions) {
   o.height_px = 1000;
   EXPECT_FALSE(o.Check(&why));
   EXPECT_EQ(why, "the sweep would have more than 999999 frames");
+  o = SweepOptions();
+  o.decoy_frames = -1;
+  EXPECT_FALSE(o.Check(&why));
+  EXPECT_EQ(why, "decoy_frames must be >= 0");
+  o = SweepOptions();
+  o.off_field_max_px = 0.5;
+  EXPECT_FALSE(o.Check(&why));
+  o = SweepOptions();
+  o.double_spot_min_distance_px = 17.0;  // more than half of 32 px
+  EXPECT_FALSE(o.Check(&why));
 }
 
 }  // namespace

@@ -1,9 +1,9 @@
 #include "synth/sweep_writer.h"
-#include "synth/staged_directory.h"
-#include "synth/split_mix.h"
 
 #include "storage/errors.h"
 #include "storage/exr_io.h"
+#include "synth/split_mix.h"
+#include "synth/staged_directory.h"
 
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
@@ -26,7 +26,7 @@ namespace {
 namespace fs = std::filesystem;
 
 // The seeds of one frame: what the renderer gets, and the camera's noise.
-enum SeedKind : uint64_t { kSweepRender = 1, kSweepCamera, kHeldoutRender };
+enum SeedKind : uint64_t { kSweepRender = 1, kSweepCamera, kHeldoutRender, kSecondSpotRender };
 
 uint64_t SeedOf(uint64_t seed, SeedKind kind, uint64_t index) {
   const uint64_t key = SplitMixFinalise(seed ^ (0x5eed0000ULL + kind));
@@ -45,14 +45,12 @@ std::string Padded(int value, int digits) {
   return buffer;
 }
 
-
 void WriteText(const fs::path& path, const std::string& text) {
   std::ofstream file(path, std::ios::trunc);
   file << text;
   file.close();
   if (!file) throw DataError(path.string() + ": cannot write");
 }
-
 
 void CheckRendered(const Frame& f,
                    const SweepPlan& plan,
@@ -69,6 +67,29 @@ void CheckRendered(const Frame& f,
   }
 }
 
+// Adds a pixel-integrated Gaussian (SpotReflectionAt) of energy * colour[ch] to every channel.
+void AddGaussian(Frame* frame, const SpotReflection& blob, const std::vector<double>& colour) {
+  for (int y = 0; y < frame->height; ++y) {
+    for (int x = 0; x < frame->width; ++x) {
+      const double v = SpotReflectionAt(blob, x, y);
+      if (v == 0.0) continue;
+      for (int ch = 0; ch < frame->num_channels(); ++ch) {
+        frame->at(x, y, ch) += static_cast<float>(v * (colour.empty() ? 1.0 : colour[ch]));
+      }
+    }
+  }
+}
+
+// One row of truth/bad_frames.csv.
+std::string BadRow(const SweepFrame& f, const char* object, double x, double y) {
+  std::string row = std::to_string(f.index) + "," + FrameKindName(f.kind) + "," + object + ",";
+  if (std::isfinite(x))
+    row += Number(x) + "," + Number(y);
+  else
+    row += ",";
+  return row + "\n";
+}
+
 }  // namespace
 
 bool SweepWriterOptions::Check(std::string* why) const {
@@ -83,13 +104,22 @@ bool SweepWriterOptions::Check(std::string* why) const {
   if (!(std::isfinite(reflection_energy) && reflection_energy >= 0.0)) {
     return fail("reflection_energy must be >= 0");
   }
+  if (!(std::isfinite(decoy_sigma_px) && decoy_sigma_px > 0.0)) {
+    return fail("decoy_sigma_px must be > 0");
+  }
+  if (!(std::isfinite(decoy_energy) && decoy_energy >= 0.0)) {
+    return fail("decoy_energy must be >= 0");
+  }
+  for (double c : decoy_colour) {
+    if (!(std::isfinite(c) && c >= 0.0)) return fail("decoy_colour must be >= 0");
+  }
   return true;
 }
 
 std::ostream& operator<<(std::ostream& os, const SweepWriteSummary& s) {
-  return os << "SweepWriteSummary{" << s.frames << " frames (" << s.spot_frames << " with a spot), "
-            << s.heldout << " held out, " << s.saturated_values << " saturated values"
-            << (s.stopped ? ", stopped" : "") << "}";
+  return os << "SweepWriteSummary{" << s.frames << " frames (" << s.spot_frames << " with a spot, "
+            << s.bad_frames << " bad), " << s.heldout << " held out, " << s.saturated_values
+            << " saturated values" << (s.stopped ? ", stopped" : "") << "}";
 }
 
 SweepManifest SweepManifestFor(const SweepPlan& plan,
@@ -114,6 +144,18 @@ SweepWriteSummary WriteSweep(const std::string& out_dir,
   std::string why;
   if (!camera.Check(&why)) throw std::invalid_argument("WriteSweep: camera: " + why);
   if (!options.Check(&why)) throw std::invalid_argument("WriteSweep: " + why);
+  bool has_bad = false;
+  for (const SweepFrame& f : plan.frames) {
+    if (f.kind == FrameKind::kDecoy && !(options.decoy_energy > 0.0)) {
+      throw std::invalid_argument(
+          "WriteSweep: the plan has decoy frames: decoy_energy must be > 0");
+    }
+    has_bad = has_bad || (f.kind != FrameKind::kSpot && f.kind != FrameKind::kBlank);
+  }
+  if (!options.decoy_colour.empty() &&
+      options.decoy_colour.size() != manifest_info.channels.size()) {
+    throw std::invalid_argument("WriteSweep: decoy_colour needs one value per channel");
+  }
   StagedDirectory::CheckTarget(out_dir, options.overwrite);
   StagedDirectory staged(out_dir, {"frames", "truth/heldout"});
   const fs::path& temp = staged.path();
@@ -141,15 +183,32 @@ SweepWriteSummary WriteSweep(const std::string& out_dir,
     if (stopping()) return;
     if (j < num_frames) {
       const SweepFrame& f = plan.frames[j];
+      const bool first_spot = f.kind != FrameKind::kBlank && std::isfinite(f.x_px);
       Frame radiance;
       SpotReflection spot;
-      if (f.has_spot) {
+      if (first_spot) {
         radiance = render(f.x_px, f.y_px, SeedOf(options.seed, kSweepRender, j));
         CheckRendered(radiance, plan, manifest, "frame " + std::to_string(j));
         spot =
             SpotReflection{f.x_px, f.y_px, options.reflection_sigma_px, options.reflection_energy};
       } else {
         radiance = Frame::Zeros(plan.width_px, plan.height_px, manifest.channels);
+      }
+      if (f.kind == FrameKind::kDoubleSpot) {
+        const Frame second = render(f.x2_px, f.y2_px, SeedOf(options.seed, kSecondSpotRender, j));
+        CheckRendered(second, plan, manifest, "frame " + std::to_string(j));
+        for (size_t i = 0; i < radiance.pixels.size(); ++i) radiance.pixels[i] += second.pixels[i];
+        if (camera.first_surface) {
+          AddGaussian(&radiance,
+                      SpotReflection{
+                          f.x2_px, f.y2_px, options.reflection_sigma_px, options.reflection_energy},
+                      {});
+        }
+      }
+      if (f.kind == FrameKind::kDecoy) {
+        AddGaussian(&radiance,
+                    SpotReflection{f.x2_px, f.y2_px, options.decoy_sigma_px, options.decoy_energy},
+                    options.decoy_colour);
       }
       CameraStats stats;
       const Frame frame =
@@ -187,12 +246,21 @@ SweepWriteSummary WriteSweep(const std::string& out_dir,
   }
 
   std::string spots = "frame,x_px,y_px\n";
+  std::string bad = "frame,kind,object,x_px,y_px\n";
   for (const SweepFrame& f : plan.frames) {
-    if (!f.has_spot) continue;
-    spots += std::to_string(f.index) + "," + Number(f.x_px) + "," + Number(f.y_px) + "\n";
-    ++summary.spot_frames;
+    if (f.kind == FrameKind::kSpot) {
+      spots += std::to_string(f.index) + "," + Number(f.x_px) + "," + Number(f.y_px) + "\n";
+      ++summary.spot_frames;
+      continue;
+    }
+    if (f.kind != FrameKind::kBlank) ++summary.bad_frames;
+    if (std::isfinite(f.x_px)) bad += BadRow(f, "spot", f.x_px, f.y_px);
+    if (f.kind == FrameKind::kDoubleSpot) bad += BadRow(f, "spot", f.x2_px, f.y2_px);
+    if (f.kind == FrameKind::kDecoy) bad += BadRow(f, "glint", f.x2_px, f.y2_px);
+    if (f.kind == FrameKind::kBlank) bad += BadRow(f, "none", f.x_px, f.y_px);
   }
   WriteText(temp / "truth" / "spots.csv", spots);
+  if (has_bad) WriteText(temp / "truth" / "bad_frames.csv", bad);
   std::string heldout = "id,x_px,y_px\n";
   for (const HeldoutSpot& h : plan.heldout) {
     heldout += std::to_string(h.id) + "," + Number(h.x_px) + "," + Number(h.y_px) + "\n";

@@ -5,8 +5,14 @@
 //   OUT/sweep.yaml                  format, pixel pitch, channels, frames: frames/*.exr,
 //                                   noise_floor and saturation of the camera
 //   OUT/frames/000000.exr ...       one frame per SweepPlan frame, in index order
-//   OUT/truth/spots.csv             frame,x_px,y_px   (frames with a spot only; a frame missing
-//                                                      from it shows no spot)
+//   OUT/truth/spots.csv             frame,x_px,y_px   (frames with exactly one laser spot inside
+//                                                      the field: kind kSpot of sweep_plan.h)
+//   OUT/truth/bad_frames.csv        frame,kind,object,x_px,y_px: only when the plan has decoy,
+//                                   double-spot or off-field frames; then one row per thing each
+//                                   frame that is not in spots.csv shows (object `spot` or
+//                                   `glint`; a blank frame has one row with object `none` and
+//                                   empty coordinates). Without it, a frame missing from
+//                                   spots.csv shows no spot.
 //   OUT/truth/heldout.csv           id,x_px,y_px
 //   OUT/truth/heldout/0000.exr ...  the noise-free frames of the held-out spots
 //   OUT/truth/...                   whatever the caller's truth hook adds (volumes, the scene;
@@ -15,7 +21,11 @@
 //
 // Each frame is render(x_px, y_px, frame_seed) (the exitant subsurface light of the laser at that
 // spot, e.g. RenderSpot of synth/transport.h) through ApplyCamera with the spot's first-surface
-// reflection; a frame without a spot is the camera's dark frame (nothing rendered). Held-out
+// reflection; a frame without a spot is the camera's dark frame (nothing rendered). A double-spot
+// frame is the sum of two renders and their reflections; an off-field frame renders its spot
+// outside the field (the renderer must accept such centres); a decoy frame adds a glint, a
+// Gaussian of decoy_sigma_px holding decoy_energy * decoy_colour[ch], to its spot's frame or to
+// the dark frame. Held-out
 // frames go through the same camera with every noise source off and are written as FLOAT.
 //
 // Everything is written into a hidden sibling directory (.OUT.tmp-PID) that is renamed to OUT
@@ -33,6 +43,7 @@
 #include <functional>
 #include <ostream>
 #include <string>
+#include <vector>
 
 namespace lucent {
 
@@ -55,6 +66,13 @@ struct SweepWriterOptions {
   double reflection_sigma_px = 0.5;
   // Energy of the first-surface reflection in radiance units (see SpotReflectionEnergy).
   double reflection_energy = 0.0;
+  // Standard deviation of a decoy's glint in pixels (> 0).
+  double decoy_sigma_px = 1.0;
+  // Energy of a decoy's glint in radiance units, as reflection_energy (> 0 when the plan has
+  // decoy frames).
+  double decoy_energy = 0.0;
+  // Per-channel factor of the glint's energy (empty = 1 in every channel; else one per channel).
+  std::vector<double> decoy_colour;
   // Replaces an existing, non-empty OUT (once the new sweep is complete); otherwise that is an
   // error before any work starts.
   bool overwrite = false;
@@ -77,6 +95,8 @@ struct SweepWriteSummary {
   int frames = 0;
   int spot_frames = 0;
   int heldout = 0;
+  // Frames of the kinds decoy, double_spot and off_field (blanks are frames - spot_frames - these).
+  int bad_frames = 0;
   // Values the camera clipped at saturation, over all sweep frames.
   int64_t saturated_values = 0;
   // True when the stop flag ended the run (and nothing was left behind).
