@@ -2,7 +2,13 @@
 
 #include "apps/synth_command.h"
 
-#include <unistd.h>
+#include "apps/commands.h"
+#include "apps/default_scene.h"
+#include "storage/errors.h"
+#include "storage/yaml_config.h"
+#include "synth/analytic_scene.h"
+#include "synth/mesh_scene.h"
+#include "synth/scene.h"
 
 #include <atomic>
 #include <chrono>
@@ -13,13 +19,7 @@
 #include <memory>
 #include <sstream>
 #include <string>
-
-#include "apps/commands.h"
-#include "storage/errors.h"
-#include "storage/yaml_config.h"
-#include "apps/default_scene.h"
-#include "synth/mesh_scene.h"
-#include "synth/scene.h"
+#include <unistd.h>
 
 namespace lucent {
 namespace {
@@ -85,7 +85,9 @@ int RunInterruptible(const std::function<void()>& synthesize) {
 // Parses a scene with `parse`, applies --seed and checks it: kExitOk, or the exit status of a
 // bad scene with its message printed (every scene error is a usage error, before any work).
 template <typename Scene, typename ParseFn>
-int ParseChecked(const ParseFn& parse, const SynthArgs& args, const std::string& where,
+int ParseChecked(const ParseFn& parse,
+                 const SynthArgs& args,
+                 const std::string& where,
                  Scene* scene) {
   try {
     *scene = parse();
@@ -123,9 +125,8 @@ int RunMeshSynth(const SynthArgs& args,
                static_cast<unsigned long long>(scene.transport.paths),
                static_cast<unsigned long long>(scene.transport.truth_paths));
   MeshSweepSummary summary;
-  const int status = RunInterruptible([&] {
-    summary = SynthesizeMeshSweep(scene, scene_text, args.out_dir, writer, progress);
-  });
+  const int status = RunInterruptible(
+      [&] { summary = SynthesizeMeshSweep(scene, scene_text, args.out_dir, writer, progress); });
   if (status != kExitOk) return status;
   const double seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
@@ -147,6 +148,60 @@ int RunMeshSynth(const SynthArgs& args,
                summary.transport_cpu_seconds > 0.0
                    ? summary.events * 1e-6 / summary.transport_cpu_seconds
                    : 0.0,
+               seconds,
+               PeakMemoryMiB(),
+               args.out_dir.c_str());
+  return kExitOk;
+}
+
+// `lucent synth` of an analytic scene (synth/analytic_scene.h), already parsed and checked.
+int RunAnalyticSynth(const SynthArgs& args,
+                     const AnalyticSceneOptions& scene,
+                     const std::string& scene_text,
+                     const std::string& where,
+                     std::chrono::steady_clock::time_point start) {
+  const SweepWriterOptions writer = WriterOptions(args);
+  const SweepProgressFn progress = ProgressPrinter("frames", start);
+  const AnalyticMaterialOptions& m = scene.material;
+  std::fprintf(stderr,
+               "synth: %s: analytic scene, %s%s%s, %dx%d px at %.3g mm, beam sigma %.3g px, "
+               "%d blank, %d decoy, %d double-spot and %d off-field frames\n",
+               where.c_str(),
+               m.medium.c_str(),
+               m.veins.medium.empty() ? "" : " with veins of ",
+               m.veins.medium.c_str(),
+               scene.sweep.width_px,
+               scene.sweep.height_px,
+               scene.sweep.pixel_pitch_mm,
+               scene.laser.sigma_px,
+               scene.sweep.blank_frames,
+               scene.sweep.decoy_frames,
+               scene.sweep.double_spot_frames,
+               scene.sweep.off_field_frames);
+  AnalyticSweepSummary summary;
+  const int status = RunInterruptible([&] {
+    summary = SynthesizeAnalyticSweep(scene, scene_text, args.out_dir, writer, progress);
+  });
+  if (status != kExitOk) return status;
+  const double seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  if (summary.sweep.stopped) {
+    std::fprintf(stderr, "synth: interrupted after %.1f s; nothing was written\n", seconds);
+    return 130;
+  }
+  const auto& q = summary.glow_ratio_median;
+  std::fprintf(stderr,
+               "synth: %d frames (%d with one spot, %d bad), %d held-out truth frames, %lld "
+               "saturated values, reflection/glow %.2f/%.2f/%.2f (R/G/B median), %.1f s, peak "
+               "memory %.0f MiB -> %s\n",
+               summary.sweep.frames,
+               summary.sweep.spot_frames,
+               summary.sweep.bad_frames,
+               summary.sweep.heldout,
+               static_cast<long long>(summary.sweep.saturated_values),
+               q[0],
+               q[1],
+               q[2],
                seconds,
                PeakMemoryMiB(),
                args.out_dir.c_str());
@@ -178,6 +233,14 @@ int RunSynthCommand(const SynthArgs& args) {
   } catch (const ConfigError& e) {
     PrintError("synth", e.what());
     return kExitUsage;
+  }
+  if (IsAnalyticScene(map)) {
+    AnalyticSceneOptions scene;
+    if (const int status =
+            ParseChecked([&] { return ParseAnalyticScene(map); }, args, where, &scene);
+        status != kExitOk)
+      return status;
+    return RunAnalyticSynth(args, scene, scene_text, where, start);
   }
   if (IsMeshScene(map)) {
     MeshSceneOptions scene;

@@ -2,7 +2,8 @@
 # and the Monte Carlo sweep simulation join it with `lucent synth`.
 lucent_add_library(lucent_synth
   SRCS profile_set.cc volume.cc transport.cc camera.cc sweep_plan.cc sweep_writer.cc scene.cc
-    truth.cc level_set.cc mesh_transport.cc mesh_scene.cc staged_directory.cc
+    truth.cc level_set.cc mesh_transport.cc mesh_scene.cc staged_directory.cc analytic_material.cc
+    analytic_scene.cc
   DEPS lucent_model lucent_storage)
 target_link_libraries(lucent_synth PRIVATE OpenVDB::openvdb TBB::tbb)
 

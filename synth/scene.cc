@@ -67,6 +67,11 @@ SweepOptions ParseSweepOptions(const YamlMap& section) {
   section.Get("repeat_fraction", &o.repeat_fraction);
   section.Get("repeat_offset_px", &o.repeat_offset_px);
   section.Get("blank_frames", &o.blank_frames);
+  section.Get("decoy_frames", &o.decoy_frames);
+  section.Get("double_spot_frames", &o.double_spot_frames);
+  section.Get("off_field_frames", &o.off_field_frames);
+  section.Get("double_spot_min_distance_px", &o.double_spot_min_distance_px);
+  section.Get("off_field_max_px", &o.off_field_max_px);
   section.Get("heldout", &o.heldout);
   section.Get("heldout_min_distance_px", &o.heldout_min_distance_px);
   section.Get("shuffle", &o.shuffle);

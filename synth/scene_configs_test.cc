@@ -8,6 +8,7 @@
 #include "storage/errors.h"
 #include "storage/exr_io.h"
 #include "storage/sweep_manifest.h"
+#include "synth/analytic_scene.h"
 #include "synth/mesh_scene.h"
 #include "synth/scene.h"
 
@@ -34,14 +35,15 @@ constexpr uint64_t kPaths = 200;
 constexpr int kMaxBounces = 200;
 
 // The planar scene files (a file with a `geometry:` section is a mesh scene, which
-// mesh_scene_test covers).
+// mesh_scene_test covers; one of `kind: analytic`, analytic_scene_test).
 std::vector<fs::path> SceneFiles() {
   const char* root = std::getenv("LUCENT_SOURCE_DIR");
   if (root == nullptr) return {};
   std::vector<fs::path> files;
   for (const auto& entry : fs::directory_iterator(fs::path(root) / "configs" / "scenes")) {
     if (entry.is_regular_file() && entry.path().extension() == ".yaml" &&
-        !IsMeshScene(YamlMap::LoadFile(entry.path().string()))) {
+        !IsMeshScene(YamlMap::LoadFile(entry.path().string())) &&
+        !IsAnalyticScene(YamlMap::LoadFile(entry.path().string()))) {
       files.push_back(entry.path());
     }
   }
