@@ -212,6 +212,81 @@ AnalyticMaterial BuildAnalyticMaterial(const AnalyticSceneOptions& scene) {
                           scene.seed);
 }
 
+namespace {
+
+// Gauss-Legendre nodes and weights of n = 3, 4 or 10 points on [-1, 1].
+void GaussLegendre(int n, std::vector<double>* t, std::vector<double>* w) {
+  if (n == 3) {
+    *t = {-std::sqrt(0.6), 0.0, std::sqrt(0.6)};
+    *w = {5.0 / 9.0, 8.0 / 9.0, 5.0 / 9.0};
+    return;
+  }
+  if (n == 4) {
+    *t = {-0.8611363115940526, -0.3399810435848563, 0.3399810435848563, 0.8611363115940526};
+    *w = {0.3478548451374538, 0.6521451548625461, 0.6521451548625461, 0.3478548451374538};
+    return;
+  }
+  *t = {-0.9739065285171717,
+        -0.8650633666889845,
+        -0.6794095682990244,
+        -0.4333953941292472,
+        -0.1488743389816312,
+        0.1488743389816312,
+        0.4333953941292472,
+        0.6794095682990244,
+        0.8650633666889845,
+        0.9739065285171717};
+  *w = {0.0666713443086881,
+        0.1494513491505806,
+        0.2190863625159820,
+        0.2692667193099963,
+        0.2955242247147529,
+        0.2955242247147529,
+        0.2692667193099963,
+        0.2190863625159820,
+        0.1494513491505806,
+        0.0666713443086881};
+}
+
+// Angles of the polar beam rule around an exit point.
+constexpr int kPolarAngles = 16;
+
+// (G * R)(xo) by a polar rule centred on the exit point xo: xi = xo + r (cos t, sin t), r by
+// 10-point Gauss-Legendre over [rho0 - 4 sigma, rho0 + 4 sigma] (rho0 = |xo - spot|, clipped at
+// 0), t by 16 equal steps starting towards the spot. The integrand R(r) r is finite at r = 0
+// (Burley's 1/r cancels), so this is accurate where the beam overlaps the exit point.
+void PolarBeam(const AnalyticMaterial& material,
+               double x_px,
+               double y_px,
+               double sigma,
+               double xo,
+               double yo,
+               const std::vector<double>& t10,
+               const std::vector<double>& w10,
+               double out[3]) {
+  const double rho0 = std::hypot(xo - x_px, yo - y_px);
+  const double lo = std::max(0.0, rho0 - 4.0 * sigma), hi = rho0 + 4.0 * sigma;
+  const double theta0 = std::atan2(y_px - yo, x_px - xo);
+  const double norm = 1.0 / (2.0 * std::numbers::pi * sigma * sigma);
+  out[0] = out[1] = out[2] = 0.0;
+  for (size_t i = 0; i < t10.size(); ++i) {
+    const double r = 0.5 * (lo + hi) + 0.5 * (hi - lo) * t10[i];
+    const double wr = 0.5 * (hi - lo) * w10[i] * r * (2.0 * std::numbers::pi / kPolarAngles);
+    for (int k = 0; k < kPolarAngles; ++k) {
+      const double theta = theta0 + 2.0 * std::numbers::pi * k / kPolarAngles;
+      const double xi = xo + r * std::cos(theta), yi = yo + r * std::sin(theta);
+      const double g = norm * std::exp(-((xi - x_px) * (xi - x_px) + (yi - y_px) * (yi - y_px)) /
+                                       (2.0 * sigma * sigma));
+      if (g < 1e-5 * norm) continue;  // beyond 4.8 sigma: below the rule's own error
+      double profile[3];
+      material.PairProfile(xi, yi, xo, yo, 1e-9, profile);
+      for (int ch = 0; ch < 3; ++ch) out[ch] += wr * g * profile[ch];
+    }
+  }
+}
+
+}  // namespace
+
 Frame RenderAnalyticSpot(const AnalyticMaterial& material,
                          const AnalyticSceneOptions& scene,
                          double x_px,
@@ -219,46 +294,56 @@ Frame RenderAnalyticSpot(const AnalyticMaterial& material,
   const int width = scene.sweep.width_px, height = scene.sweep.height_px;
   const double sigma = scene.laser.sigma_px;
   const double pitch = scene.sweep.pixel_pitch_mm;
-  const std::vector<BeamNode> beam16 = GaussHermite(4, sigma), beam9 = GaussHermite(3, sigma),
-                              beam4 = FourNodes(sigma);
+  const std::vector<BeamNode> beam16 = GaussHermite(4, sigma), beam4 = FourNodes(sigma);
+  std::vector<double> t3, w3, t4, w4, t10, w10;
+  GaussLegendre(3, &t3, &w3);
+  GaussLegendre(4, &t4, &w4);
+  GaussLegendre(10, &t10, &w10);
   const double scale =
       (1.0 - NormalFresnel(scene.material.eta)) * scene.laser.power / std::numbers::pi;
-  // Zones by the distance of the pixel centre from the spot (px): samples per axis and beam rule.
-  const double near = 1.6, ring = 3.5 + 2.0 * sigma, mid = 10.0 + 2.0 * sigma;
+  // Zones by the distance of the pixel centre from the spot (px): the polar rule on 4 x 4 or
+  // 3 x 3 Gauss-Legendre sub-pixels where the beam overlaps the pixel, then Gauss-Hermite 4 x 4
+  // on 3 x 3 sub-pixels, then the 4-node rule on 2 x 2 and on 1.
+  const double near = 1.0 + 3.0 * sigma, ring = 3.5 + 2.0 * sigma, mid = 10.0 + 2.0 * sigma;
   Frame frame = Frame::Zeros(width, height, {"R", "G", "B"});
   for (int r = 0; r < height; ++r) {
     for (int c = 0; c < width; ++c) {
       const double d = std::hypot(c + 0.5 - x_px, r + 0.5 - y_px);
-      int n = 1;
-      const std::vector<BeamNode>* beam = &beam4;
-      if (d < near) {
-        n = 6;
-        beam = &beam16;
-      } else if (d < ring) {
-        n = 3;
-        beam = &beam9;
-      } else if (d < mid) {
-        n = 2;
-      }
-      const double h = 1.0 / n;
-      const double min_r_mm = 0.28 * h * pitch;
       double acc[3] = {0.0, 0.0, 0.0};
-      for (int sy = 0; sy < n; ++sy) {
-        for (int sx = 0; sx < n; ++sx) {
-          const double xo = c + (sx + 0.5) * h, yo = r + (sy + 0.5) * h;
-          double sub[3] = {0.0, 0.0, 0.0};
-          for (const BeamNode& b : *beam) {
-            double out[3];
-            material.PairProfile(x_px + b.dx, y_px + b.dy, xo, yo, min_r_mm, out);
-            for (int ch = 0; ch < 3; ++ch) sub[ch] += b.w * out[ch];
+      if (d < near) {
+        // 4 x 4 in the lit pixel and its 4-neighbours, 3 x 3 beyond.
+        const std::vector<double>& t = d < 1.2 ? t4 : t3;
+        const std::vector<double>& w = d < 1.2 ? w4 : w3;
+        for (size_t sy = 0; sy < t.size(); ++sy) {
+          for (size_t sx = 0; sx < t.size(); ++sx) {
+            const double xo = c + 0.5 + 0.5 * t[sx], yo = r + 0.5 + 0.5 * t[sy];
+            double sub[3];
+            PolarBeam(material, x_px, y_px, sigma, xo, yo, t10, w10, sub);
+            const std::array<double, 3> rho = material.TextureAt(xo, yo);
+            const double wt = 0.25 * w[sx] * w[sy];
+            for (int ch = 0; ch < 3; ++ch) acc[ch] += wt * rho[ch] * sub[ch];
           }
-          const std::array<double, 3> rho = material.TextureAt(xo, yo);
-          for (int ch = 0; ch < 3; ++ch) acc[ch] += rho[ch] * sub[ch];
+        }
+      } else {
+        const int n = d < ring ? 3 : (d < mid ? 2 : 1);
+        const std::vector<BeamNode>& beam = d < ring ? beam16 : beam4;
+        const double h = 1.0 / n;
+        const double min_r_mm = 0.28 * h * pitch;
+        for (int sy = 0; sy < n; ++sy) {
+          for (int sx = 0; sx < n; ++sx) {
+            const double xo = c + (sx + 0.5) * h, yo = r + (sy + 0.5) * h;
+            double sub[3] = {0.0, 0.0, 0.0};
+            for (const BeamNode& b : beam) {
+              double out[3];
+              material.PairProfile(x_px + b.dx, y_px + b.dy, xo, yo, min_r_mm, out);
+              for (int ch = 0; ch < 3; ++ch) sub[ch] += b.w * out[ch];
+            }
+            const std::array<double, 3> rho = material.TextureAt(xo, yo);
+            for (int ch = 0; ch < 3; ++ch) acc[ch] += rho[ch] * sub[ch] / (n * n);
+          }
         }
       }
-      for (int ch = 0; ch < 3; ++ch) {
-        frame.at(c, r, ch) = static_cast<float>(scale * acc[ch] / (n * n));
-      }
+      for (int ch = 0; ch < 3; ++ch) frame.at(c, r, ch) = static_cast<float>(scale * acc[ch]);
     }
   }
   return frame;

@@ -17,7 +17,7 @@ anisotropy: {elongation: 2.5, elongation_variation: 0.2, angle_deg: 30, angle_va
 veins: {medium: skin1, angle_deg: 30, period_mm: 1.1, width_mm: 0.08, turbulence: 0.4, strength: 0.7}
 texture: {smooth: 0.1, fine: 0.08, fine_mm: 0.1}
 decoy: {sigma_px: 1.5, brightness: 4.0, colour: [1.0, 1.0, 1.0]}
-camera: {gain: 100, photons_per_unit: 3000, read_noise: 0.002, saturation: 20, output: half}
+camera: {gain: 100, photons_per_unit: 3000, read_noise: 0.002, saturation: 25, output: half}
 sweep:
   width_px: 32
   height_px: 32
