@@ -6,6 +6,8 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include <filesystem>
+#include <fstream>
 #include <string>
 #include <unistd.h>
 #include <vector>
@@ -137,6 +139,19 @@ TEST(CliTest, ExtraPositionalIsAUsageError) {
 TEST(CliTest, NonNumericSeedIsAUsageError) {
   ExpectUsageError(RunLucent({"synth", "--out", "sweep", "--seed", "many"}),
                    "lucent: error: synth: ");
+}
+
+TEST(CliTest, AnalyticSceneWithAnUnknownKeyIsAUsageErrorNamingIt) {
+  const std::string dir = "/tmp/lucent_cli_analytic_" + std::to_string(getpid());
+  const std::string scene = dir + ".yaml";
+  {
+    std::ofstream file(scene);
+    file << "kind: analytic\nmaterial: {medium: apple, shine: 3}\n";
+  }
+  const RunResult r = RunLucent({"synth", scene, "--out", dir});
+  ExpectUsageError(r, "lucent: error: synth: " + scene + ": key 'material.shine'");
+  EXPECT_FALSE(std::filesystem::exists(dir)) << r;
+  std::filesystem::remove(scene);
 }
 
 TEST(CliTest, ExportOfAnUnknownKindIsAUsageError) {
