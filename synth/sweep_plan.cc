@@ -79,8 +79,10 @@ bool SweepOptions::Check(std::string* why) const {
   if (decoy_frames < 0) return fail("decoy_frames must be >= 0");
   if (double_spot_frames < 0) return fail("double_spot_frames must be >= 0");
   if (off_field_frames < 0) return fail("off_field_frames must be >= 0");
-  if (!(double_spot_min_distance_px >= 1.0 &&
-        double_spot_min_distance_px <= 0.5 * std::max(width_px, height_px))) {
+  // A double spot needs room for its second spot (only checked when there are any).
+  if (!(double_spot_min_distance_px >= 1.0) ||
+      (double_spot_frames > 0 &&
+       !(double_spot_min_distance_px <= 0.5 * std::max(width_px, height_px)))) {
     return fail("double_spot_min_distance_px must be in [1, half the field's larger side]");
   }
   if (!(off_field_max_px > 0.5 && off_field_max_px <= 64.0)) {

@@ -61,7 +61,8 @@ struct SweepOptions {
   int double_spot_frames = 0;
   // Frames whose one laser spot is centred outside the field.
   int off_field_frames = 0;
-  // Smallest distance of the two spots of a double-spot frame in pixels, >= 1.
+  // Smallest distance of the two spots of a double-spot frame in pixels, >= 1 (and at most half
+  // the field's larger side when there are double spots).
   double double_spot_min_distance_px = 4.0;
   // Largest distance of an off-field spot's centre beyond the border in pixels, in (0.5, 64].
   double off_field_max_px = 3.0;

@@ -265,7 +265,9 @@ TEST(SweepPlan, CheckRejectsOutOfRangeOptions) {
   o.off_field_max_px = 0.5;
   EXPECT_FALSE(o.Check(&why));
   o = SweepOptions();
-  o.double_spot_min_distance_px = 17.0;  // more than half of 32 px
+  o.double_spot_min_distance_px = 17.0;  // more than half of 32 px: fine without double spots
+  EXPECT_TRUE(o.Check(&why)) << why;
+  o.double_spot_frames = 1;
   EXPECT_FALSE(o.Check(&why));
 }
 
