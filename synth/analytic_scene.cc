@@ -1,6 +1,7 @@
 #include "synth/analytic_scene.h"
 
 #include "storage/errors.h"
+#include "storage/exr_io.h"
 #include "synth/scene.h"
 
 #include <algorithm>
@@ -389,6 +390,39 @@ std::array<double, 3> ReflectionGlowRatio(const AnalyticMaterial& material,
   return ratio;
 }
 
+Frame AnalyticFieldMaps(const AnalyticMaterial& material, const AnalyticSceneOptions& scene) {
+  Frame maps = Frame::Zeros(scene.sweep.width_px,
+                            scene.sweep.height_px,
+                            {"sigma_a.R",
+                             "sigma_a.G",
+                             "sigma_a.B",
+                             "sigma_s_prime.R",
+                             "sigma_s_prime.G",
+                             "sigma_s_prime.B",
+                             "dipole_weight",
+                             "angle_deg",
+                             "elongation",
+                             "rho.R",
+                             "rho.G",
+                             "rho.B"});
+  for (int r = 0; r < maps.height; ++r) {
+    for (int c = 0; c < maps.width; ++c) {
+      const AnalyticLocal l = material.LocalAt(c + 0.5, r + 0.5);
+      const std::array<double, 3> rho = material.TextureAt(c + 0.5, r + 0.5);
+      float* v = &maps.pixels[maps.index(c, r)];
+      for (int ch = 0; ch < 3; ++ch) {
+        v[ch] = static_cast<float>(l.sigma_a_per_mm[ch]);
+        v[3 + ch] = static_cast<float>(l.sigma_s_prime_per_mm[ch]);
+        v[9 + ch] = static_cast<float>(rho[ch]);
+      }
+      v[6] = static_cast<float>(l.dipole_weight);
+      v[7] = static_cast<float>(l.angle_rad * 180.0 / std::numbers::pi);
+      v[8] = static_cast<float>(l.elongation);
+    }
+  }
+  return maps;
+}
+
 std::ostream& operator<<(std::ostream& os, const AnalyticSweepSummary& s) {
   return os << "AnalyticSweepSummary{" << s.sweep << ", reflection/glow median "
             << Triple(s.glow_ratio_median) << " in " << Triple(s.glow_ratio_min) << ".."
@@ -463,6 +497,7 @@ AnalyticSweepSummary SynthesizeAnalyticSweep(const AnalyticSceneOptions& scene,
   }
   writer.add_truth = [&](const std::string& truth_dir) {
     const std::filesystem::path dir(truth_dir);
+    WriteExrFrame((dir / "fields.exr").string(), AnalyticFieldMaps(material, scene));
     for (const auto& [name, text] :
          {std::pair<std::string, const std::string*>{"scene.yaml", &scene_text},
           {"analytic.yaml", &truth}}) {

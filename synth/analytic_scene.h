@@ -112,6 +112,11 @@ std::array<double, 3> ReflectionGlowRatio(const AnalyticMaterial& material,
                                           double x_px,
                                           double y_px);
 
+// The parameter fields at the pixel centres (truth/fields.exr): channels sigma_a.R/G/B and
+// sigma_s_prime.R/G/B (1/mm), dipole_weight, angle_deg (of u), elongation, rho.R/G/B. A pair's
+// parameters are these fields at its midpoint.
+Frame AnalyticFieldMaps(const AnalyticMaterial& material, const AnalyticSceneOptions& scene);
+
 // What SynthesizeAnalyticSweep did.
 struct AnalyticSweepSummary {
   // The writer's summary.
@@ -126,8 +131,9 @@ struct AnalyticSweepSummary {
 std::ostream& operator<<(std::ostream& os, const AnalyticSweepSummary& summary);
 
 // Plans the sweep, tabulates the material and writes the sweep directory with WriteSweep, adding
-// truth/scene.yaml (scene_text verbatim) and truth/analytic.yaml (the reflection / glow ratios,
-// F, the base medium's diffusion lengths, the frame kinds' counts). `writer` supplies threads,
+// truth/scene.yaml (scene_text verbatim), truth/analytic.yaml (the reflection / glow ratios,
+// F, the base medium's diffusion lengths, the frame kinds' counts) and truth/fields.exr
+// (AnalyticFieldMaps). `writer` supplies threads,
 // overwrite and stop; its seed, reflection and decoy come from AnalyticWriterOptions. Throws as
 // WriteSweep does.
 AnalyticSweepSummary SynthesizeAnalyticSweep(const AnalyticSceneOptions& scene,

@@ -186,6 +186,18 @@ TEST_F(AnalyticSceneTest, HomogeneousIsotropicFramesMatchTheClosedForm) {
     ASSERT_TRUE(scene.Check(nullptr));
     const std::string name = std::string(k.medium) + std::to_string(k.seed);
     Synth(scene, name);
+    // The parameter maps of a homogeneous scene: the medium everywhere.
+    const Frame fields =
+        ReadExrFrame((root_ / name / "truth" / "fields.exr").string(),
+                     {"sigma_a.R", "sigma_s_prime.B", "dipole_weight", "elongation", "rho.G"});
+    const MeasuredMedium& medium = *FindMeasuredMedium(k.medium);
+    for (int i = 0; i < fields.width * fields.height; ++i) {
+      EXPECT_FLOAT_EQ(fields.pixels[5 * i], medium.sigma_a_per_mm[0]);
+      EXPECT_FLOAT_EQ(fields.pixels[5 * i + 1], medium.sigma_s_prime_per_mm[2]);
+      EXPECT_FLOAT_EQ(fields.pixels[5 * i + 2], 0.5f);
+      EXPECT_FLOAT_EQ(fields.pixels[5 * i + 3], 1.0f);
+      EXPECT_FLOAT_EQ(fields.pixels[5 * i + 4], 1.0f);
+    }
     const auto spots = CsvRows(root_ / name / "truth" / "spots.csv");
     ASSERT_EQ(spots.size(), static_cast<size_t>(k.width * k.height));
     const SweepWriterOptions w = AnalyticWriterOptions(scene);
@@ -397,6 +409,17 @@ TEST_F(AnalyticSceneTest, BadFramesOfEachKindAreInTheFramesAndListed) {
   EXPECT_EQ(kinds["decoy"], 4);
   EXPECT_EQ(kinds["double_spot"], 3);
   EXPECT_EQ(kinds["off_field"], 3);
+  // The marble's parameter maps: veins (sigma_a of red towards skin1's) and elongation >= 2.
+  const Frame fields =
+      ReadExrFrame((dir / "truth" / "fields.exr").string(), {"sigma_a.R", "elongation"});
+  float a_min = 1e9f, a_max = 0.0f, e_min = 1e9f;
+  for (int i = 0; i < fields.width * fields.height; ++i) {
+    a_min = std::min(a_min, fields.pixels[2 * i]);
+    a_max = std::max(a_max, fields.pixels[2 * i]);
+    e_min = std::min(e_min, fields.pixels[2 * i + 1]);
+  }
+  EXPECT_GT(a_max / a_min, 3.0f);
+  EXPECT_GE(e_min, 2.0f);
   // The truth file counts them too.
   const std::string truth = Slurp(dir / "truth" / "analytic.yaml");
   EXPECT_NE(truth.find("  decoy: 4\n"), std::string::npos) << truth;
