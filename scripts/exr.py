@@ -176,3 +176,29 @@ def read_channels(path, names):
     if missing:
         raise ExrError(f"{path}: missing channel '{missing[0]}' (has {', '.join(sorted(channels))})")
     return np.stack([channels[n] for n in names], axis=-1)
+
+
+def main(argv):
+    """`exr.py FILE [CHANNEL...]`: the file's data window and channels as JSON on stdout (the
+    check of tests/scipy_baseline_test.cc against Lucent's writer)."""
+    import json
+
+    if not argv:
+        raise SystemExit("usage: exr.py FILE [CHANNEL...]")
+    try:
+        channels, (x0, y0) = read_exr(argv[0])
+    except (ExrError, OSError) as e:
+        raise SystemExit(f"exr.py: error: {e}") from None
+    names = argv[1:] or list(channels)
+    missing = [n for n in names if n not in channels]
+    if missing:
+        raise SystemExit(f"exr.py: error: {argv[0]}: missing channel '{missing[0]}'")
+    h, w = channels[names[0]].shape
+    print(json.dumps({"width": w, "height": h, "origin": [x0, y0],
+                      "channels": {n: channels[n].ravel().tolist() for n in names}}))
+
+
+if __name__ == "__main__":
+    import sys
+
+    main(sys.argv[1:])

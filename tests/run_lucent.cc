@@ -44,9 +44,12 @@ std::string Binary() {
 }
 
 // Runs the binary with `args`, stdin from /dev/null, and captures stdout, stderr and the status.
-RunResult RunLucent(const std::vector<std::string>& args) {
+RunResult RunLucent(const std::vector<std::string>& args) { return RunProgram(Binary(), args); }
+
+// Runs `program` (a path, or a name looked up in PATH) the same way.
+RunResult RunProgram(const std::string& program, const std::vector<std::string>& args) {
   RunResult result;
-  const std::string binary = Binary();
+  const std::string& binary = program;
   int out_pipe[2];
   int err_pipe[2];
   if (binary.empty() || pipe(out_pipe) != 0) return result;
@@ -70,7 +73,7 @@ RunResult RunLucent(const std::vector<std::string>& args) {
     close(out_pipe[1]);
     close(err_pipe[0]);
     close(err_pipe[1]);
-    execv(binary.c_str(), argv.data());
+    execvp(binary.c_str(), argv.data());
     _exit(127);
   }
   close(out_pipe[1]);

@@ -31,4 +31,8 @@ std::string Binary();
 // Runs the binary with `args`, stdin from /dev/null, and captures stdout, stderr and the status.
 RunResult RunLucent(const std::vector<std::string>& args);
 
+// Runs `program` (a path, or a name looked up in PATH) with `args` the same way: the scripts
+// that end-to-end tests drive (scripts/scipy_fit.py).
+RunResult RunProgram(const std::string& program, const std::vector<std::string>& args);
+
 }  // namespace lucent::testing

@@ -1,0 +1,202 @@
+// Lucent against the scipy baseline on the same held-out metric (issue 13, docs/performance.md
+// "The scipy baseline"): for every scene of kScenes, a copy of the scene shrunk to a small field
+// is simulated (`lucent synth`), fitted (`lucent fit`), its held-out spots rendered (`lucent
+// render --spots`), and scripts/scipy_fit.py --sweep fits the baseline to the same sweep and
+// scores both predictions with one scorer (SPEC.md §4). Lucent must beat the baseline by
+// kMaxErrorRatio on the pooled and on the mean per-spot held-out error.
+//
+// Also checks scripts/exr.py, the script's EXR reader, against Lucent's own writer
+// (storage/exr_io.h): HALF and FLOAT, ZIP and no compression, a data window off the origin.
+//
+// The scripts run with LUCENT_PYTHON when set, else /usr/bin/python3 (Debian's, with numpy and
+// scipy from scripts/setup.sh) when it exists, else python3 from PATH.
+#include "storage/exr_io.h"
+#include "storage/frame.h"
+#include "tests/run_lucent.h"
+
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+#include <yaml-cpp/yaml.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <random>
+#include <sstream>
+#include <string>
+#include <vector>
+
+namespace lucent {
+namespace {
+
+namespace fs = std::filesystem;
+using testing::RunProgram;
+using testing::RunResult;
+
+// A scene of the comparison: its file (relative to the source tree) and the field it is shrunk
+// to (sweep.width_px = sweep.height_px).
+struct BaselineScene {
+  const char* path;
+  int field_px;
+};
+
+// The scenes Lucent is judged on. Monte Carlo scenes shrunk to 10 x 10 px with fewer paths
+// (kMaxPaths) so that each simulates in about half a minute on 2 cores; closed-form (analytic)
+// scenes can run at 16 x 16.
+constexpr BaselineScene kScenes[] = {
+    {"configs/scenes/default.yaml", 10},
+    {"configs/scenes/homogeneous.yaml", 10},
+};
+
+// Lucent's held-out error must be at most this fraction of the baseline's.
+constexpr double kMaxErrorRatio = 0.9;
+// transport.paths and truth.paths of a scene that has them are capped at this (Monte Carlo).
+constexpr long kMaxPaths = 30000;
+constexpr long kMaxTruthPaths = 300000;
+
+std::string SourceDir() {
+  const char* dir = std::getenv("LUCENT_SOURCE_DIR");
+  return dir == nullptr ? std::string(".") : std::string(dir);
+}
+
+std::string Python() {
+  if (const char* python = std::getenv("LUCENT_PYTHON")) return python;
+  if (fs::exists("/usr/bin/python3")) return "/usr/bin/python3";
+  return "python3";
+}
+
+std::string Script(const char* name) { return (fs::path(SourceDir()) / "scripts" / name).string(); }
+
+std::string Slurp(const fs::path& path) {
+  std::ifstream in(path);
+  std::stringstream text;
+  text << in.rdbuf();
+  return text.str();
+}
+
+// The scene with its field set to field_px and its Monte Carlo path counts capped.
+std::string ShrunkScene(const BaselineScene& scene) {
+  YAML::Node root = YAML::LoadFile((fs::path(SourceDir()) / scene.path).string());
+  root["sweep"]["width_px"] = scene.field_px;
+  root["sweep"]["height_px"] = scene.field_px;
+  if (root["transport"] && root["transport"]["paths"])
+    root["transport"]["paths"] = std::min(root["transport"]["paths"].as<long>(), kMaxPaths);
+  if (root["truth"] && root["truth"]["paths"])
+    root["truth"]["paths"] = std::min(root["truth"]["paths"].as<long>(), kMaxTruthPaths);
+  if (root["truth"] && root["truth"]["diffuse"]) root["truth"]["diffuse"] = false;
+  YAML::Emitter out;
+  out << root;
+  return std::string(out.c_str()) + "\n";
+}
+
+class ScipyBaselineTest : public ::testing::TestWithParam<BaselineScene> {};
+
+TEST_P(ScipyBaselineTest, LucentBeatsTheBaselineOnHeldOutSpots) {
+  const BaselineScene& scene = GetParam();
+  const std::string name = fs::path(scene.path).stem().string();
+  const fs::path dir = fs::temp_directory_path() / ("lucent_scipy_baseline_" + name);
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  const fs::path scene_path = dir / "scene.yaml";
+  std::ofstream(scene_path) << ShrunkScene(scene);
+  const std::string sweep = (dir / "sweep").string();
+  const std::string run = (dir / "run.h5").string();
+  const std::string renders = (dir / "lucent").string();
+  const std::string result = (dir / "result.json").string();
+
+  RunResult r = testing::RunLucent({"synth", scene_path.string(), "--out", sweep});
+  ASSERT_EQ(r.exit_code, 0) << r;
+  r = testing::RunLucent({"fit", sweep, "--out", run});
+  ASSERT_EQ(r.exit_code, 0) << r;
+  r = testing::RunLucent(
+      {"render", run, "--spots", sweep + "/truth/heldout.csv", "--out", renders});
+  ASSERT_EQ(r.exit_code, 0) << r;
+  r = RunProgram(Python(),
+                 {Script("scipy_fit.py"), "--sweep", sweep, "--out", result,
+                  "--lucent-predictions", renders});
+  ASSERT_EQ(r.exit_code, 0) << r;
+  std::cout << name << ": " << r.out;
+
+  const nlohmann::json j = nlohmann::json::parse(Slurp(result));
+  EXPECT_EQ(j["width"].get<int>(), scene.field_px);
+  EXPECT_GT(j["lit_points"].get<int>(), scene.field_px * scene.field_px / 2) << j.dump(1);
+  const nlohmann::json& scipy = j["scipy"];
+  const nlohmann::json& lucent = j["lucent"];
+  ASSERT_GT(scipy["spots"].get<int>(), 0);
+  EXPECT_EQ(lucent["spots"], scipy["spots"]);
+  // One scorer: the same pixels are scored for both (the mask depends on the truth alone).
+  EXPECT_EQ(lucent["scored"], scipy["scored"]);
+  ASSERT_GT(scipy["scored"].get<int>(), 0);
+  for (const char* key : {"pooled_rms", "mean_spot_rms"}) {
+    const double s = scipy[key].get<double>();
+    const double l = lucent[key].get<double>();
+    ASSERT_TRUE(std::isfinite(s) && std::isfinite(l)) << key << ": " << j.dump(1);
+    EXPECT_LE(l, kMaxErrorRatio * s)
+        << name << " " << key << ": lucent " << l << ", scipy " << s << ", ratio " << l / s;
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(Scenes,
+                         ScipyBaselineTest,
+                         ::testing::ValuesIn(kScenes),
+                         [](const ::testing::TestParamInfo<BaselineScene>& info) {
+                           return fs::path(info.param.path).stem().string();
+                         });
+
+// scripts/exr.py reads back what WriteExrFrame wrote, every pixel type and compression.
+TEST(ScipyBaselineExrTest, ReaderMatchesLucentsWriter) {
+  const fs::path dir = fs::temp_directory_path() / "lucent_scipy_baseline_exr";
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  // 37 x 21: a partial 16-line ZIP block and odd line lengths; a smooth glow (which compresses)
+  // plus noise in B (which may not, so a block can be stored raw).
+  Frame frame = Frame::Zeros(37, 21, {"R", "G", "B"});
+  frame.origin_x = 3;
+  frame.origin_y = -2;
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<float> noise(0.0f, 1.0f);
+  for (int y = 0; y < frame.height; ++y)
+    for (int x = 0; x < frame.width; ++x) {
+      const float r2 = static_cast<float>((x - 18) * (x - 18) + (y - 10) * (y - 10));
+      frame.at(x, y, 0) = 3.0f * std::exp(-0.05f * r2);
+      frame.at(x, y, 1) = 1e-4f * static_cast<float>(x + 1) * static_cast<float>(y + 1);
+      frame.at(x, y, 2) = noise(rng);
+    }
+  for (ExrPixelType type : {ExrPixelType::kHalf, ExrPixelType::kFloat})
+    for (ExrCompression compression : {ExrCompression::kZip, ExrCompression::kNone}) {
+      std::ostringstream label;
+      label << type << (compression == ExrCompression::kZip ? "_zip" : "_none");
+      const std::string path = (dir / (label.str() + ".exr")).string();
+      WriteExrFrame(path, frame, type, compression);
+      const Frame expected = ReadExrFrame(path, frame.channels);  // the writer's own rounding
+      const RunResult r = RunProgram(Python(), {Script("exr.py"), path, "R", "G", "B"});
+      ASSERT_EQ(r.exit_code, 0) << label.str() << ": " << r;
+      const nlohmann::json j = nlohmann::json::parse(r.out);
+      EXPECT_EQ(j["width"].get<int>(), frame.width) << label.str();
+      EXPECT_EQ(j["height"].get<int>(), frame.height) << label.str();
+      EXPECT_EQ(j["origin"][0].get<int>(), frame.origin_x) << label.str();
+      EXPECT_EQ(j["origin"][1].get<int>(), frame.origin_y) << label.str();
+      int mismatches = 0;
+      for (int ch = 0; ch < 3; ++ch) {
+        const auto values = j["channels"][frame.channels[ch]].get<std::vector<double>>();
+        ASSERT_EQ(values.size(), static_cast<size_t>(frame.width * frame.height));
+        for (int y = 0; y < frame.height; ++y)
+          for (int x = 0; x < frame.width; ++x)
+            if (values[y * frame.width + x] != static_cast<double>(expected.at(x, y, ch)))
+              ++mismatches;
+      }
+      EXPECT_EQ(mismatches, 0) << label.str();
+    }
+  // A clear error, not a traceback, for what the reader does not read.
+  const std::string bad = (dir / "bad.exr").string();
+  std::ofstream(bad) << "not an EXR";
+  const RunResult r = RunProgram(Python(), {Script("exr.py"), bad});
+  EXPECT_EQ(r.exit_code, 1) << r;
+  EXPECT_NE(r.err.find("not an OpenEXR file"), std::string::npos) << r;
+}
+
+}  // namespace
+}  // namespace lucent
