@@ -1,20 +1,49 @@
 #!/usr/bin/env python3
 """The baseline a user would otherwise reach for: a plain per-point fit with scipy.
 
-For every lit point of a Lucent run file (docs/run-file.md) and every channel, fits Eq. 1 with
+Two modes.
+
+Run-file mode (`lucent bench` runs it on one run file per sweep, apps/bench_command.cc): for
+every lit point of a Lucent run file (docs/run-file.md) and every channel, fits Eq. 1 with
 n terms, Rd(r) = sum_k c_k exp(-d_k r), to the point's stored samples by
 scipy.optimize.least_squares on the log objective of Eq. 4, residual ln(Rd(r_i) / s_i), with
 c_k = exp(a_k) and d_k = exp(b_k) so both stay positive. The same samples Lucent fitted (read
 back from /samples), no outlier rejection, no term dropping: what a first script would do.
-
 Times the fitting loop alone (perf_counter; reading the file is left out) and reports, over the
 points that both fitted, the pooled RMS of the log residual of the scipy fit and of Lucent's
 model of --variant (an iso per-channel variant: /variants/NAME/params) on the same samples.
 
     scripts/scipy_fit.py RUN.h5 [--variant iso_channel] [--terms 3] [--out RESULT.json]
 
-Needs Debian's python3-numpy, python3-scipy and python3-h5py (scripts/setup.sh installs them);
-`lucent bench` runs it on one run file per sweep (apps/bench_command.cc).
+Sweep mode: the whole straightforward pipeline from a sweep directory (SPEC.md section 2), judged
+on the sweep's held-out spots (section 4) and, with --lucent-predictions, Lucent's renders of the
+same spots judged by the same scorer:
+
+    scripts/scipy_fit.py --sweep SWEEP --out RESULT.json [--lucent-predictions DIR]
+                         [--terms 3] [--segments 8] [--texture | --no-texture]
+
+  1. sweep.yaml and the frames (scripts/exr.py); noise floor from sweep.yaml, else estimated
+     (estimate_noise_floor: fourth differences far from the spot, MAD).
+  2. Spot per frame: the intensity-weighted centroid of the blob above half maximum of the
+     channel mean; a frame whose peak is not 10 floors above its median has no spot (skipped).
+  3. Best-centred frame per pixel: the frame whose spot lies in the pixel nearest its centre.
+  4. Per lit pixel and channel, the samples are the pixels of its frame above 3 noise floors in
+     THAT channel, below saturation, outside the lit pixel (r_mm, theta from the spot). Fit:
+     3 exponentials with least_squares(method='lm') (analytic Jacobian) on ln(model / s), then
+     Eq. 3 with 8 hat-blended direction segments (SPEC.md section 1), every segment started from
+     that isotropic fit (2 L n = 48 parameters; with fewer samples the isotropic fit is kept).
+  5. Texture rho(xo) by Eq. 6: mean of s / Rd over the valid samples of all lit points at xo.
+  6. Each truth/heldout.csv spot predicted as rho(xo) sum_j w_j Rd_j(xo - spot) over the fitted
+     lit points at the four pixel centres around the spot (bilinear weights, renormalised; else
+     the first of the 3 x 3 pixels around it), as Lucent does (nodes/predict.h), and scored
+     against truth/heldout/NNNN.exr: RMS of ln(pred / true) over the pixels and channels whose
+     truth lies in [3 noise floors, saturation) at >= 1.5 px from the spot (a prediction <= 0
+     counts ln 1e4). Reported per channel and overall, as the mean over spots of the per-spot
+     RMS and as the RMS pooled over all spots.
+Prints one line (scipy, lucent, ratio lucent / scipy, fit time); RESULT.json has every number.
+
+Needs Debian's python3-numpy, python3-scipy, python3-yaml (sweep mode) and python3-h5py (run-file
+mode); scripts/setup.sh installs them.
 """
 
 import argparse
@@ -153,7 +182,11 @@ HELDOUT_NOISE_FLOORS = 3.0
 HELDOUT_MIN_SPOT_DISTANCE_PX = 1.5
 SPOT_MIN_SNR = 10.0  # a frame whose peak stands less than this many floors above its median
 MAX_TEXTURE_RATIO = 2.0**32  # ratios s / Rd at or above it (an underflowed Rd) are left out
-LM_OPTIONS = {"ftol": 1e-6, "xtol": 1e-6}
+# LM's stopping tolerances. least_squares' defaults (ftol = xtol = 1e-8) spend most of their
+# evaluations wandering along the flat directions of 48 parameters (a term that died, two terms
+# that merged): on a 10 x 10 px Monte Carlo sweep (docs/performance.md) the baseline's held-out
+# error was 0.2002 in 193 s at the defaults, 0.2001 in 22 s at 1e-6 and 0.2002 in 5.1 s at 1e-4.
+LM_OPTIONS = {"ftol": 1e-4, "xtol": 1e-4}
 
 
 def fail(message):

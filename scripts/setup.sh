@@ -22,7 +22,7 @@ readonly PACKAGES=(
   libspdlog-dev libfmt-dev
   # The tools.
   cmake g++ ninja-build make python3
-  python3-numpy python3-scipy python3-h5py  # scripts/scipy_fit.py, the baseline of scripts/bench.sh
+  python3-numpy python3-scipy python3-h5py python3-yaml  # scripts/scipy_fit.py (bench.sh, tests/scipy_baseline)
 )
 
 install=${LUCENT_SKIP_INSTALL:+no}
