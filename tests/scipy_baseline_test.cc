@@ -48,7 +48,7 @@ struct BaselineScene {
 // scenes can run at 16 x 16.
 constexpr BaselineScene kScenes[] = {
     {"configs/scenes/default.yaml", 10},
-    {"configs/scenes/homogeneous.yaml", 10},
+    {"configs/scenes/inclusions.yaml", 10},
 };
 
 // Lucent's held-out error must be at most this fraction of the baseline's.
@@ -114,9 +114,9 @@ TEST_P(ScipyBaselineTest, LucentBeatsTheBaselineOnHeldOutSpots) {
   r = testing::RunLucent(
       {"render", run, "--spots", sweep + "/truth/heldout.csv", "--out", renders});
   ASSERT_EQ(r.exit_code, 0) << r;
-  r = RunProgram(Python(),
-                 {Script("scipy_fit.py"), "--sweep", sweep, "--out", result,
-                  "--lucent-predictions", renders});
+  r = RunProgram(
+      Python(),
+      {Script("scipy_fit.py"), "--sweep", sweep, "--out", result, "--lucent-predictions", renders});
   ASSERT_EQ(r.exit_code, 0) << r;
   std::cout << name << ": " << r.out;
 
