@@ -96,7 +96,9 @@ def fit_channel(r, s, n):
 
 
 def run_file_main(argv):
-    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(
+        description=__doc__.split("\n")[0],
+        epilog="The sweep mode: scipy_fit.py --sweep SWEEP --out RESULT.json [...] (--sweep --help)")
     parser.add_argument("run", help="run file written by `lucent fit`")
     parser.add_argument("--variant", default="iso_channel", help="Lucent variant to compare")
     parser.add_argument("--terms", type=int, default=3, help="exponential terms n")
