@@ -2,8 +2,9 @@
 // "The scipy baseline"): for every scene of kScenes, a copy of the scene shrunk to a small field
 // is simulated (`lucent synth`), fitted (`lucent fit`), its held-out spots rendered (`lucent
 // render --spots`), and scripts/scipy_fit.py --sweep fits the baseline to the same sweep and
-// scores both predictions with one scorer (SPEC.md §4). Lucent must beat the baseline by
-// kMaxErrorRatio on the pooled and on the mean per-spot held-out error.
+// scores both predictions with one scorer (SPEC.md §4), which must agree with Lucent's own
+// held-out error (`lucent report --sweep`). Lucent must beat the baseline by kMaxErrorRatio on
+// the pooled and on the mean per-spot held-out error.
 //
 // Also checks scripts/exr.py, the script's EXR reader, against Lucent's own writer
 // (storage/exr_io.h): HALF and FLOAT, ZIP and no compression, a data window off the origin.
@@ -130,6 +131,21 @@ TEST_P(ScipyBaselineTest, LucentBeatsTheBaselineOnHeldOutSpots) {
   // One scorer: the same pixels are scored for both (the mask depends on the truth alone).
   EXPECT_EQ(lucent["scored"], scipy["scored"]);
   ASSERT_GT(scipy["scored"].get<int>(), 0);
+  // The script's scorer is SPEC.md §4 as Lucent implements it (model/error_metric.h): on
+  // Lucent's renders it gives the held-out error of `lucent report --sweep` for the variant that
+  // `lucent render` used (the best one), pair for pair.
+  r = testing::RunLucent({"report", run, "--out", (dir / "report").string(), "--sweep", sweep});
+  ASSERT_EQ(r.exit_code, 0) << r;
+  const nlohmann::json report = nlohmann::json::parse(Slurp(dir / "report" / "report.json"));
+  bool found = false;
+  for (const nlohmann::json& v : report["heldout"]["variants"]) {
+    if (v["variant"] != report["best_variant"]) continue;
+    found = true;
+    EXPECT_EQ(v["scored"].get<int64_t>(), lucent["scored"].get<int64_t>()) << v.dump();
+    EXPECT_NEAR(v["log_rms"].get<double>(), lucent["pooled_rms"].get<double>(), 1e-9) << v.dump();
+  }
+  EXPECT_TRUE(found) << report["heldout"].dump(1);
+
   for (const char* key : {"pooled_rms", "mean_spot_rms"}) {
     const double s = scipy[key].get<double>();
     const double l = lucent[key].get<double>();
