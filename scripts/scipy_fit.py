@@ -60,6 +60,9 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
 import numpy as np
 from scipy.optimize import least_squares
 
+# exr.py sits beside this script (also when it is run from elsewhere or imported).
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+
 
 def start_values(r, s, n):
     """Fall-offs spread geometrically over the sampled distances; scales from the nearest."""
