@@ -70,6 +70,6 @@ set_tests_properties(tests/mesh_pipeline PROPERTIES TIMEOUT 600)
 
 # Lucent against scripts/scipy_fit.py --sweep on held-out spots (needs python3 with numpy/scipy).
 lucent_add_test(scipy_baseline SRCS scipy_baseline_test.cc
-  DEPS lucent_test_run lucent_storage nlohmann_json::nlohmann_json yaml-cpp)
+  DEPS lucent_test_run lucent_storage nlohmann_json::nlohmann_json yaml-cpp OpenEXR::OpenEXR)
 add_dependencies(tests_scipy_baseline lucent)
 set_tests_properties(tests/scipy_baseline PROPERTIES TIMEOUT 900)

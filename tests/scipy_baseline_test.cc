@@ -6,8 +6,9 @@
 // held-out error (`lucent report --sweep`). Lucent must beat the baseline by kMaxErrorRatio on
 // the pooled and on the mean per-spot held-out error.
 //
-// Also checks scripts/exr.py, the script's EXR reader, against Lucent's own writer
-// (storage/exr_io.h): HALF and FLOAT, ZIP and no compression, a data window off the origin.
+// Also checks scripts/exr.py, the script's EXR reader, against Lucent's own writer and reader
+// (storage/exr_io.h): HALF and FLOAT, ZIP and no compression, a data window off the origin; ZIPS
+// files written with OpenEXR directly; and its errors for tiled, PIZ, truncated and non-EXR files.
 //
 // The scripts run with LUCENT_PYTHON when set, else /usr/bin/python3 (Debian's, with numpy and
 // scipy from scripts/setup.sh) when it exists, else python3 from PATH.
@@ -19,11 +20,17 @@
 #include <nlohmann/json.hpp>
 #include <yaml-cpp/yaml.h>
 
+#include <ImfChannelList.h>
+#include <ImfFrameBuffer.h>
+#include <ImfHeader.h>
+#include <ImfOutputFile.h>
+#include <ImfTiledOutputFile.h>
 #include <algorithm>
 #include <cmath>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <half.h>
 #include <iostream>
 #include <random>
 #include <sstream>
@@ -162,6 +169,66 @@ INSTANTIATE_TEST_SUITE_P(Scenes,
                            return fs::path(info.param.path).stem().string();
                          });
 
+// Writes `frame` with OpenEXR directly, in what WriteExrFrame does not offer: another
+// compression (ZIPS, PIZ) or tiles, HALF or FLOAT.
+void WriteWithOpenExr(const std::string& path,
+                      const Frame& frame,
+                      Imf::Compression compression,
+                      bool half,
+                      bool tiled) {
+  const Imath::Box2i window(
+      Imath::V2i(frame.origin_x, frame.origin_y),
+      Imath::V2i(frame.origin_x + frame.width - 1, frame.origin_y + frame.height - 1));
+  Imf::Header header(window, window, 1.0f, Imath::V2f(0, 0), 1.0f, Imf::INCREASING_Y, compression);
+  std::vector<Imath::half> halves(frame.pixels.begin(), frame.pixels.end());
+  const size_t value_size = half ? sizeof(Imath::half) : sizeof(float);
+  const size_t x_stride = value_size * frame.channels.size();
+  Imf::FrameBuffer buffer;
+  for (size_t ch = 0; ch < frame.channels.size(); ++ch) {
+    header.channels().insert(frame.channels[ch], Imf::Channel(half ? Imf::HALF : Imf::FLOAT));
+    const void* base = half ? static_cast<const void*>(halves.data() + ch)
+                            : static_cast<const void*>(frame.pixels.data() + ch);
+    buffer.insert(
+        frame.channels[ch],
+        Imf::Slice::Make(
+            half ? Imf::HALF : Imf::FLOAT, base, window, x_stride, x_stride * frame.width));
+  }
+  if (tiled) {
+    header.setTileDescription(Imf::TileDescription(16, 16, Imf::ONE_LEVEL));
+    Imf::TiledOutputFile file(path.c_str(), header);
+    file.setFrameBuffer(buffer);
+    file.writeTiles(0, file.numXTiles() - 1, 0, file.numYTiles() - 1);
+  } else {
+    Imf::OutputFile file(path.c_str(), header);
+    file.setFrameBuffer(buffer);
+    file.writePixels(frame.height);
+  }
+}
+
+// The number of values where scripts/exr.py's reading of `path` differs from Lucent's
+// (ReadExrFrame), or -1 with a failure when the script or the data window disagree.
+int ExrMismatches(const std::string& path, const Frame& frame) {
+  const Frame expected = ReadExrFrame(path, frame.channels);
+  const RunResult r = RunProgram(Python(), {Script("exr.py"), path, "R", "G", "B"});
+  EXPECT_EQ(r.exit_code, 0) << path << ": " << r;
+  if (r.exit_code != 0) return -1;
+  const nlohmann::json j = nlohmann::json::parse(r.out);
+  EXPECT_EQ(j["width"].get<int>(), frame.width) << path;
+  EXPECT_EQ(j["height"].get<int>(), frame.height) << path;
+  EXPECT_EQ(j["origin"][0].get<int>(), frame.origin_x) << path;
+  EXPECT_EQ(j["origin"][1].get<int>(), frame.origin_y) << path;
+  int mismatches = 0;
+  for (int ch = 0; ch < frame.num_channels(); ++ch) {
+    const auto values = j["channels"][frame.channels[ch]].get<std::vector<double>>();
+    EXPECT_EQ(values.size(), static_cast<size_t>(frame.width * frame.height)) << path;
+    if (values.size() != static_cast<size_t>(frame.width * frame.height)) return -1;
+    for (int y = 0; y < frame.height; ++y)
+      for (int x = 0; x < frame.width; ++x)
+        if (values[y * frame.width + x] != static_cast<double>(expected.at(x, y, ch))) ++mismatches;
+  }
+  return mismatches;
+}
+
 // scripts/exr.py reads back what WriteExrFrame wrote, every pixel type and compression.
 TEST(ScipyBaselineExrTest, ReaderMatchesLucentsWriter) {
   const fs::path dir = fs::temp_directory_path() / "lucent_scipy_baseline_exr";
@@ -187,31 +254,39 @@ TEST(ScipyBaselineExrTest, ReaderMatchesLucentsWriter) {
       label << type << (compression == ExrCompression::kZip ? "_zip" : "_none");
       const std::string path = (dir / (label.str() + ".exr")).string();
       WriteExrFrame(path, frame, type, compression);
-      const Frame expected = ReadExrFrame(path, frame.channels);  // the writer's own rounding
-      const RunResult r = RunProgram(Python(), {Script("exr.py"), path, "R", "G", "B"});
-      ASSERT_EQ(r.exit_code, 0) << label.str() << ": " << r;
-      const nlohmann::json j = nlohmann::json::parse(r.out);
-      EXPECT_EQ(j["width"].get<int>(), frame.width) << label.str();
-      EXPECT_EQ(j["height"].get<int>(), frame.height) << label.str();
-      EXPECT_EQ(j["origin"][0].get<int>(), frame.origin_x) << label.str();
-      EXPECT_EQ(j["origin"][1].get<int>(), frame.origin_y) << label.str();
-      int mismatches = 0;
-      for (int ch = 0; ch < 3; ++ch) {
-        const auto values = j["channels"][frame.channels[ch]].get<std::vector<double>>();
-        ASSERT_EQ(values.size(), static_cast<size_t>(frame.width * frame.height));
-        for (int y = 0; y < frame.height; ++y)
-          for (int x = 0; x < frame.width; ++x)
-            if (values[y * frame.width + x] != static_cast<double>(expected.at(x, y, ch)))
-              ++mismatches;
-      }
-      EXPECT_EQ(mismatches, 0) << label.str();
+      EXPECT_EQ(ExrMismatches(path, frame), 0) << label.str();
     }
-  // A clear error, not a traceback, for what the reader does not read.
-  const std::string bad = (dir / "bad.exr").string();
-  std::ofstream(bad) << "not an EXR";
-  const RunResult r = RunProgram(Python(), {Script("exr.py"), bad});
-  EXPECT_EQ(r.exit_code, 1) << r;
-  EXPECT_NE(r.err.find("not an OpenEXR file"), std::string::npos) << r;
+  // ZIPS (one line per zlib block), which WriteExrFrame does not write.
+  for (bool half : {true, false}) {
+    const std::string path = (dir / (half ? "half_zips.exr" : "float_zips.exr")).string();
+    WriteWithOpenExr(path, frame, Imf::ZIPS_COMPRESSION, half, /*tiled=*/false);
+    EXPECT_EQ(ExrMismatches(path, frame), 0) << path;
+  }
+
+  // A clear error (one line, exit status 1), not a traceback, for what the reader does not read.
+  const std::string garbage = (dir / "garbage.exr").string();
+  std::ofstream(garbage) << "not an EXR";
+  const std::string tiled = (dir / "tiled.exr").string();
+  WriteWithOpenExr(tiled, frame, Imf::ZIP_COMPRESSION, true, /*tiled=*/true);
+  const std::string piz = (dir / "piz.exr").string();
+  WriteWithOpenExr(piz, frame, Imf::PIZ_COMPRESSION, true, /*tiled=*/false);
+  const std::string truncated = (dir / "truncated.exr").string();
+  {
+    const std::string whole = Slurp(dir / "half_zip.exr");
+    std::ofstream(truncated, std::ios::binary) << whole.substr(0, whole.size() - 40);
+  }
+  const std::pair<std::string, std::string> bad[] = {
+      {garbage, "not an OpenEXR file"},
+      {tiled, "tiled EXR"},
+      {piz, "PIZ compression"},
+      {truncated, "truncated or corrupt EXR"},
+  };
+  for (const auto& [path, message] : bad) {
+    const RunResult r = RunProgram(Python(), {Script("exr.py"), path});
+    EXPECT_EQ(r.exit_code, 1) << r;
+    EXPECT_NE(r.err.find(message), std::string::npos) << r;
+    EXPECT_EQ(r.err.find("Traceback"), std::string::npos) << r;
+  }
 }
 
 }  // namespace
