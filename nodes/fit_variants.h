@@ -50,9 +50,18 @@ struct FitStageOptions {
   // The exponential fitter (max_terms, outliers, solver ...); num_segments and shared_falloff
   // are set per variant. The pipeline fits radial bins of the samples (docs/fitters.md: about
   // 4x faster for +0.2..1 % in logE), where the fitter alone defaults to every sample.
+  // Three more pipeline choices, measured on the analytic validation scenes (docs/fitters.md
+  // "Per-channel samples"): no slowest term is dropped for decaying little over the samples
+  // (min_decay 0: a Burley-like 1/r tail is fitted with one, and the reach test of the binning
+  // keeps noise floors out), no term for being visible at few samples (min_term_samples 0: an
+  // 8-segment fit sees its fast near-field term at one or two samples per segment), and the
+  // wedge restart only when more than 2 % of the samples stay rejected.
   ExpFitOptions exp = [] {
     ExpFitOptions o;
     o.sample_budget = SampleBudget::kRadialBins;
+    o.min_decay = 0.0;
+    o.min_term_samples = 0.0;
+    o.wedge_restart_fraction = 0.02;
     return o;
   }();
   // The dipole fitter; its model is set per variant. Radial bins as for exp.

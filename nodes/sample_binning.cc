@@ -157,7 +157,56 @@ BinnedSamples BinSamples(const Frame& frame,
   }
   BinnedSamples out;
   out.samples.num_channels = channels;
-  SampleCollector collector(channels, options);
+  const double threshold = options.noise_threshold * options.noise_floor;
+  // The reach test: ring means per channel and wedge (every pixel but the lit one).
+  auto wedge_of = [](double theta) {
+    return std::min(kReachWedges - 1, static_cast<int>(theta * kReachWedges / kTwoPi));
+  };
+  const int rings = static_cast<int>(std::hypot(frame.width, frame.height)) + 2;
+  std::vector<int> reach;  // [ch * kReachWedges + wedge]: first ring that is not a sample
+  if (options.cut_at_reach) {
+    std::vector<double> sum(static_cast<size_t>(channels) * kReachWedges * rings, 0.0);
+    std::vector<int> count(sum.size(), 0);
+    for (int y = y0; y <= y1; ++y) {
+      const double dy = y + 0.5 - spot_y_px;
+      for (int x = x0; x <= x1; ++x) {
+        const double dx = x + 0.5 - spot_x_px;
+        const double d2 = dx * dx + dy * dy;
+        if (d2 > radius2 || (x == lit_x && y == lit_y)) continue;
+        const int ring = std::min(rings - 1, static_cast<int>(std::sqrt(d2)));
+        const int wedge = wedge_of(DirectionAngle(dx, dy));
+        const float* p = &frame.pixels[frame.index(x, y)];
+        for (int ch = 0; ch < channels; ++ch) {
+          if (!std::isfinite(p[ch])) continue;
+          const size_t k = (static_cast<size_t>(ch) * kReachWedges + wedge) * rings + ring;
+          sum[k] += std::min<double>(p[ch], options.saturation);
+          ++count[k];
+        }
+      }
+    }
+    reach.assign(static_cast<size_t>(channels) * kReachWedges, rings);
+    for (int ch = 0; ch < channels; ++ch)
+      for (int w = 0; w < kReachWedges; ++w) {
+        const size_t base = (static_cast<size_t>(ch) * kReachWedges + w) * rings;
+        // Rings without pixels (beyond the field) are skipped; two dim rings in a row end it.
+        int previous_dim = -1;
+        for (int ring = 1; ring < rings; ++ring) {
+          if (count[base + ring] == 0) continue;
+          const bool dim = !(sum[base + ring] / count[base + ring] > threshold);
+          if (dim && previous_dim >= 0) {
+            reach[ch * kReachWedges + w] = previous_dim;
+            break;
+          }
+          previous_dim = dim ? ring : -1;
+        }
+      }
+  }
+  // Inside its reach a channel's dim pixels are samples too (the threshold is the rings'), unless
+  // each pixel must pass it on its own.
+  SampleBinningOptions collect = options;
+  if (options.cut_at_reach && !options.pixel_threshold) collect.noise_threshold = 0.0;
+  SampleCollector collector(channels, collect);
+  float values[kMaxSampleChannels];
   for (int y = y0; y <= y1; ++y) {
     const double dy = y + 0.5 - spot_y_px;
     for (int x = x0; x <= x1; ++x) {
@@ -169,11 +218,21 @@ BinnedSamples BinSamples(const Frame& frame,
         ++out.excluded;
         continue;
       }
-      collector.Offer(&frame.pixels[frame.index(x, y)],
-                      pitch * std::sqrt(d2),
-                      DirectionAngle(dx, dy),
-                      static_cast<int32_t>(y * frame.width + x),
-                      &out);
+      const double theta = DirectionAngle(dx, dy);
+      const float* p = &frame.pixels[frame.index(x, y)];
+      if (!reach.empty()) {
+        const int ring = static_cast<int>(std::sqrt(d2));
+        const int wedge = wedge_of(theta);
+        std::copy_n(p, channels, values);
+        for (int ch = 0; ch < channels; ++ch)
+          if (ring >= reach[ch * kReachWedges + wedge] && values[ch] > threshold &&
+              values[ch] < options.saturation) {
+            values[ch] = 0.0f;  // beyond the channel's reach: not a sample
+            ++out.beyond_reach;
+          }
+        p = values;
+      }
+      collector.Offer(p, pitch * std::sqrt(d2), theta, static_cast<int32_t>(y * frame.width + x), &out);
     }
   }
   collector.Finish(&out);

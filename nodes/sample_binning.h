@@ -36,6 +36,9 @@
 
 namespace lucent {
 
+// Direction wedges of the reach test (SampleBinningOptions::cut_at_reach).
+inline constexpr int kReachWedges = 8;
+
 // Options of the sample binning; configs/fit/*.yaml mirror these fields.
 struct SampleBinningOptions {
   // Size of one camera pixel on the sample surface in mm (> 0).
@@ -54,6 +57,17 @@ struct SampleBinningOptions {
   bool exclude_lit_pixel = true;
   // Direction segments L of the direction index (1 = isotropic).
   int num_segments = 1;
+  // Each channel's samples end where its signal does: per direction wedge (kReachWedges), the
+  // first of two successive 1-px rings whose mean value over every pixel (those below the
+  // threshold included, so the mean is not biased by the selection) lies at or below the
+  // threshold ends that channel's samples in that wedge. Without it, pixels of pure noise that
+  // happen to pass the threshold keep a dim channel's "samples" going as a flat floor far beyond
+  // its light, which a fit of exponentials then takes for the profile (docs/fitters.md).
+  bool cut_at_reach = true;
+  // With cut_at_reach: whether every pixel inside the reach must also pass the threshold on its
+  // own (true), or any positive value there is a sample (false: the selection of noisy pixels
+  // that pass the threshold biases the values near it upwards; docs/fitters.md).
+  bool pixel_threshold = true;
 
   // True when every field is in range; otherwise says why.
   bool Check(std::string* why) const;
@@ -81,6 +95,8 @@ struct BinnedSamples {
   int64_t excluded = 0;
   // Kept pixels of which some channel is not a sample (stored as NaN).
   int64_t partial = 0;
+  // Channel values above the threshold that lie beyond their channel's reach (not samples).
+  int64_t beyond_reach = 0;
 
   int size() const { return samples.size(); }
 };

@@ -55,8 +55,9 @@ struct BaselineScene {
 // (kMaxPaths) so that each simulates in about half a minute on 2 cores; closed-form (analytic)
 // scenes can run at 16 x 16.
 constexpr BaselineScene kScenes[] = {
-    {"configs/scenes/default.yaml", 10},
-    {"configs/scenes/inclusions.yaml", 10},
+    {"configs/scenes/analytic_fruit.yaml", 16},
+    {"configs/scenes/analytic_isotropic.yaml", 16},
+    {"configs/scenes/analytic_marble.yaml", 16},
 };
 
 // Lucent's held-out error must be at most this fraction of the baseline's.

@@ -3,6 +3,7 @@
 variants: [iso_channel, iso_shared, seg4_shared, seg8_channel, seg8_shared, dipole_jensen]
 binning:
   noise_threshold: 3          # samples must stand 3 noise floors above zero
+  cut_at_reach: true          # ... and lie inside their channel's reach (docs/fitters.md)
 fitting:
   max_terms: 3                # n of Eq. 1
   outlier_sigmas: 5
@@ -10,7 +11,9 @@ fitting:
   merge_identical_channels: true
   sample_budget: radial_bins  # solves see samples averaged in 64 bins of sqrt(r) (docs/fitters.md)
   radial_bins: 64
-  wedge_restart_fraction: 0   # repeat an anisotropic fit from wedge starts after any outlier
+  wedge_restart_fraction: 0.02  # repeat an anisotropic fit from wedge starts when > 2 % stay rejected
+  min_decay: 0                # keep a slowest term that decays little over the samples
+  min_term_samples: 0         # keep a term visible at few samples (fast near-field terms)
 texture:
   min_noise_multiple: 10      # Eq. 6 uses medium intensities only
   max_saturation_fraction: 0.5
