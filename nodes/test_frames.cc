@@ -57,6 +57,8 @@ bool SpotSceneOptions::Check(std::string* why) const {
   if (!std::isfinite(background)) return fail("background must be finite");
   if (!(read_noise >= 0.0) || !std::isfinite(read_noise))
     return fail("read_noise must be finite and >= 0");
+  if (!(shot_noise >= 0.0) || !std::isfinite(shot_noise))
+    return fail("shot_noise must be finite and >= 0");
   if (!(saturation > 0.0)) return fail("saturation must be > 0");
   return true;
 }
@@ -73,7 +75,7 @@ std::ostream& operator<<(std::ostream& os, const SpotSceneOptions& o) {
   }
   return os << " x" << o.glow_power << ", stretch=" << o.stretch << "@" << o.stretch_angle
             << ", background=" << o.background << ", read_noise=" << o.read_noise
-            << ", saturation=" << o.saturation << "}";
+            << ", shot_noise=" << o.shot_noise << ", saturation=" << o.saturation << "}";
 }
 
 double SceneGlowRd(const SpotSceneOptions& scene, int channel, double r_mm, double theta) {
@@ -136,12 +138,27 @@ Frame RenderSpotFrame(const SpotSceneOptions& scene,
   Frame frame = Frame::Zeros(scene.width, scene.height, scene.channels);
   std::mt19937_64 rng(seed);
   std::normal_distribution<double> normal(0.0, 1.0);
+  std::vector<double> read(scene.shot_noise > 0.0 ? image.size() : 0, 0.0);
   for (size_t i = 0; i < image.size(); ++i) {
     double v = image[i];
-    if (scene.read_noise > 0.0) v += scene.read_noise * normal(rng);
+    if (scene.read_noise > 0.0) {
+      const double n = scene.read_noise * normal(rng);
+      v += n;
+      if (!read.empty()) read[i] = n;
+    }
     frame.pixels[i] = static_cast<float>(v);
   }
   AddReflection(scene, spot_x_px, spot_y_px, 1.0, &frame);
+  if (scene.shot_noise > 0.0) {
+    // Its own stream, so that adding shot noise leaves the read noise's draws as they were.
+    std::mt19937_64 shot_rng(seed ^ 0x9e3779b97f4a7c15ULL);
+    for (size_t i = 0; i < image.size(); ++i) {
+      const double noise_free = frame.pixels[i] - read[i];
+      frame.pixels[i] = static_cast<float>(frame.pixels[i] +
+                                           scene.shot_noise * std::sqrt(std::max(noise_free, 0.0)) *
+                                               normal(shot_rng));
+    }
+  }
   if (std::isfinite(scene.saturation)) {
     const float sat = static_cast<float>(scene.saturation);
     for (float& v : frame.pixels) v = std::min(v, sat);

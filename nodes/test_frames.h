@@ -8,7 +8,7 @@
 //   I_ch(c, r) = background
 //              + reflection_power * int_pixel G(x - x_s, y - y_s; reflection_sigma_px) dx dy
 //              + glow_power * pitch^2 * Rd_ch(|xo - xi| in mm, theta)        (pixel centre xo)
-//              + N(0, read_noise^2)
+//              + N(0, read_noise^2) + N(0, shot_noise^2 * max(I, 0))
 //   then clipped to saturation when that is finite.
 //
 // G is a unit-integral Gaussian (the first-surface reflection, integrated exactly over the
@@ -71,6 +71,9 @@ struct SpotSceneOptions {
   double background = 0.0;
   // Standard deviation of the Gaussian read noise added to every pixel, in frame units.
   double read_noise = 0.0;
+  // Shot-like noise: N(0, shot_noise^2 * max(I, 0)) added to every value I (reflection, glow
+  // and background), in frame units^(1/2); 0 = none (and the read noise's draws unchanged).
+  double shot_noise = 0.0;
   // Values are clipped to this (the camera's saturation); infinity = never saturates.
   double saturation = std::numeric_limits<double>::infinity();
 
