@@ -3,14 +3,19 @@
 #include "nodes/noise_floor.h"
 #include "storage/errors.h"
 
+#include <Eigen/Cholesky>
+#include <Eigen/Core>
+#include <ceres/tiny_solver.h>
 #include <opencv2/core.hpp>
 #include <opencv2/imgproc.hpp>
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstdint>
 #include <limits>
 #include <numbers>
+#include <span>
 #include <vector>
 
 namespace lucent {
@@ -199,6 +204,309 @@ int RefineCentre(const cv::Mat& image,
   return it;
 }
 
+// One pixel of the beam fit: its column and row, its value, and whether that value is only a
+// lower bound (a channel was saturated, so the channel mean is at most the true mean).
+struct BeamPixel {
+  int x = 0;
+  int y = 0;
+  double value = 0.0;
+  bool at_least = false;
+};
+
+// Widest window of the beam fit (pixels per axis).
+constexpr int kMaxBeamWindow = 48;
+// Bounds of the beam model: the reflection's sigma, and the glow's scale l over that sigma.
+constexpr double kMinBeamSigmaPx = 0.25;
+constexpr double kMinGlowToBeamWidth = 1.5;
+constexpr double kMinGlowWidthPx = 1.0;
+// Most Levenberg-Marquardt iterations of one beam fit.
+constexpr int kMaxBeamIterations = 50;
+// The starts of sigma and l of the beam fit (pixels).
+constexpr std::array kBeamSigmaGridPx{0.5, 0.7, 1.0, 1.4, 2.0, 3.0};
+constexpr std::array kGlowWidthGridPx{1.5, 4.0, 10.0};
+
+// The beam model of the header, in parameters relative to a start (x0, y0) and a height scale h
+// (so that every parameter is of order one):
+//   p = (cx - x0, cy - y0, ln(A / h), ln sigma, ln(B / h), ln l, (b0 - b) / h, e1, e2),
+//   m_i / h = A/h gx_i gy_i + B/h q_i^2 (1 + re_i^2 / l^2)^(-3/2) + (b0 - b)/h,
+// gx_i = the mass of N(cx, sigma^2) on [x_i, x_i + 1) (gy_i likewise); for the offset (dx, dy) of
+// the pixel's centre from (cx, cy), re_i^2 = (1 + e1) dx^2 + (1 - e1) dy^2 + 2 e2 dx dy (an
+// ellipse; a circle when e1 = e2 = 0) and q_i^2 = re_i^2 / (dx^2 + dy^2). The residual is
+// (m_i - I_i) / h; for a saturated pixel it is min(0, m_i - I_i) / h (the model may exceed the
+// clipped value, not fall short of it). A and B are positive through their logarithms (of
+// opposite signs, a reflection and a glow could cancel each other anywhere), and the parameters
+// are kept to sigma >= kMinBeamSigmaPx, l >= kMinGlowWidthPx, l >= kMinGlowToBeamWidth sigma
+// (else the glow could play the reflection) and e1^2 + e2^2 < 0.81: outside, the cost is
+// infinite, which makes Levenberg-Marquardt reject the step.
+class BeamCost {
+ public:
+  static constexpr int kNumParameters = 9;
+  using Parameters = Eigen::Matrix<double, kNumParameters, 1>;
+
+  BeamCost(const std::vector<BeamPixel>& pixels,
+           const cv::Rect& window,
+           double x0,
+           double y0,
+           double background,
+           double scale)
+      : pixels_(pixels), window_(window), x0_(x0), y0_(y0), b_(background), inv_h_(1.0 / scale) {}
+
+  // The sum of squared residuals at p (infinity outside the bounds); with `residuals` (n) and
+  // `jacobian` (n x 9, column-major), also the residuals and their Jacobian there.
+  double Evaluate(const Parameters& p,
+                  double* residuals = nullptr,
+                  double* jacobian = nullptr) const {
+    const int n = static_cast<int>(pixels_.size());
+    // Outside the bounds (see above) the model is no beam.
+    if (!(p[3] > std::log(kMinBeamSigmaPx) && p[3] < std::log(20.0) &&
+          p[5] - p[3] > std::log(kMinGlowToBeamWidth) && p[5] > std::log(kMinGlowWidthPx) &&
+          p[5] < std::log(200.0) && p[7] * p[7] + p[8] * p[8] < 0.81 && p[2] < 30.0 &&
+          p[4] < 30.0)) {
+      if (residuals) std::fill_n(residuals, n, std::numeric_limits<double>::quiet_NaN());
+      return std::numeric_limits<double>::infinity();
+    }
+    const double cx = x0_ + p[0], cy = y0_ + p[1];
+    const double sigma = std::exp(p[3]), l = std::exp(p[5]);
+    // Per column and row: the Gaussian's mass over the pixel and its derivatives by the centre
+    // and by ln sigma, from erf and the density at the pixel's two edges.
+    double gx[kMaxBeamWindow], dgx_c[kMaxBeamWindow], dgx_s[kMaxBeamWindow];
+    double gy[kMaxBeamWindow], dgy_c[kMaxBeamWindow], dgy_s[kMaxBeamWindow];
+    Masses(window_.x, window_.width, cx, sigma, gx, dgx_c, dgx_s);
+    Masses(window_.y, window_.height, cy, sigma, gy, dgy_c, dgy_s);
+    const double a = std::exp(p[2]), glow = std::exp(p[4]), inv_l2 = 1.0 / (l * l);
+    const double e1 = p[7], e2 = p[8];
+    double sum_sq = 0.0;
+    Parameters row;
+    for (int i = 0; i < n; ++i) {
+      const BeamPixel& px = pixels_[i];
+      const int ix = px.x - window_.x, iy = px.y - window_.y;
+      const double dx = px.x + 0.5 - cx, dy = px.y + 0.5 - cy;
+      // The glow: the Plummer profile of the elliptic distance re, times the anisotropy's
+      // q^2 = re^2 / r^2 (synth/profile_set.h's form; 1 when isotropic).
+      const double ex = (1.0 + e1) * dx + e2 * dy, ey = (1.0 - e1) * dy + e2 * dx;
+      const double re2 = ex * dx + ey * dy;
+      const double rr = dx * dx + dy * dy;
+      const double u = 1.0 + re2 * inv_l2;
+      const double pl = 1.0 / (u * std::sqrt(u));  // u^(-3/2)
+      double q2 = 1.0, dq2_x = 0.0, dq2_y = 0.0, dq2_e1 = 0.0, dq2_e2 = 0.0;
+      if (rr > 1e-12) {
+        const double inv = 1.0 / rr;
+        q2 = re2 * inv;
+        dq2_x = 2.0 * (dx * q2 - ex) * inv;
+        dq2_y = 2.0 * (dy * q2 - ey) * inv;
+        dq2_e1 = (dx * dx - dy * dy) * inv;
+        dq2_e2 = 2.0 * dx * dy * inv;
+      }
+      const double glow_value = glow * q2 * pl;
+      const double reflection = a * gx[ix] * gy[iy];
+      const double r = reflection + glow_value + p[6] - (px.value - b_) * inv_h_;
+      // A saturated pixel only bounds the model from below.
+      if (px.at_least && r > 0.0) {
+        if (residuals) residuals[i] = 0.0;
+        if (jacobian)
+          for (int k = 0; k < kNumParameters; ++k) jacobian[k * n + i] = 0.0;
+        continue;
+      }
+      sum_sq += r * r;
+      if (residuals) residuals[i] = r;
+      if (!jacobian) continue;
+      const double k5 = glow * q2 * pl * inv_l2 / u;  // B q^2 u^(-5/2) / l^2
+      row << a * dgx_c[ix] * gy[iy] + glow * dq2_x * pl + 3.0 * k5 * ex,
+          a * gx[ix] * dgy_c[iy] + glow * dq2_y * pl + 3.0 * k5 * ey, reflection,
+          a * (dgx_s[ix] * gy[iy] + gx[ix] * dgy_s[iy]), glow_value, 3.0 * k5 * re2, 1.0,
+          glow * dq2_e1 * pl - 1.5 * k5 * (dx * dx - dy * dy),
+          glow * dq2_e2 * pl - 3.0 * k5 * dx * dy;
+      for (int k = 0; k < kNumParameters; ++k) jacobian[k * n + i] = row[k];
+    }
+    return std::isfinite(sum_sq) ? sum_sq : std::numeric_limits<double>::infinity();
+  }
+
+  // ceres::TinySolver's interface: the residuals and (column-major) their Jacobian.
+  using Scalar = double;
+  enum { NUM_RESIDUALS = Eigen::Dynamic, NUM_PARAMETERS = kNumParameters };
+  int NumResiduals() const { return static_cast<int>(pixels_.size()); }
+  bool operator()(const double* p, double* residuals, double* jacobian) const {
+    Evaluate(Eigen::Map<const Parameters>(p), residuals, jacobian);
+    return true;
+  }
+
+  // The mass of N(c, sigma^2) on [start + k, start + k + 1) for k < count, its derivative by c
+  // and by ln sigma.
+  static void Masses(
+      int start, int count, double c, double sigma, double* mass, double* d_c, double* d_s) {
+    const double k = 1.0 / (sigma * std::numbers::sqrt2);
+    const double density = 1.0 / (sigma * std::sqrt(2.0 * std::numbers::pi));
+    double u = start - c;
+    double e0 = 0.5 * std::erf(u * k), n0 = density * std::exp(-u * u * k * k), m0 = u * n0;
+    for (int i = 0; i < count; ++i) {
+      u += 1.0;
+      const double e1 = 0.5 * std::erf(u * k), n1 = density * std::exp(-u * u * k * k);
+      const double m1 = u * n1;
+      mass[i] = e1 - e0;
+      d_c[i] = n0 - n1;
+      d_s[i] = m0 - m1;
+      e0 = e1, n0 = n1, m0 = m1;
+    }
+  }
+
+ private:
+  const std::vector<BeamPixel>& pixels_;
+  cv::Rect window_;
+  double x0_, y0_, b_, inv_h_;
+};
+
+// The beam fit's result in frame units.
+struct BeamFit {
+  double x_px = 0.0;
+  double y_px = 0.0;
+  int iterations = 0;
+};
+
+// Fits the beam model (BeamCost) to the pixels of `window` that are not bad, from each of
+// `starts` (centres in pixel units; the first is the reference): the linear parameters (A, B, b0)
+// by least squares for each (sigma, l) of a small grid (saturated pixels taken at their clipped
+// value), the best of them by the cost, then Levenberg-Marquardt over all nine parameters; the
+// start that ends lowest wins (unless try_all_starts is false and the first fit ends within
+// 0.5 px of its start: then that one). False when fewer than 10 unsaturated pixels remain or the
+// fit ends on no beam (a centre that moved more than max_move_px from the first start, non-finite
+// values).
+bool FitBeam(const cv::Mat& image,
+             const cv::Mat& bad,
+             const cv::Mat& saturated,
+             const cv::Rect& window,
+             std::span<const cv::Point2d> starts,
+             double background,
+             double height,
+             double max_move_px,
+             bool try_all_starts,
+             BeamFit* fit) {
+  std::vector<BeamPixel> pixels;
+  pixels.reserve(window.area());
+  int saturated_pixels = 0;
+  for (int y = window.y; y < window.y + window.height; ++y) {
+    const float* row = image.ptr<float>(y);
+    const uint8_t* sat_row = saturated.ptr<uint8_t>(y);
+    const uint8_t* bad_row = bad.empty() ? nullptr : bad.ptr<uint8_t>(y);
+    for (int x = window.x; x < window.x + window.width; ++x) {
+      if ((bad_row && bad_row[x]) || !std::isfinite(row[x])) continue;
+      pixels.push_back({x, y, row[x], sat_row[x] != 0});
+      if (sat_row[x]) ++saturated_pixels;
+    }
+  }
+  if (static_cast<int>(pixels.size()) - saturated_pixels < 10) return false;
+  const double x0 = starts[0].x, y0 = starts[0].y;
+  const BeamCost cost(pixels, window, x0, y0, background, height);
+  using Parameters = BeamCost::Parameters;
+  ceres::TinySolver<BeamCost> solver;
+  solver.options.max_num_iterations = kMaxBeamIterations;
+  solver.options.parameter_tolerance = 1e-4;
+  solver.options.function_tolerance = 1e-14;
+  solver.options.gradient_tolerance = 1e-14;
+
+  Parameters best;
+  double best_cost = std::numeric_limits<double>::infinity();
+  int iterations = 0;
+  for (const cv::Point2d& start : starts) {
+    // The linear parameters for each (sigma, l) of the grid.
+    Parameters initial;
+    double initial_cost = std::numeric_limits<double>::infinity();
+    // The linear parameters for each (sigma, l) of the grid.
+    for (double sigma : kBeamSigmaGridPx) {
+      double gx[kMaxBeamWindow], gy[kMaxBeamWindow], unused_c[kMaxBeamWindow],
+          unused_s[kMaxBeamWindow];
+      BeamCost::Masses(window.x, window.width, start.x, sigma, gx, unused_c, unused_s);
+      BeamCost::Masses(window.y, window.height, start.y, sigma, gy, unused_c, unused_s);
+      for (double l : kGlowWidthGridPx) {
+        if (l < kMinGlowToBeamWidth * sigma * 1.01) continue;
+        Eigen::Matrix3d ata = Eigen::Matrix3d::Zero();
+        Eigen::Vector3d atb = Eigen::Vector3d::Zero();
+        double btb = 0.0;
+        // (Saturated pixels count as if they held their clipped value: a start whose
+        // reflection reaches up to the plateau.)
+        for (const BeamPixel& px : pixels) {
+          const double dx = px.x + 0.5 - start.x, dy = px.y + 0.5 - start.y;
+          const double q = 1.0 + (dx * dx + dy * dy) / (l * l);
+          const Eigen::Vector3d row(
+              gx[px.x - window.x] * gy[px.y - window.y], 1.0 / (q * std::sqrt(q)), 1.0);
+          const double v = (px.value - background) / height;
+          ata += row * row.transpose();
+          atb += row * v;
+          btb += v * v;
+        }
+        const Eigen::Vector3d lin = ata.ldlt().solve(atb);
+        if (!lin.allFinite()) continue;
+        // The linear fit's residual sum of squares, from the normal equations (the cost itself
+        // where saturated pixels or a floored amplitude make it another).
+        const double c_linear = btb - lin.dot(atb);
+        // Both terms start positive (and stay so, in logarithms): a reflection and a glow of
+        // opposite signs could cancel each other anywhere.
+        constexpr double kFloor = 1e-3;
+        Parameters p;
+        p << start.x - x0, start.y - y0, std::log(std::max(lin[0], kFloor)), std::log(sigma),
+            std::log(std::max(lin[1], kFloor)), std::log(l), lin[2], 0.0, 0.0;
+        const double c = saturated_pixels > 0 || lin[0] < kFloor || lin[1] < kFloor
+                             ? cost.Evaluate(p)
+                             : c_linear;
+        if (c < initial_cost) {
+          initial_cost = c;
+          initial = p;
+        }
+      }
+    }
+    if (!std::isfinite(initial_cost)) continue;
+    // Cost changes below 1e-7 of the start's end a fit.
+    solver.Solve(cost, &initial);
+    iterations += solver.summary.iterations;
+    const double c = cost.Evaluate(initial);
+    if (c < best_cost) {
+      best_cost = c;
+      best = initial;
+    }
+    // A fit that stays near its start, with the whole window, needs no other start.
+    if (!try_all_starts && std::hypot(initial[0] + x0 - start.x, initial[1] + y0 - start.y) < 0.5)
+      break;
+  }
+  if (!std::isfinite(best_cost)) return false;
+  if (!best.allFinite() || std::hypot(best[0], best[1]) > max_move_px) return false;
+  fit->x_px = x0 + best[0];
+  fit->y_px = y0 + best[1];
+  fit->iterations = iterations;
+  return true;
+}
+
+// The window of the beam fit: the pixels within `radius` of the pixel that holds (x_px, y_px),
+// inside a frame of `size`.
+cv::Rect BeamWindow(double x_px, double y_px, int radius, const cv::Size& size) {
+  const int cx = static_cast<int>(std::floor(x_px)), cy = static_cast<int>(std::floor(y_px));
+  return cv::Rect(cx - radius, cy - radius, 2 * radius + 1, 2 * radius + 1) &
+         cv::Rect(0, 0, size.width, size.height);
+}
+
+// Largest half-width of the beam fit's window; saturated spots use the plateau's rim and at
+// least this half-width around their centre.
+constexpr int kMaxBeamRadius = (kMaxBeamWindow - 1) / 2;
+constexpr int kSaturatedBeamRadius = 4;
+// The unsaturated fit's window reaches this many window sigmas (SpotDetectorOptions::
+// window_sigma_px, or the spot's own from its half-maximum area) from the centre's pixel (a
+// smaller window, 3 sigmas, lost the glow's shape: spots by the edge and outside it failed).
+constexpr double kBeamRadiusSigmas = 4.0;
+// A fitted centre less than this beyond the frame's edge is taken as on the edge (pixels).
+constexpr double kOutsideMarginPx = 0.2;
+
+// Ends a located spot: found when its centre lies inside the frame or less than kOutsideMarginPx
+// beyond its edge (then moved onto the edge: by the edge, and most in a corner, the fit errs by
+// up to ~0.2 px), outside otherwise.
+SpotDetection Located(double x_px, double y_px, const cv::Size& size, SpotDetection* result) {
+  const double max_x = std::nextafter(static_cast<double>(size.width), 0.0);
+  const double max_y = std::nextafter(static_cast<double>(size.height), 0.0);
+  const bool inside = x_px > -kOutsideMarginPx && y_px > -kOutsideMarginPx &&
+                      x_px < size.width + kOutsideMarginPx && y_px < size.height + kOutsideMarginPx;
+  result->x_px = inside ? std::clamp(x_px, 0.0, max_x) : x_px;
+  result->y_px = inside ? std::clamp(y_px, 0.0, max_y) : y_px;
+  result->status = inside ? SpotStatus::kFound : SpotStatus::kOutside;
+  return *result;
+}
+
 // True when a blob of pixels (the non-zero pixels of `mask`) is a line rather than a spot: the
 // ratio of the axes of its second moments (each pixel a unit square, which adds 1/12 to both)
 // exceeds max_elongation. Five pixels in a row are 5:1; a compact plateau is below 2:1.
@@ -330,6 +638,8 @@ std::string_view ToString(SpotStatus status) {
       return "saturated_blob_too_large";
     case SpotStatus::kTooManyBadPixels:
       return "too_many_bad_pixels";
+    case SpotStatus::kOutside:
+      return "outside";
   }
   return "unknown";
 }
@@ -338,7 +648,8 @@ std::ostream& operator<<(std::ostream& os, SpotStatus status) { return os << ToS
 
 std::ostream& operator<<(std::ostream& os, const SpotDetection& d) {
   os << "SpotDetection{" << d.status;
-  if (d.found()) os << " at (" << d.x_px << ", " << d.y_px << ")";
+  if (d.found() || d.status == SpotStatus::kOutside)
+    os << " at (" << d.x_px << ", " << d.y_px << ")";
   os << ", quality=" << d.quality << ", peak=" << d.peak << ", background=" << d.background
      << ", noise_sigma=" << d.noise_sigma << ", blobs=" << d.num_blobs;
   if (d.saturated) os << ", saturated " << d.saturated_area_px << " px";
@@ -512,6 +823,7 @@ SpotDetection DetectSpot(const Frame& frame, const SpotDetectorOptions& options)
     const cv::Moments m = cv::moments(in_blob, /*binaryImage=*/true);
     double x = m.m10 / m.m00 + 0.5;
     double y = m.m01 / m.m00 + 0.5;
+    const cv::Point2d plateau_centroid(x, y);
     double clip = 0.0;
     cv::minMaxLoc(image, nullptr, &clip, nullptr, nullptr, in_blob);
     const cv::Rect unclipped_rim(blob.x - 3, blob.y - 3, blob.width + 6, blob.height + 6);
@@ -527,10 +839,28 @@ SpotDetection DetectSpot(const Frame& frame, const SpotDetectorOptions& options)
                    &x,
                    &y))
       result.iterations = 1;
-    result.x_px = x;
-    result.y_px = y;
-    result.status = SpotStatus::kFound;
-    return result;
+    // Then the beam model on the unsaturated shoulder, the plateau only bounding it from below.
+    const cv::Rect beam = BeamWindow(x, y, kSaturatedBeamRadius, image.size()) | rim;
+    BeamFit fit;
+    // From the bell's centre and from the plateau's centroid (the bell's can lie off by more
+    // than its basin where the rim is no bell: a narrow reflection on a bright glow).
+    const std::array starts{cv::Point2d(x, y), plateau_centroid};
+    if (beam.width <= kMaxBeamWindow && beam.height <= kMaxBeamWindow &&
+        FitBeam(image,
+                bad,
+                saturated,
+                beam,
+                starts,
+                background,
+                clip - background,
+                kSaturatedBeamRadius,
+                /*try_all_starts=*/true,
+                &fit)) {
+      x = fit.x_px;
+      y = fit.y_px;
+      result.iterations = fit.iterations;
+    }
+    return Located(x, y, image.size(), &result);
   }
 
   // Unsaturated: start at the centroid of the blob above half height, refine with the window.
@@ -543,14 +873,30 @@ SpotDetection DetectSpot(const Frame& frame, const SpotDetectorOptions& options)
       std::sqrt(cv::countNonZero(half) / (2.0 * std::numbers::pi * std::numbers::ln2));
   const double window_sigma_px = std::clamp(spot_sigma_px, options.window_sigma_px, 10.0);
   result.iterations = RefineCentre(image, bad, background, window_sigma_px, options, &x, &y);
-  const int radius = static_cast<int>(std::ceil(4.0 * window_sigma_px));
-  result.clipped_by_edge = std::floor(x) - radius < 0 || std::floor(y) - radius < 0 ||
-                           std::floor(x) + radius >= frame.width ||
-                           std::floor(y) + radius >= frame.height;
-  result.x_px = x;
-  result.y_px = y;
-  result.status = SpotStatus::kFound;
-  return result;
+  // Then the beam model (reflection and glow, see the header) from there.
+  const int radius =
+      std::min(static_cast<int>(std::ceil(kBeamRadiusSigmas * window_sigma_px)), kMaxBeamRadius);
+  const cv::Rect beam = BeamWindow(x, y, radius, image.size());
+  result.clipped_by_edge = beam.width < 2 * radius + 1 || beam.height < 2 * radius + 1;
+  BeamFit fit;
+  // From the refined centroid and, by the edge (where that is pulled inwards), from the peak
+  // pixel's centre.
+  const std::array starts{cv::Point2d(x, y), cv::Point2d(max_loc.x + 0.5, max_loc.y + 0.5)};
+  if (FitBeam(image,
+              bad,
+              saturated,
+              beam,
+              starts,
+              background,
+              height,
+              radius,
+              /*try_all_starts=*/result.clipped_by_edge,
+              &fit)) {
+    x = fit.x_px;
+    y = fit.y_px;
+    result.iterations += fit.iterations;
+  }
+  return Located(x, y, image.size(), &result);
 }
 
 }  // namespace lucent

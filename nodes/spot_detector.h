@@ -23,39 +23,53 @@
 //      second_spot_snr sigma) below v no longer joins it to the peak. Noise on a spot's flank
 //      makes local maxima without such a dip; two equal spots of sigma 0.8 px are told apart
 //      from about 3 px (at 2.5 px the dip between them is under 25 %, and they are one spot).
-//   3. Unsaturated: the centre is the fixed point c = sum_i w_i I_i x_i / sum_i w_i I_i of a
-//      Gaussian window w_i = exp(-|x_i - c|^2 / (2 s^2)), s = max(window_sigma_px, the spot's
-//      sigma from its half-maximum area A: sqrt(A / (2 pi ln 2))), started at the
-//      cv::moments centroid of the blob above half height. For a signal that is point-symmetric
-//      about the true centre (reflection plus any glow that is the same in opposite
-//      directions, plus a constant background) the true centre is that fixed point, so neither
-//      the glow nor the background biases it; only pixel sampling and noise do. A bad pixel in
-//      the window takes the value at its mirror image 2c - x_i (bilinear), which keeps the sum
-//      point-symmetric (a NaN next to the peak: 0.014 px error, spot_detector_test.cc; leaving
-//      the pixel and its nearest mirror pixel out instead gave 0.13 px).
-//   4. Saturated (a channel >= saturation inside the spot's blob): the plateau alone fixes the
-//      centre only to a fraction of its size (a clipped centroid of plateau and rim was 0.14 px
-//      RMS for a plateau of ~7 px), so the centre comes from a Gaussian bell fitted (weighted
-//      linear least squares on log(I - b)) to the unsaturated pixels of the plateau's rim that
-//      stand rim_min_fraction of the plateau above background, with the plateau's cv::moments
-//      centroid as the fallback (also when the bell's centre lies off the plateau's bounding
-//      box, as it can for a rim that the frame's edge cuts); blobs of more than
-//      max_saturated_area_px pixels are refused.
-// Measured on nodes/test_frames.h frames (48 x 48 RGB, Gaussian reflection sigma 0.8 px, peak
-// 0.2, marble glow; 300 random positions, spot_detector_test.cc): unsaturated RMS error
-// 0.004 px at read noise 1e-3 (peak SNR 200 per channel), 0.01 px at 3e-3, 0.03 px at 1e-2,
-// 0.06 px at 2e-2, i.e. about 0.6 / SNR; at noise 1e-3 a reflection sigma of 0.5 / 0.6 / 1 /
-// 2 / 3 px gives 0.025 / 0.012 / 0.004 / 0.016 / 0.031 px (below 0.5 px the spot is undersampled:
-// 0.06 px at 0.4 px, whatever the method; wide spots lose peak SNR); the anisotropic glow (a = 2)
-// moves the mean by < 5e-4 px; noise-free sampling error < 0.004 px. Saturated (peak 4x and 40x
-// saturation): 0.001 to 0.003 px RMS at noise 1e-3, 0.008 px at 1e-2; this relies on the
-// reflection's rim being bell-shaped, which real optics only approximate: a narrow reflection
-// (sigma 0.5 px) on a glow as bright as it, clipped to a plateau of 1-4 px, is 0.04 px RMS
-// inside the frame and 0.14-0.38 px within 3 px of its edge (tests/spot_accuracy_benchmark,
-// spot_detector_test.cc). A spot whose window
-// reaches the frame's border is located (clipped_by_edge is set) but its centre is pulled inwards,
-// by up to a pixel for a spot on the border. Positions are in SPEC.md §1 pixel units: the centre of
-// pixel (c, r) is (c + 0.5, r + 0.5).
+//   3. A start. Unsaturated: the fixed point c = sum_i w_i I_i x_i / sum_i w_i I_i of a Gaussian
+//      window w_i = exp(-|x_i - c|^2 / (2 s^2)), s = max(window_sigma_px, the spot's sigma from
+//      its half-maximum area A: sqrt(A / (2 pi ln 2))), started at the cv::moments centroid of
+//      the blob above half height (a bad pixel in the window takes the value at its mirror image
+//      2c - x_i, bilinear). Saturated (a channel >= saturation inside the spot's blob; blobs of
+//      more than max_saturated_area_px pixels are refused): a Gaussian bell fitted (weighted
+//      linear least squares on log(I - b)) to the unsaturated rim pixels that stand
+//      rim_min_fraction of the plateau above background, else the plateau's centroid.
+//   4. The beam fit, which gives the centre: Levenberg-Marquardt (ceres::TinySolver, analytic
+//      Jacobian) of the first-surface reflection and the glow around it, both centred on c,
+//      over the window of pixels within ceil(4 s) of the start's pixel (saturated: the blob's
+//      rim, 3 px beyond it, and at least 4 px around the start), bad pixels left out:
+//        m(c, r) = A G(c, r) + B q^2 (1 + re^2 / l^2)^(-3/2) + b0,
+//      G = the pixel-integrated unit Gaussian of sigma (erf over [c, c+1) x [r, r+1)), re^2 =
+//      (1 + e1) dx^2 + (1 - e1) dy^2 + 2 e2 dx dy and q^2 = re^2 / (dx^2 + dy^2) for the offset
+//      (dx, dy) of the pixel's centre from c: the glow is a Plummer profile (the shape of the
+//      dipole's near field, z_r / (r^2 + z_r^2)^(3/2)) made elliptic as synth/profile_set.h
+//      stretches profiles. Nine parameters: c, A > 0, sigma >= 0.25 px, B > 0, l >= max(1 px,
+//      1.5 sigma), b0, e1, e2. A saturated pixel only bounds the model from below (residual
+//      min(0, m - I)), so the unsaturated shoulder places the centre. The linear parameters
+//      (A, B, b0) start from least squares over a small (sigma, l) grid; a fit by the edge (or
+//      of a saturated spot) is also started from the peak pixel's centre (the plateau's
+//      centroid), and the lower cost wins. A fit that moves more than its window's half-width,
+//      or has fewer than 10 unsaturated pixels, keeps the start. The centre may leave the frame:
+//      a spot whose centre lies outside it (only its glow in the frame) is `outside`; a centre
+//      less than 0.2 px beyond the edge is put on the edge and found (by the edge, and most in a
+//      corner, the fit errs by up to ~0.2 px).
+//   Why a model: the centroid is unbiased only for a point-symmetric signal fully inside its
+//   window; at physical brightness (reflection peak 1-5x the glow beside it) the window that
+//   the edge cuts, or a plateau, leaves a bias of 0.1-0.5 px, which fitting both terms removes.
+// Measured (spot_detector_test.cc, 32 x 32 RGB frames, reflection sigma 0.8 px whose peak is 1 /
+// 2 / 5x the glow at the neighbouring pixels, better-dipole marble, skin1 and apple glow, read
+// noise 1/300 and shot-like noise 1/100 of the peak value, 150 uniform random positions over the
+// whole frame): interior (>= 2 px from the edges) 0.006-0.009 px RMS, border (within 2 px,
+// outermost pixels included) 0.010-0.034 px, the outermost pixel alone 0.012-0.040 px (the
+// centroid alone: 0.007-0.041 / 0.15-0.35 / 0.17-0.41 px); a glow stretched 2x 0.013-0.040 px
+// interior, 0.054-0.074 px border (pixel-averaged glow); saturated at half the peak value (a
+// quarter for ratio 5) 0.008-0.016 px interior, 0.025-0.069 px border (centroid and rim bell:
+// 0.11-0.25 / 0.44-0.69 px). Where the glow itself saturates (peak 4x saturation at ratio 1-2,
+// plateaus of 20-170 px) the interior is 0.02-0.06 px but the border 0.06-1.0 px: the glow's
+// shoulder alone, cut by the edge, does not fix the centre. Spots 0.3-2 px beyond an edge come
+// out `outside`. Rig-bright reflections (peak 0.2 on marble glow, 48 x 48): 0.006 px RMS at read
+// noise 1e-3 (0.004 with the centroid), 0.03 px at 1e-2; saturated 4x / 40x: 0.011 / 0.04 px
+// (the rim bell alone gave 0.001 / 0.0014 px there: the model's glow is not the frames'
+// direction-dependent one at the spot). Cost: about 3x the centroid's (docs/performance.md,
+// "Spot detection accuracy").
+// Positions are in SPEC.md §1 pixel units: the centre of pixel (c, r) is (c + 0.5, r + 0.5).
 
 #include "storage/frame.h"
 
@@ -116,10 +130,12 @@ enum class SpotStatus {
   kTwoSpots,               // More than one blob: ambiguous, skipped.
   kSaturatedBlobTooLarge,  // The saturated blob exceeds max_saturated_area_px.
   kTooManyBadPixels,       // Over max_bad_pixel_fraction NaN/Inf values, or max_hot_pixels.
+  kOutside,                // The spot's centre lies outside the frame (only its glow is in it).
 };
 
 // Stable snake_case name of a status, as in the run file and `lucent export spots`
-// ("found", "no_spot", "two_spots", "saturated_blob_too_large", "too_many_bad_pixels").
+// ("found", "no_spot", "two_spots", "saturated_blob_too_large", "too_many_bad_pixels",
+// "outside").
 std::string_view ToString(SpotStatus status);
 std::ostream& operator<<(std::ostream& os, SpotStatus status);
 
@@ -127,7 +143,7 @@ std::ostream& operator<<(std::ostream& os, SpotStatus status);
 struct SpotDetection {
   // Found, or why not.
   SpotStatus status = SpotStatus::kNoSpot;
-  // Sub-pixel centre in SPEC.md §1 pixel units (NaN unless found).
+  // Sub-pixel centre in SPEC.md §1 pixel units (NaN unless found or outside).
   double x_px = std::numeric_limits<double>::quiet_NaN();
   double y_px = std::numeric_limits<double>::quiet_NaN();
   // Quality figure: the peak's signal-to-noise ratio (peak - background) / noise_sigma,

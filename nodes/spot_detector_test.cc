@@ -7,8 +7,10 @@
 
 #include <cmath>
 #include <limits>
+#include <numbers>
 #include <random>
 #include <sstream>
+#include <string>
 #include <utility>
 #include <vector>
 
@@ -213,6 +215,194 @@ TEST(SpotDetector, SaturatedSpotsByTheEdgeStayOnTheirPlateau) {
   // Not a target, the figure this test keeps an eye on (0.49 px before the plateau rule).
   std::cout << "saturated by the edge: rms " << std::sqrt(sum2 / kSpots) << " px\n";
   EXPECT_EQ(off_plateau, 0);
+}
+
+// Physical brightness: the first-surface reflection (Fresnel, no rig gain) only 1-5x the glow
+// next to it. The scene's reflection_power that puts the reflection's peak (a spot on a pixel
+// centre) `ratio` times the glow at the four neighbouring pixel centres (1 px away; channel
+// mean, as the detector sees it).
+double ReflectionPowerForGlowRatio(const SpotSceneOptions& scene, double ratio) {
+  const double pitch = scene.pixel_pitch_mm;
+  double glow = 0.0;
+  const int channels = static_cast<int>(scene.channels.size());
+  for (int ch = 0; ch < channels; ++ch)
+    for (int k = 0; k < 4; ++k)
+      glow += SceneGlowRd(scene, ch, pitch, k * std::numbers::pi / 2.0) / (4.0 * channels);
+  glow *= scene.glow_power * pitch * pitch;
+  const double m = std::erf(0.5 / (scene.reflection_sigma_px * std::numbers::sqrt2));
+  return ratio * glow / (m * m);
+}
+
+// Peak signal-to-noise of the physical-brightness frames: read noise 1/300 of the peak value,
+// shot-like noise 1/100 of it at the peak (together about 1/95 there, 1/300 far from the spot).
+constexpr double kPhysicalReadNoiseFraction = 1.0 / 300.0;
+constexpr double kPhysicalShotNoiseFraction = 1.0 / 100.0;
+
+// A 32 x 32 RGB scene of `medium` (better dipole) with the reflection at `ratio` times the glow
+// beside it (sigma 0.8 px), its noise as above; `saturate_peak` > 0 sets the saturation to the
+// peak value over it (a plateau).
+SpotSceneOptions PhysicalScene(const std::string& medium,
+                               double ratio,
+                               double saturate_peak = 0.0,
+                               double stretch = 1.0) {
+  SpotSceneOptions scene;
+  scene.width = scene.height = 32;
+  scene.dipole_medium = medium;
+  scene.stretch = stretch;
+  scene.stretch_angle = 0.4;
+  // The anisotropic glow of test_frames.h is discontinuous at the spot (q^2 there depends on
+  // the direction); a camera integrates it over each pixel.
+  if (stretch > 1.0) scene.glow_supersampling = 3;
+  scene.reflection_power = ReflectionPowerForGlowRatio(scene, ratio);
+  const Frame clean = RenderSpotFrame(scene, 16.5, 16.5, 1);
+  double peak = 0.0;
+  for (int ch = 0; ch < clean.num_channels(); ++ch) peak += clean.at(16, 16, ch) / 3.0;
+  scene.read_noise = kPhysicalReadNoiseFraction * peak;
+  scene.shot_noise = kPhysicalShotNoiseFraction * std::sqrt(peak);
+  if (saturate_peak > 0.0) scene.saturation = peak / saturate_peak;
+  return scene;
+}
+
+// Errors of spots at uniformly random positions over the whole frame (the outermost pixels
+// included), split into interior (at least kBorderPx from every edge) and border.
+constexpr double kBorderPx = 2.0;
+struct SplitErrors {
+  PositionErrors interior, border, outermost;
+};
+
+std::ostream& operator<<(std::ostream& os, const SplitErrors& e) {
+  return os << "interior " << e.interior << "; border " << e.border << "; outermost pixel "
+            << e.outermost;
+}
+
+SplitErrors MeasureOverTheFrame(const SpotSceneOptions& scene, int count, uint64_t seed) {
+  SpotDetectorOptions options;
+  options.saturation = scene.saturation;
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<double> ux(0.0, scene.width), uy(0.0, scene.height);
+  struct Sums {
+    double sum2 = 0.0;
+    int found = 0;
+  } sums[3];
+  SplitErrors e;
+  PositionErrors* groups[3] = {&e.interior, &e.border, &e.outermost};
+  for (int i = 0; i < count; ++i) {
+    const double x = ux(rng), y = uy(rng);
+    const double edge = std::min({x, y, scene.width - x, scene.height - y});
+    const SpotDetection d = DetectSpot(RenderSpotFrame(scene, x, y, seed * 1000 + i), options);
+    std::vector<int> in{edge >= kBorderPx ? 0 : 1};
+    if (edge < 1.0) in.push_back(2);
+    for (int g : in) {
+      if (!d.found()) {
+        ++groups[g]->not_found;
+        continue;
+      }
+      const double ex = d.x_px - x, ey = d.y_px - y;
+      sums[g].sum2 += ex * ex + ey * ey;
+      ++sums[g].found;
+      groups[g]->max_px = std::max(groups[g]->max_px, std::hypot(ex, ey));
+    }
+  }
+  for (int g = 0; g < 3; ++g)
+    if (sums[g].found > 0) groups[g]->rms_px = std::sqrt(sums[g].sum2 / sums[g].found);
+  return e;
+}
+
+// The targets at physical brightness (reflection peak 1-5x the glow beside it).
+constexpr double kPhysicalInteriorRmsPx = 0.05;
+constexpr double kPhysicalBorderRmsPx = 0.08;
+constexpr double kPhysicalSaturatedRmsPx = 0.08;
+
+TEST(SpotDetector, PhysicalBrightnessSpotsWithinTargetRms) {
+  for (const std::string medium : {"marble", "skin1", "apple"}) {
+    for (double ratio : {1.0, 2.0, 5.0}) {
+      const SpotSceneOptions scene = PhysicalScene(medium, ratio);
+      const SplitErrors e = MeasureOverTheFrame(scene, 150, 31);
+      std::cout << medium << ", reflection " << ratio << "x glow: " << e << "\n";
+      EXPECT_LT(e.interior.rms_px, kPhysicalInteriorRmsPx) << medium << " " << ratio << ": " << e;
+      EXPECT_LT(e.border.rms_px, kPhysicalBorderRmsPx) << medium << " " << ratio << ": " << e;
+      EXPECT_LT(e.outermost.rms_px, kPhysicalBorderRmsPx) << medium << " " << ratio << ": " << e;
+      // Only spots whose centre lies in the frame are drawn, and every one is found.
+      EXPECT_EQ(e.interior.not_found + e.border.not_found, 0)
+          << medium << " " << ratio << ": " << e;
+    }
+  }
+}
+
+TEST(SpotDetector, PhysicalBrightnessAnisotropicGlowWithinTargetRms) {
+  for (double ratio : {1.0, 2.0, 5.0}) {
+    const SpotSceneOptions scene = PhysicalScene("marble", ratio, 0.0, /*stretch=*/2.0);
+    const SplitErrors e = MeasureOverTheFrame(scene, 150, 37);
+    std::cout << "marble stretched 2x, reflection " << ratio << "x glow: " << e << "\n";
+    EXPECT_LT(e.interior.rms_px, kPhysicalInteriorRmsPx) << ratio << ": " << e;
+    EXPECT_LT(e.border.rms_px, kPhysicalBorderRmsPx) << ratio << ": " << e;
+    EXPECT_EQ(e.interior.not_found + e.border.not_found, 0) << ratio << ": " << e;
+  }
+}
+
+TEST(SpotDetector, PhysicalBrightnessSaturatedSpotsWithinTargetRms) {
+  // Saturation at the peak value over 2 (4 for a reflection 5x the glow): the plateau is the
+  // reflection's, the glow beside it stays below saturation.
+  for (const std::string medium : {"marble", "skin1"}) {
+    for (auto [ratio, over] : {std::pair{1.0, 2.0}, {2.0, 2.0}, {5.0, 2.0}, {5.0, 4.0}}) {
+      const SpotSceneOptions scene = PhysicalScene(medium, ratio, over);
+      const SplitErrors e = MeasureOverTheFrame(scene, 100, 41);
+      std::cout << medium << ", reflection " << ratio << "x glow, peak " << over
+                << "x saturation: " << e << "\n";
+      EXPECT_LT(e.interior.rms_px, kPhysicalSaturatedRmsPx) << medium << " " << ratio << ": " << e;
+      EXPECT_LT(e.border.rms_px, kPhysicalSaturatedRmsPx) << medium << " " << ratio << ": " << e;
+      EXPECT_EQ(e.interior.not_found, 0) << medium << " " << ratio << ": " << e;
+      // A spot within noise of the edge may come out just beyond it (outside).
+      EXPECT_LE(e.border.not_found, 1) << medium << " " << ratio << ": " << e;
+    }
+  }
+}
+
+TEST(SpotDetector, PhysicalBrightnessGlowSaturatedInteriorWithinTargetRms) {
+  // Saturation at the peak value over 4 with a reflection 1-2x the glow: the glow beside the spot
+  // saturates too (plateaus of 20-170 px), the reflection is hidden, and the glow's shoulder alone
+  // places the centre. Inside the frame that still meets the target; by the edge it does not
+  // (0.12-1.0 px RMS, docs/performance.md): printed, not a target.
+  for (const std::string medium : {"marble", "skin1"}) {
+    for (double ratio : {1.0, 2.0}) {
+      const SpotSceneOptions scene = PhysicalScene(medium, ratio, 4.0);
+      const SplitErrors e = MeasureOverTheFrame(scene, 100, 41);
+      std::cout << medium << ", reflection " << ratio << "x glow, peak 4x saturation: " << e
+                << "\n";
+      EXPECT_LT(e.interior.rms_px, kPhysicalSaturatedRmsPx) << medium << " " << ratio << ": " << e;
+      EXPECT_EQ(e.interior.not_found, 0) << medium << " " << ratio << ": " << e;
+    }
+  }
+}
+
+TEST(SpotDetector, SpotOutsideTheFieldIsOutside) {
+  // Spots 0.3-2 px beyond an edge: only their glow (and the reflection's tail) is in the frame.
+  // They used to be placed in the border pixel.
+  for (double ratio : {1.0, 5.0}) {
+    const SpotSceneOptions scene = PhysicalScene("marble", ratio);
+    std::mt19937 rng(53);
+    std::uniform_real_distribution<double> beyond(0.3, 2.0), along(4.0, 28.0);
+    for (int i = 0; i < 40; ++i) {
+      const double d = beyond(rng), a = along(rng);
+      const auto [x, y] = NearAnEdge(scene, i, -d, a);
+      const SpotDetection det = DetectSpot(RenderSpotFrame(scene, x, y, i), {});
+      EXPECT_TRUE(det.status == SpotStatus::kOutside || det.status == SpotStatus::kNoSpot)
+          << "ratio " << ratio << ", spot at (" << x << ", " << y << "): " << det;
+      EXPECT_FALSE(det.found()) << "ratio " << ratio << ", spot at (" << x << ", " << y
+                                << "): " << det;
+    }
+    // The same spots in the outermost pixel are found there.
+    for (int i = 0; i < 40; ++i) {
+      const double d = 0.05 + 0.9 * i / 39.0, a = 4.0 + 0.6 * i;
+      const auto [x, y] = NearAnEdge(scene, i, d, a);
+      const SpotDetection det = DetectSpot(RenderSpotFrame(scene, x, y, 100 + i), {});
+      ASSERT_TRUE(det.found()) << "ratio " << ratio << ", spot at (" << x << ", " << y
+                               << "): " << det;
+      EXPECT_LT(std::hypot(det.x_px - x, det.y_px - y), /*max_error_px=*/0.25)
+          << "ratio " << ratio << ", spot at (" << x << ", " << y << "): " << det;
+    }
+  }
+  EXPECT_EQ(ToString(SpotStatus::kOutside), "outside");
 }
 
 TEST(SpotDetector, FrameWithoutSpot) {

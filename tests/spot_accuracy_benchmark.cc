@@ -59,6 +59,7 @@ void Measure(const std::string& name, const std::string& dir) {
   std::map<std::string, int> spotless;  // frames without a true spot, by status
   double detect_s = 0.0;
   int frames = 0;
+  long long iterations = 0;  // refinement and beam fit, summed over the frames
   Frame first;
   for (size_t i = 0; i < manifest.frames.size(); ++i) {
     const Frame frame = ReadExrFrame(manifest.frames[i], manifest.channels);
@@ -66,6 +67,7 @@ void Measure(const std::string& name, const std::string& dir) {
     const SpotDetection d = DetectSpot(frame, options);
     detect_s += ThreadCpuSeconds() - t;
     ++frames;
+    iterations += d.iterations;
     if (i == 0) first = frame;
     const auto it = truth.find(static_cast<int>(i));
     if (it == truth.end()) {
@@ -80,7 +82,8 @@ void Measure(const std::string& name, const std::string& dir) {
   std::cout << "## " << name << ": " << dir << "\n"
             << frames << " frames of " << first.width << " x " << first.height << " px, "
             << first.num_channels() << " channels; detection " << frames / detect_s
-            << " frames/s (thread CPU, " << 1e6 * detect_s / frames << " us per frame)\n"
+            << " frames/s (thread CPU, " << 1e6 * detect_s / frames << " us per frame, "
+            << static_cast<double>(iterations) / frames << " iterations per frame)\n"
             << accuracy << "\n";
   for (const auto& [status, n] : spotless)
     std::cout << "frames without a true spot (" << status << "): " << n << "\n";
