@@ -328,6 +328,8 @@ int RunExportCommand(const ExportArgs& args) {
     std::ostringstream csv;
     csv.precision(9);
     csv << "frame,x_px,y_px,status\n";
+    // Status: the frames table's (an `outside` frame's spot was detected beyond the frame), or
+    // for a spot found in the frame used, superseded or outside (the field).
     for (const FrameRecord& f : frames) {
       std::string status = ToString(f.status);
       if (f.status == FrameStatus::kSpot) {

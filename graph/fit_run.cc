@@ -84,6 +84,8 @@ FrameStatus ToFrameStatus(SpotStatus status) {
       return FrameStatus::kSaturatedBlob;
     case SpotStatus::kTooManyBadPixels:
       return FrameStatus::kBadData;
+    case SpotStatus::kOutside:
+      return FrameStatus::kOutside;
   }
   return FrameStatus::kBadData;
 }
@@ -438,7 +440,8 @@ FitRunSummary RunFit(const FitRunOptions& options) {
       }
       const SpotDetection spot = DetectSpot(*frame, detect);
       record.status = ToFrameStatus(spot.status);
-      if (spot.found()) {
+      // An outside spot keeps its position (`lucent export spots` shows where it was).
+      if (spot.found() || spot.status == SpotStatus::kOutside) {
         record.spot_x_px = spot.x_px;
         record.spot_y_px = spot.y_px;
         record.quality = spot.quality;
@@ -467,6 +470,9 @@ FitRunSummary RunFit(const FitRunOptions& options) {
     progress.Report("detection", run.NumFrames(), summary.frames, true);
   }
   const std::vector<FrameRecord> frames = run.ReadFrames();
+  // Outside the field: by detection (FrameStatus::kOutside) or, for a spot found inside the
+  // frame, by the selection (a field smaller than the frame).
+  int64_t detected_outside = 0, selected_outside = 0;
   for (const FrameRecord& f : frames) {
     switch (f.status) {
       case FrameStatus::kSpot:
@@ -487,6 +493,9 @@ FitRunSummary RunFit(const FitRunOptions& options) {
       case FrameStatus::kBadData:
         ++summary.frames_bad_data;
         break;
+      case FrameStatus::kOutside:
+        ++detected_outside;
+        break;
     }
   }
   if (static_cast<int64_t>(frames.size()) < summary.frames) {
@@ -497,6 +506,7 @@ FitRunSummary RunFit(const FitRunOptions& options) {
                     std::to_string(summary.frames) + " frames: " +
                     std::to_string(summary.frames_no_spot) + " without a spot, " +
                     std::to_string(summary.frames_unreadable) + " unreadable, " +
+                    std::to_string(detected_outside) + " with the spot outside the field, " +
                     std::to_string(summary.frames_bad_data + summary.frames_multiple_spots +
                                    summary.frames_saturated_blob) +
                     " otherwise unusable)");
@@ -513,7 +523,7 @@ FitRunSummary RunFit(const FitRunOptions& options) {
     for (const FrameRecord& f : frames) {
       if (f.status != FrameStatus::kSpot) continue;
       const SelectionUpdate u = table.Offer(f.index, f.spot_x_px, f.spot_y_px);
-      if (u.outcome == SelectionOutcome::kOutside) ++summary.frames_outside;
+      if (u.outcome == SelectionOutcome::kOutside) ++selected_outside;
     }
     selection.resize(table.frame().size());
     for (size_t p = 0; p < selection.size(); ++p)
@@ -538,7 +548,8 @@ FitRunSummary RunFit(const FitRunOptions& options) {
     used.erase(std::unique(used.begin(), used.end()), used.end());
     summary.frames_used = static_cast<int64_t>(used.size()) - (used.front() < 0 ? 1 : 0);
   }
-  summary.frames_superseded = summary.frames_spot - summary.frames_used - summary.frames_outside;
+  summary.frames_outside = detected_outside + selected_outside;
+  summary.frames_superseded = summary.frames_spot - summary.frames_used - selected_outside;
 
   // 3. Fitting: the lit points the run file does not hold yet.
   // todo_rank: a point's place among the lit points. Commits fall after every commit_every-th

@@ -65,7 +65,9 @@ struct FitRunOptions {
 // Counts of one run (this invocation and what the run file held before, together).
 struct FitRunSummary {
   int64_t frames = 0;
-  // Frames per detection outcome, and of those with a spot: used, superseded, outside the field.
+  // Frames per detection outcome, and of those with a spot: used, superseded; outside the field:
+  // detected outside the frame (FrameStatus::kOutside) or found in the frame but outside the
+  // field.
   int64_t frames_spot = 0;
   int64_t frames_no_spot = 0;
   int64_t frames_multiple_spots = 0;

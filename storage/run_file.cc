@@ -550,6 +550,8 @@ const char* ToString(FrameStatus status) {
       return "unreadable";
     case FrameStatus::kBadData:
       return "bad_data";
+    case FrameStatus::kOutside:
+      return "outside";
   }
   return "unknown";
 }
@@ -698,7 +700,7 @@ struct RunFile::Impl {
       Compound t;
       Hid name = FixedString(kMaxFrameNameBytes + 1);
       Hid status = Type(H5Tenum_create(H5T_NATIVE_INT8));
-      for (int s = 0; s <= static_cast<int>(FrameStatus::kBadData); ++s) {
+      for (int s = 0; s <= static_cast<int>(FrameStatus::kOutside); ++s) {
         const int8_t v = static_cast<int8_t>(s);
         H5Tenum_insert(status.get(), ToString(static_cast<FrameStatus>(s)), &v);
       }

@@ -142,9 +142,10 @@ enum class FrameStatus : int8_t {
   kSaturatedBlob = 3,  // a saturated blob too large to locate.
   kUnreadable = 4,     // the EXR could not be decoded.
   kBadData = 5,        // wrong channels, data window, or non-finite pixels.
+  kOutside = 6,        // the spot's centre lies outside the field (only its glow is in it).
 };
 
-// "spot", "no_spot", "multiple_spots", "saturated_blob", "unreadable", "bad_data".
+// "spot", "no_spot", "multiple_spots", "saturated_blob", "unreadable", "bad_data", "outside".
 const char* ToString(FrameStatus status);
 std::ostream& operator<<(std::ostream& os, FrameStatus status);
 

@@ -226,6 +226,25 @@ TEST(RunFile, RoundTripsEverything) {
   EXPECT_EQ(summary[2].ms_per_point, 4.0);
 }
 
+TEST(RunFile, FramesOutsideTheFieldKeepTheirStatusAndPosition) {
+  // A spot detected beyond the frame's edge (only its glow in the frame) is `outside`, with the
+  // fitted centre outside the field.
+  const std::string path = TempPath("outside");
+  {
+    RunFile run = RunFile::Create(path, SmallInfo());
+    run.AppendFrame({0, "frames/000000.exr", FrameStatus::kOutside, -1.25, 2.5, 40.0});
+    run.AppendFrame({1, "frames/000001.exr", FrameStatus::kBadData, kNaN, kNaN, kNaN});
+    run.Commit();
+  }
+  const RunFile run = RunFile::OpenReadOnly(path);
+  const std::vector<FrameRecord> frames = run.ReadFrames();
+  ASSERT_EQ(frames.size(), 2u);
+  EXPECT_EQ(frames[0],
+            (FrameRecord{0, "frames/000000.exr", FrameStatus::kOutside, -1.25, 2.5, 40.0}));
+  EXPECT_EQ(frames[1].status, FrameStatus::kBadData);
+  EXPECT_STREQ(ToString(FrameStatus::kOutside), "outside");
+}
+
 TEST(RunFile, MeshRunsKeepTheirGeometry) {
   const std::string path = TempPath("mesh");
   RunInfo info = SmallInfo();
