@@ -366,10 +366,10 @@ struct BeamFit {
 // `starts` (centres in pixel units; the first is the reference): the linear parameters (A, B, b0)
 // by least squares for each (sigma, l) of a small grid (saturated pixels taken at their clipped
 // value), the best of them by the cost, then Levenberg-Marquardt over all nine parameters; the
-// start that ends lowest wins (unless try_all_starts is false and the first fit ends within
-// 0.5 px of its start: then that one). False when fewer than 10 unsaturated pixels remain or the
-// fit ends on no beam (a centre that moved more than max_move_px from the first start, non-finite
-// values).
+// start that ends lowest wins (a start whose fit moves less than 0.5 px and ends at least
+// all_starts_within_px from the frame's edge ends the search). False when fewer than 10 unsaturated
+// pixels remain or the fit ends on no beam (a centre that moved more than max_move_px from the
+// first start, non-finite values).
 bool FitBeam(const cv::Mat& image,
              const cv::Mat& bad,
              const cv::Mat& saturated,
@@ -378,7 +378,7 @@ bool FitBeam(const cv::Mat& image,
              double background,
              double height,
              double max_move_px,
-             bool try_all_starts,
+             double all_starts_within_px,
              BeamFit* fit) {
   std::vector<BeamPixel> pixels;
   pixels.reserve(window.area());
@@ -462,9 +462,11 @@ bool FitBeam(const cv::Mat& image,
       best_cost = c;
       best = initial;
     }
-    // A fit that stays near its start, with the whole window, needs no other start.
-    if (!try_all_starts && std::hypot(initial[0] + x0 - start.x, initial[1] + y0 - start.y) < 0.5)
-      break;
+    // A fit that stays near its start, and ends farther than all_starts_within_px from the
+    // frame's edge, needs no other start.
+    const double cx = x0 + initial[0], cy = y0 + initial[1];
+    const double edge_px = std::min({cx, cy, image.cols - cx, image.rows - cy});
+    if (std::hypot(cx - start.x, cy - start.y) < 0.5 && edge_px >= all_starts_within_px) break;
   }
   if (!std::isfinite(best_cost)) return false;
   if (!best.allFinite() || std::hypot(best[0], best[1]) > max_move_px) return false;
@@ -490,6 +492,9 @@ constexpr int kSaturatedBeamRadius = 4;
 // window_sigma_px, or the spot's own from its half-maximum area) from the centre's pixel (a
 // smaller window, 3 sigmas, lost the glow's shape: spots by the edge and outside it failed).
 constexpr double kBeamRadiusSigmas = 4.0;
+// An unsaturated fit that ends within this of the frame's edge (pixels) is also started from the
+// peak pixel's centre.
+constexpr double kAllStartsWithinPx = 1.5;
 // A fitted centre less than this beyond the frame's edge is taken as on the edge (pixels).
 constexpr double kOutsideMarginPx = 0.2;
 
@@ -854,7 +859,7 @@ SpotDetection DetectSpot(const Frame& frame, const SpotDetectorOptions& options)
                 background,
                 clip - background,
                 kSaturatedBeamRadius,
-                /*try_all_starts=*/true,
+                /*all_starts_within_px=*/std::numeric_limits<double>::infinity(),
                 &fit)) {
       x = fit.x_px;
       y = fit.y_px;
@@ -890,7 +895,7 @@ SpotDetection DetectSpot(const Frame& frame, const SpotDetectorOptions& options)
               background,
               height,
               radius,
-              /*try_all_starts=*/result.clipped_by_edge,
+              /*all_starts_within_px=*/kAllStartsWithinPx,
               &fit)) {
     x = fit.x_px;
     y = fit.y_px;

@@ -43,13 +43,13 @@
 //      stretches profiles. Nine parameters: c, A > 0, sigma >= 0.25 px, B > 0, l >= max(1 px,
 //      1.5 sigma), b0, e1, e2. A saturated pixel only bounds the model from below (residual
 //      min(0, m - I)), so the unsaturated shoulder places the centre. The linear parameters
-//      (A, B, b0) start from least squares over a small (sigma, l) grid; a fit by the edge (or
-//      of a saturated spot) is also started from the peak pixel's centre (the plateau's
-//      centroid), and the lower cost wins. A fit that moves more than its window's half-width,
-//      or has fewer than 10 unsaturated pixels, keeps the start. The centre may leave the frame:
-//      a spot whose centre lies outside it (only its glow in the frame) is `outside`; a centre
-//      less than 0.2 px beyond the edge is put on the edge and found (by the edge, and most in a
-//      corner, the fit errs by up to ~0.2 px).
+//      (A, B, b0) start from least squares over a small (sigma, l) grid; a fit that ends within
+//      1.5 px of the edge or moves 0.5 px or more (and every saturated one) is also started from
+//      the peak pixel's centre (the plateau's centroid), and the lower cost wins. A fit that
+//      moves more than its window's half-width, or has fewer than 10 unsaturated pixels, keeps
+//      the start. The centre may leave the frame: a spot whose centre lies outside it (only its
+//      glow in the frame) is `outside`; a centre less than 0.2 px beyond the edge is put on the
+//      edge and found (by the edge, and most in a corner, the fit errs by up to ~0.2 px).
 //   Why a model: the centroid is unbiased only for a point-symmetric signal fully inside its
 //   window; at physical brightness (reflection peak 1-5x the glow beside it) the window that
 //   the edge cuts, or a plateau, leaves a bias of 0.1-0.5 px, which fitting both terms removes.
@@ -67,7 +67,7 @@
 // out `outside`. Rig-bright reflections (peak 0.2 on marble glow, 48 x 48): 0.006 px RMS at read
 // noise 1e-3 (0.004 with the centroid), 0.03 px at 1e-2; saturated 4x / 40x: 0.011 / 0.04 px
 // (the rim bell alone gave 0.001 / 0.0014 px there: the model's glow is not the frames'
-// direction-dependent one at the spot). Cost: about 3x the centroid's (docs/performance.md,
+// direction-dependent one at the spot). Cost: 2.2-3x the centroid's (docs/performance.md,
 // "Spot detection accuracy").
 // Positions are in SPEC.md §1 pixel units: the centre of pixel (c, r) is (c + 0.5, r + 0.5).
 
