@@ -12,6 +12,7 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -164,6 +165,29 @@ TEST_F(FitBadInputTest, AFrameWithoutASpotIsSkippedAndCounted) {
   ASSERT_GE(blank, 0);
   ExpectSkipped(Fit(s.dir), "1 no spot");
   EXPECT_EQ(ExportedStatus(blank), "no_spot");
+}
+
+TEST_F(FitBadInputTest, AFrameWhoseSpotLiesOutsideTheFieldIsSkippedAsOutside) {
+  // A spot in the first column, its frame moved 2 px to the left: the spot's centre lies 1.5 px
+  // beyond the edge and only its glow is in the frame. It must not be placed in the border pixel.
+  const testing::TestSweep s = Sweep();
+  int k = -1;
+  for (const SweepFrame& f : s.plan.frames)
+    if (f.has_spot && f.x_px < 1.0 && f.y_px > 4.0 && f.y_px < 8.0) k = f.index;
+  ASSERT_GE(k, 0);
+  const Frame f = ReadExrFrame(s.manifest.frames[k], s.manifest.channels);
+  Frame moved = f;
+  for (int y = 0; y < f.height; ++y)
+    for (int x = 0; x < f.width; ++x)
+      for (int ch = 0; ch < f.num_channels(); ++ch)
+        moved.at(x, y, ch) = f.at(std::min(x + 2, f.width - 1), y, ch);
+  WriteExrFrame(s.manifest.frames[k], moved);
+  ExpectSkipped(Fit(s.dir), "1 outside");
+  EXPECT_EQ(ExportedStatus(k), "outside");
+  const std::vector<FrameRecord> frames = RunFile::OpenReadOnly(run_).ReadFrames();
+  ASSERT_GT(frames.size(), static_cast<size_t>(k));
+  EXPECT_EQ(frames[k].status, FrameStatus::kOutside) << frames[k];
+  EXPECT_LT(frames[k].spot_x_px, 0.0) << frames[k];
 }
 
 TEST_F(FitBadInputTest, AChannelMissingFromEveryFrameIsRefused) {
