@@ -157,10 +157,11 @@ struct FrameRecord {
   std::string name;
   // What detection found.
   FrameStatus status = FrameStatus::kSpot;
-  // Sub-pixel spot position in pixel units (SPEC.md §1); NaN without a spot.
+  // Sub-pixel spot position in pixel units (SPEC.md §1); NaN without a spot, beyond the frame
+  // for kOutside.
   double spot_x_px = std::numeric_limits<double>::quiet_NaN();
   double spot_y_px = std::numeric_limits<double>::quiet_NaN();
-  // Detection quality figure (larger is better); NaN without a spot.
+  // Detection quality figure (larger is better); NaN without a spot (kept for kOutside).
   double quality = std::numeric_limits<double>::quiet_NaN();
 };
 
