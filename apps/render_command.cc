@@ -334,6 +334,8 @@ int RunExportCommand(const ExportArgs& args) {
       for (char c : text) q += c == '"' ? std::string("\"\"") : std::string(1, c);
       return q + "\"";
     };
+    // Status: the frames table's (an `outside` frame's spot was detected beyond the frame), or
+    // for a spot found in the frame used, superseded or outside (the field).
     for (const FrameRecord& f : frames) {
       std::string status = ToString(f.status);
       if (f.status == FrameStatus::kSpot) {

@@ -1202,7 +1202,8 @@ PointFit FitPointModel(const PointSamples& samples,
                                   options.objective,
                                   &kept,
                                   &set_invalid,
-                                  /*any_channel=*/true);
+                                  /*any_channel=*/!(options.shared_falloff &&
+                                                    options.shared_every_channel));
     if (set_data[set].size() == 0) {
       fit.report = FailedReport(
           n > 0 ? FitFailure::kNoValidSamples : FitFailure::kTooFewSamples, options, set_invalid);

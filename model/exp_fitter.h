@@ -77,6 +77,10 @@ struct ExpFitOptions {
   int num_segments = 1;
   // Eq. 5: one set of fall-offs for all channels with per-channel scale factors.
   bool shared_falloff = false;
+  // Which samples a shared fall-off (Eq. 5) fits: those valid in some channel, each channel's
+  // residuals over its own samples (false), or only those valid in every channel (true, the
+  // rule before issue 13; docs/fitters.md compares them).
+  bool shared_every_channel = false;
   // The residual the solver minimises.
   FitObjective objective = FitObjective::kLog;
   // The solver back-end.

@@ -63,6 +63,7 @@ std::vector<Section> Sections(FitConfig& c) {
         {"min_decay", &e.min_decay},
         {"min_term_fraction", &e.min_term_fraction},
         {"min_term_samples", &e.min_term_samples},
+        {"shared_every_channel", &e.shared_every_channel},
         {"outlier_sigmas", &e.outlier_sigmas},
         {"min_outlier_log_error", &e.min_outlier_log_error},
         {"max_outlier_fraction", &e.max_outlier_fraction},

@@ -146,9 +146,10 @@ enum class FrameStatus : int8_t {
   kSaturatedBlob = 3,  // a saturated blob too large to locate.
   kUnreadable = 4,     // the EXR could not be decoded.
   kBadData = 5,        // wrong channels, data window, or non-finite pixels.
+  kOutside = 6,        // the spot's centre lies outside the field (only its glow is in it).
 };
 
-// "spot", "no_spot", "multiple_spots", "saturated_blob", "unreadable", "bad_data".
+// "spot", "no_spot", "multiple_spots", "saturated_blob", "unreadable", "bad_data", "outside".
 const char* ToString(FrameStatus status);
 std::ostream& operator<<(std::ostream& os, FrameStatus status);
 
@@ -160,10 +161,11 @@ struct FrameRecord {
   std::string name;
   // What detection found.
   FrameStatus status = FrameStatus::kSpot;
-  // Sub-pixel spot position in pixel units (SPEC.md §1); NaN without a spot.
+  // Sub-pixel spot position in pixel units (SPEC.md §1); NaN without a spot, beyond the frame
+  // for kOutside.
   double spot_x_px = std::numeric_limits<double>::quiet_NaN();
   double spot_y_px = std::numeric_limits<double>::quiet_NaN();
-  // Detection quality figure (larger is better); NaN without a spot.
+  // Detection quality figure (larger is better); NaN without a spot (kept for kOutside).
   double quality = std::numeric_limits<double>::quiet_NaN();
   // Why the frame was skipped, in words ("missing channel 'B' (has R, G)"); empty with a spot.
   // Stored cut to kMaxFrameReasonBytes.
