@@ -203,6 +203,31 @@ TEST(ExpFitter, SharedFalloffUsesEveryChannelsOwnSamples) {
   }
 }
 
+TEST(ExpFitter, SharedFalloffOnSamplesOfEveryChannelOnly) {
+  // shared_every_channel: the old rule, only the samples valid in every channel enter Eq. 5.
+  PointSamples s = GridSamples(0.15, 3.0, 3);
+  PointModel truth;
+  truth.num_channels = 3;
+  truth.shared_falloff = true;
+  truth.channel_scale = {1.0, 0.7, 0.4};
+  truth.profiles = {kTwoTerms};
+  Synthesize(truth, 0.0, 13, &s);
+  DropTail(2, 1.2, &s);
+  int every = 0;
+  for (int i = 0; i < s.size(); ++i) every += s.r_mm[i] <= 1.2 ? 1 : 0;
+  ExpFitOptions options;
+  options.max_terms = 2;
+  options.shared_falloff = true;
+  const PointFit own = FitPointModel(s, options);
+  options.shared_every_channel = true;
+  const PointFit old_rule = FitPointModel(s, options);
+  ASSERT_TRUE(own.report.converged && old_rule.report.converged);
+  EXPECT_EQ(own.report.num_samples + own.report.num_outliers, s.size());
+  EXPECT_EQ(old_rule.report.num_samples + old_rule.report.num_outliers, every);
+  EXPECT_LT(every, s.size());
+  ExpectProfileNear(old_rule.model.profiles[0], kTwoTerms, 1e-5);
+}
+
 TEST(ExpFitter, SharedAnisotropicFitUsesEveryChannelsOwnSamples) {
   // Eq. 5 with 8 segments (the recovery test's settings) on samples whose blue ends at 1 mm and
   // green at 2 mm: as accurate as the fit of the complete samples.

@@ -232,7 +232,8 @@ BinnedSamples BinSamples(const Frame& frame,
           }
         p = values;
       }
-      collector.Offer(p, pitch * std::sqrt(d2), theta, static_cast<int32_t>(y * frame.width + x), &out);
+      collector.Offer(
+          p, pitch * std::sqrt(d2), theta, static_cast<int32_t>(y * frame.width + x), &out);
     }
   }
   collector.Finish(&out);

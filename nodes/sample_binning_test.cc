@@ -199,6 +199,44 @@ TEST(SampleBinning, NoChannelLosesItsTailToADarkerOne) {
   ExpectCountersAddUp(b);
 }
 
+TEST(SampleBinning, AChannelsSamplesEndAtItsReach) {
+  // Blue's glow falls below the threshold within ~1 mm; beyond, only read noise passes it, pixel
+  // by pixel. Without the reach test those pixels are blue "samples" all over the field; with it
+  // blue's samples end where its rings' mean does, and red keeps its whole tail.
+  SpotSceneOptions scene;
+  scene.width = 48;
+  scene.height = 48;
+  scene.reflection_power = 0.0;
+  scene.glow_power = 10.0;
+  scene.read_noise = 1e-4;
+  scene.glow_profiles = {
+      ExpProfile{{1.0}, {1.0}}, ExpProfile{{1.0}, {3.0}}, ExpProfile{{1.0}, {6.0}}};
+  for (uint64_t seed : {1u, 2u, 3u}) {
+    const Frame frame = RenderSpotFrame(scene, 24.3, 23.8, seed);
+    SampleBinningOptions options;
+    options.noise_floor = 1e-4;
+    options.cut_at_reach = false;
+    const BinnedSamples plain = BinSamples(frame, 24.3, 23.8, 24, 23, options);
+    options.cut_at_reach = true;
+    const BinnedSamples cut = BinSamples(frame, 24.3, 23.8, 24, 23, options);
+    auto reach = [](const BinnedSamples& b, int ch) {
+      double r = 0.0;
+      for (int i = 0; i < b.size(); ++i)
+        if (std::isfinite(b.samples.value[i * 3 + ch])) r = std::max(r, b.samples.r_mm[i]);
+      return r;
+    };
+    // Blue's glow meets the threshold where 10 pitch^2 e^(-6 r) = 3e-4: r = 0.97 mm.
+    const double blue_reach = std::log(10.0 * 0.01 / 3e-4) / 6.0;
+    EXPECT_GT(reach(plain, 2), blue_reach + 0.25) << "seed " << seed << ": noise passes far out";
+    EXPECT_LT(reach(cut, 2), blue_reach + /*two rings=*/0.2) << "seed " << seed;
+    EXPECT_GT(reach(cut, 2), blue_reach - 0.15) << "seed " << seed;
+    EXPECT_GT(cut.beyond_reach, 0) << cut;
+    // Red stays above the threshold over the whole field: nothing of it is cut.
+    EXPECT_DOUBLE_EQ(reach(cut, 0), reach(plain, 0)) << "seed " << seed;
+    ExpectCountersAddUp(cut);
+  }
+}
+
 TEST(SampleBinning, ZeroAndNegativeValuesAreNeverSamples) {
   SampleBinningOptions options;  // noise floor 0: the threshold is 0
   Frame frame = Constant(3, 1, 1, 0.5f);
