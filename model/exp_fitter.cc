@@ -370,6 +370,23 @@ Eigen::ArrayXd CombinedTarget(const SolveData& data, const std::vector<double>& 
   return z / data.channels();
 }
 
+// The end of the group of rows[begin] in GroupByDistance: the rows (sorted by distance) at the
+// same distance, or in the same radial bin when `bins` is active.
+size_t GroupEnd(const SolveData& data,
+                const std::vector<int>& rows,
+                const RadialBins& bins,
+                size_t begin) {
+  size_t end = begin + 1;
+  const double r0 = data.r[rows[begin]];
+  if (bins.active()) {
+    const int bin = bins.Of(r0);
+    while (end < rows.size() && bins.Of(data.r[rows[end]]) == bin) ++end;
+  } else {
+    while (end < rows.size() && data.r[rows[end]] == r0) ++end;
+  }
+  return end;
+}
+
 // GroupByDistance for data with missing channel entries: per channel the weighted mean of the
 // entries it has (row weight times channel weight), and that weight summed as the merged row's
 // channel weight (no row weight); the constant of the merge is Eq. 4's over the entries.
@@ -384,14 +401,8 @@ SolveData GroupMasked(const SolveData& data,
     return data.sqrt_weight.size() > 0 ? data.sqrt_weight[i] * data.sqrt_weight[i] : 1.0;
   };
   for (size_t begin = 0; begin < rows.size();) {
-    size_t end = begin + 1;
+    const size_t end = GroupEnd(data, rows, bins, begin);
     const double r0 = data.r[rows[begin]];
-    if (bins.active()) {
-      const int bin = bins.Of(r0);
-      while (end < rows.size() && bins.Of(data.r[rows[end]]) == bin) ++end;
-    } else {
-      while (end < rows.size() && data.r[rows[end]] == r0) ++end;
-    }
     double mean_r = 0.0;
     for (size_t j = begin; j < end; ++j) mean_r += data.r[rows[j]];
     r.push_back(bins.active() ? mean_r / static_cast<double>(end - begin) : r0);
@@ -438,14 +449,8 @@ SolveData GroupByDistance(const SolveData& data,
   r.reserve(rows.size());
   *constant_cost = 0.0;
   for (size_t begin = 0; begin < rows.size();) {
-    size_t end = begin + 1;
+    const size_t end = GroupEnd(data, rows, bins, begin);
     const double r0 = data.r[rows[begin]];
-    if (bins.active()) {
-      const int bin = bins.Of(r0);
-      while (end < rows.size() && bins.Of(data.r[rows[end]]) == bin) ++end;
-    } else {
-      while (end < rows.size() && data.r[rows[end]] == r0) ++end;
-    }
     const double count = static_cast<double>(end - begin);
     double mean_r = 0.0;
     for (size_t j = begin; j < end; ++j) mean_r += data.r[rows[j]];

@@ -32,9 +32,7 @@ enum Field : uint64_t {
 // A uniform number in [0, 1) of (seed, field, counter).
 double Uniform(uint64_t seed, Field field, uint64_t counter) {
   // 0x616e616c: "anal(ytic)".
-  const uint64_t key = SplitMixFinalise(seed ^ SplitMixFinalise(0x616e616cULL + field));
-  return static_cast<double>(SplitMixFinalise(key + kSplitMixGamma * (counter + 1)) >> 11) *
-         0x1.0p-53;
+  return SplitMixUniform(seed, 0x616e616cULL, field, counter);
 }
 
 // n(x) of the header: the mean of kWaves sinusoids, |n| <= 1; positions in mm.

@@ -21,4 +21,12 @@ inline uint64_t SplitMixFinalise(uint64_t z) {
 // One SplitMix64 output for state x: the finaliser of x + gamma.
 inline uint64_t SplitMix64(uint64_t x) { return SplitMixFinalise(x + kSplitMixGamma); }
 
+// A uniform number in [0, 1) of (seed, stream, counter): stream `stream` of a generator whose
+// streams are told apart by `salt` (a constant of the caller's, e.g. the bytes of its name).
+inline double SplitMixUniform(uint64_t seed, uint64_t salt, uint64_t stream, uint64_t counter) {
+  const uint64_t key = SplitMixFinalise(seed ^ SplitMixFinalise(salt + stream));
+  return static_cast<double>(SplitMixFinalise(key + kSplitMixGamma * (counter + 1)) >> 11) *
+         0x1.0p-53;
+}
+
 }  // namespace lucent

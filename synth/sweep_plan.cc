@@ -31,9 +31,7 @@ enum Stream : uint64_t {
 // A uniform number in [0, 1) of (seed, stream, counter).
 double Uniform(uint64_t seed, Stream stream, uint64_t counter) {
   // 0x73776565702d: "sweep-".
-  const uint64_t key = SplitMixFinalise(seed ^ SplitMixFinalise(0x73776565702dULL + stream));
-  const uint64_t h = SplitMixFinalise(key + kSplitMixGamma * (counter + 1));
-  return static_cast<double>(h >> 11) * 0x1.0p-53;
+  return SplitMixUniform(seed, 0x73776565702dULL, stream, counter);
 }
 
 // An index in [0, n) of (seed, stream, counter).
