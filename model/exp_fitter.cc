@@ -665,6 +665,11 @@ ExpProfile ToProfile(const Params& p) {
   return profile;
 }
 
+// Whether a sample value can enter a fit: finite, and > 0 for the log objective.
+bool ValidValue(double v, bool log_objective) {
+  return std::isfinite(v) && (!log_objective || v > 0.0);
+}
+
 // Builds SolveData from raw samples. A value is valid when finite (and > 0 for the log
 // objective) at a finite distance >= 0. Without `any_channel` a row is kept only when every
 // channel is valid; with it (several channels with one fall-off, Eq. 5) when some channel is,
@@ -680,7 +685,7 @@ SolveData MakeSolveData(const double* r,
                         int* invalid,
                         bool any_channel = false) {
   const bool log_objective = objective == FitObjective::kLog;
-  auto valid = [&](double v) { return std::isfinite(v) && (!log_objective || v > 0.0); };
+  auto valid = [&](double v) { return ValidValue(v, log_objective); };
   kept->clear();
   *invalid = 0;
   bool missing = false;
@@ -1199,16 +1204,16 @@ PointFit FitPointModel(const PointSamples& samples,
   for (int set = 0; set < sets; ++set) {
     std::vector<int> kept;
     int set_invalid = 0;
-    set_data[set] = MakeSolveData(samples.r_mm.data(),
-                                  samples.value.data() + (options.shared_falloff ? 0 : set),
-                                  n,
-                                  channels,
-                                  options.shared_falloff ? channels : 1,
-                                  options.objective,
-                                  &kept,
-                                  &set_invalid,
-                                  /*any_channel=*/!(options.shared_falloff &&
-                                                    options.shared_every_channel));
+    set_data[set] =
+        MakeSolveData(samples.r_mm.data(),
+                      samples.value.data() + (options.shared_falloff ? 0 : set),
+                      n,
+                      channels,
+                      options.shared_falloff ? channels : 1,
+                      options.objective,
+                      &kept,
+                      &set_invalid,
+                      /*any_channel=*/!(options.shared_falloff && options.shared_every_channel));
     if (set_data[set].size() == 0) {
       fit.report = FailedReport(
           n > 0 ? FitFailure::kNoValidSamples : FitFailure::kTooFewSamples, options, set_invalid);
@@ -1222,10 +1227,8 @@ PointFit FitPointModel(const PointSamples& samples,
   const bool log_objective = options.objective == FitObjective::kLog;
   for (int i = 0; i < n; ++i) {
     bool ok = std::isfinite(samples.r_mm[i]) && samples.r_mm[i] >= 0.0;
-    for (int ch = 0; ch < channels && ok; ++ch) {
-      const double v = samples.value[static_cast<size_t>(i) * channels + ch];
-      ok = std::isfinite(v) && (!log_objective || v > 0.0);
-    }
+    for (int ch = 0; ch < channels && ok; ++ch)
+      ok = ValidValue(samples.value[static_cast<size_t>(i) * channels + ch], log_objective);
     invalid += ok ? 0 : 1;
   }
 

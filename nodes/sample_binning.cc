@@ -123,6 +123,74 @@ void SampleCollector::Finish(BinnedSamples* out) {
   }
 }
 
+namespace {
+
+// The pixels BinSamples looks at: the bounding box and the squared radius limit (pixels).
+struct PixelWindow {
+  int x0, x1, y0, y1;
+  double radius2;
+};
+
+// The reach test's ring (1 px wide) and direction wedge of a pixel at squared distance d2 and
+// direction theta from the spot.
+int ReachRing(double d2) { return static_cast<int>(std::sqrt(d2)); }
+int ReachWedge(double theta) {
+  return std::min(kReachWedges - 1, static_cast<int>(theta * kReachWedges / kTwoPi));
+}
+
+// SampleBinningOptions::cut_at_reach: per channel and wedge ([ch * kReachWedges + wedge]), the
+// first ring whose pixels are no samples of that channel: the first of two successive rings
+// (rings without pixels skipped) whose mean value over every pixel in them but the lit one lies
+// at or below the threshold; a ring past the field where the channel never dims.
+std::vector<int> ChannelReach(const Frame& frame,
+                              double spot_x_px,
+                              double spot_y_px,
+                              int lit_x,
+                              int lit_y,
+                              const PixelWindow& window,
+                              double threshold,
+                              const SampleBinningOptions& options) {
+  const int channels = frame.num_channels();
+  const int rings = static_cast<int>(std::hypot(frame.width, frame.height)) + 2;
+  std::vector<double> sum(static_cast<size_t>(channels) * kReachWedges * rings, 0.0);
+  std::vector<int> count(sum.size(), 0);
+  for (int y = window.y0; y <= window.y1; ++y) {
+    const double dy = y + 0.5 - spot_y_px;
+    for (int x = window.x0; x <= window.x1; ++x) {
+      const double dx = x + 0.5 - spot_x_px;
+      const double d2 = dx * dx + dy * dy;
+      if (d2 > window.radius2 || (x == lit_x && y == lit_y)) continue;
+      const int ring = std::min(rings - 1, ReachRing(d2));
+      const int wedge = ReachWedge(DirectionAngle(dx, dy));
+      const float* p = &frame.pixels[frame.index(x, y)];
+      for (int ch = 0; ch < channels; ++ch) {
+        if (!std::isfinite(p[ch])) continue;
+        const size_t k = (static_cast<size_t>(ch) * kReachWedges + wedge) * rings + ring;
+        sum[k] += std::min<double>(p[ch], options.saturation);
+        ++count[k];
+      }
+    }
+  }
+  std::vector<int> reach(static_cast<size_t>(channels) * kReachWedges, rings);
+  for (int ch = 0; ch < channels; ++ch)
+    for (int w = 0; w < kReachWedges; ++w) {
+      const size_t base = (static_cast<size_t>(ch) * kReachWedges + w) * rings;
+      int previous_dim = -1;
+      for (int ring = 1; ring < rings; ++ring) {
+        if (count[base + ring] == 0) continue;
+        const bool dim = !(sum[base + ring] / count[base + ring] > threshold);
+        if (dim && previous_dim >= 0) {
+          reach[ch * kReachWedges + w] = previous_dim;
+          break;
+        }
+        previous_dim = dim ? ring : -1;
+      }
+    }
+  return reach;
+}
+
+}  // namespace
+
 BinnedSamples BinSamples(const Frame& frame,
                          double spot_x_px,
                          double spot_y_px,
@@ -158,54 +226,12 @@ BinnedSamples BinSamples(const Frame& frame,
   BinnedSamples out;
   out.samples.num_channels = channels;
   const double threshold = options.noise_threshold * options.noise_floor;
-  // The reach test: ring means per channel and wedge (every pixel but the lit one).
-  auto wedge_of = [](double theta) {
-    return std::min(kReachWedges - 1, static_cast<int>(theta * kReachWedges / kTwoPi));
-  };
-  const int rings = static_cast<int>(std::hypot(frame.width, frame.height)) + 2;
-  std::vector<int> reach;  // [ch * kReachWedges + wedge]: first ring that is not a sample
-  if (options.cut_at_reach) {
-    std::vector<double> sum(static_cast<size_t>(channels) * kReachWedges * rings, 0.0);
-    std::vector<int> count(sum.size(), 0);
-    for (int y = y0; y <= y1; ++y) {
-      const double dy = y + 0.5 - spot_y_px;
-      for (int x = x0; x <= x1; ++x) {
-        const double dx = x + 0.5 - spot_x_px;
-        const double d2 = dx * dx + dy * dy;
-        if (d2 > radius2 || (x == lit_x && y == lit_y)) continue;
-        const int ring = std::min(rings - 1, static_cast<int>(std::sqrt(d2)));
-        const int wedge = wedge_of(DirectionAngle(dx, dy));
-        const float* p = &frame.pixels[frame.index(x, y)];
-        for (int ch = 0; ch < channels; ++ch) {
-          if (!std::isfinite(p[ch])) continue;
-          const size_t k = (static_cast<size_t>(ch) * kReachWedges + wedge) * rings + ring;
-          sum[k] += std::min<double>(p[ch], options.saturation);
-          ++count[k];
-        }
-      }
-    }
-    reach.assign(static_cast<size_t>(channels) * kReachWedges, rings);
-    for (int ch = 0; ch < channels; ++ch)
-      for (int w = 0; w < kReachWedges; ++w) {
-        const size_t base = (static_cast<size_t>(ch) * kReachWedges + w) * rings;
-        // Rings without pixels (beyond the field) are skipped; two dim rings in a row end it.
-        int previous_dim = -1;
-        for (int ring = 1; ring < rings; ++ring) {
-          if (count[base + ring] == 0) continue;
-          const bool dim = !(sum[base + ring] / count[base + ring] > threshold);
-          if (dim && previous_dim >= 0) {
-            reach[ch * kReachWedges + w] = previous_dim;
-            break;
-          }
-          previous_dim = dim ? ring : -1;
-        }
-      }
-  }
-  // Inside its reach a channel's dim pixels are samples too (the threshold is the rings'), unless
-  // each pixel must pass it on its own.
-  SampleBinningOptions collect = options;
-  if (options.cut_at_reach && !options.pixel_threshold) collect.noise_threshold = 0.0;
-  SampleCollector collector(channels, collect);
+  const PixelWindow window{x0, x1, y0, y1, radius2};
+  const std::vector<int> reach =
+      options.cut_at_reach
+          ? ChannelReach(frame, spot_x_px, spot_y_px, lit_x, lit_y, window, threshold, options)
+          : std::vector<int>();
+  SampleCollector collector(channels, options);
   float values[kMaxSampleChannels];
   for (int y = y0; y <= y1; ++y) {
     const double dy = y + 0.5 - spot_y_px;
@@ -221,8 +247,8 @@ BinnedSamples BinSamples(const Frame& frame,
       const double theta = DirectionAngle(dx, dy);
       const float* p = &frame.pixels[frame.index(x, y)];
       if (!reach.empty()) {
-        const int ring = static_cast<int>(std::sqrt(d2));
-        const int wedge = wedge_of(theta);
+        const int ring = ReachRing(d2);
+        const int wedge = ReachWedge(theta);
         std::copy_n(p, channels, values);
         for (int ch = 0; ch < channels; ++ch)
           if (ring >= reach[ch * kReachWedges + wedge] && values[ch] > threshold &&

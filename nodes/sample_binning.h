@@ -64,10 +64,6 @@ struct SampleBinningOptions {
   // happen to pass the threshold keep a dim channel's "samples" going as a flat floor far beyond
   // its light, which a fit of exponentials then takes for the profile (docs/fitters.md).
   bool cut_at_reach = true;
-  // With cut_at_reach: whether every pixel inside the reach must also pass the threshold on its
-  // own (true), or any positive value there is a sample (false: the selection of noisy pixels
-  // that pass the threshold biases the values near it upwards; docs/fitters.md).
-  bool pixel_threshold = true;
 
   // True when every field is in range; otherwise says why.
   bool Check(std::string* why) const;
