@@ -8,6 +8,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdlib>
 #include <limits>
 #include <numbers>
 #include <sstream>
@@ -1173,7 +1174,7 @@ PointFit FitPointModel(const PointSamples& samples, const ExpFitOptions& options
 
 PointFit FitPointModel(const PointSamples& samples,
                        const ExpFitOptions& options,
-                       IsotropicStart* start) {
+                       FitStart* start) {
   PointFit fit;
   const int channels = samples.num_channels;
   const int n = samples.size();
@@ -1249,16 +1250,16 @@ PointFit FitPointModel(const PointSamples& samples,
     // An anisotropic fit starts from the isotropic one and its inliers; since to an isotropic
     // model the anisotropy itself can look like outliers, the final rejection below is made
     // again from all samples against the anisotropic model.
-    IsotropicStart::Set iso_set;
+    FitStart::Set iso_set;
     if (reuse) {
       iso_set = start->sets[set];
     } else {
       const CoreFit core = FitCore(data, options);
-      iso_set = {ToProfile(core.params), core.log_scale, core.inliers, core.report};
+      iso_set = {ToProfile(core.params), core.log_scale, core.inliers, core.report, {}};
       if (start != nullptr) start->sets.push_back(iso_set);
       fit.report.iterations += core.report.iterations;
     }
-    const IsotropicStart::Set& core = iso_set;
+    const FitStart::Set& core = iso_set;
     if (options.num_segments == 1) fit.report.num_outliers += core.report.num_outliers;
     fit.report.num_samples = core.report.num_samples;
     if (!core.report.converged) {
@@ -1280,15 +1281,26 @@ PointFit FitPointModel(const PointSamples& samples,
       fit.report.final_cost += core.report.final_cost;
       continue;
     }
-    // Anisotropic: every segment starts from the isotropic fit, on its inliers. To an isotropic
-    // model a strong anisotropy (an order of magnitude between directions) can look like
-    // outliers and hide real ones; so when the anisotropic model still rejects more than
-    // wedge_restart_fraction of the samples, the fit is repeated with each segment started
-    // from an isotropic fit of its own wedge (the samples nearest its centre, its outliers
-    // rejected), and the fit with the lower trimmed cost wins.
+    // Anisotropic: every segment starts from the isotropic fit, on its inliers, or, when this
+    // set has an anisotropic fit of fewer segments already (seg8 before seg12), from the
+    // coarse segment nearest its direction (docs/fitters.md: as accurate, ~1 s less on a
+    // 32 x 32 sweep). To an isotropic model a strong anisotropy (an order of magnitude between
+    // directions) can look like outliers and hide real ones; so when the anisotropic model
+    // still rejects more than wedge_restart_fraction of the samples, the fit is repeated with
+    // each segment started from an isotropic fit of its own wedge (the samples nearest its
+    // centre, its outliers rejected), and the fit with the lower trimmed cost wins.
+    std::vector<ExpProfile> segment_starts(options.num_segments, iso);
+    const std::vector<ExpProfile>& coarse = iso_set.segments;
+    const int num_coarse = static_cast<int>(coarse.size());
+    if (num_coarse > 1 && num_coarse < options.num_segments) {
+      for (int l = 0; l < options.num_segments; ++l) {
+        const long nearest = std::lround(static_cast<double>(l) * num_coarse / options.num_segments);
+        segment_starts[l] = coarse[nearest % num_coarse];
+      }
+    }
     AnisotropicSet best = FitAnisotropicSet(data,
                                             theta,
-                                            std::vector<ExpProfile>(options.num_segments, iso),
+                                            std::move(segment_starts),
                                             core.inliers,
                                             core.log_scale,
                                             options);
@@ -1313,6 +1325,8 @@ PointFit FitPointModel(const PointSamples& samples,
     if (options.shared_falloff)
       for (int ch = 0; ch < channels; ++ch)
         fit.model.channel_scale[ch] = std::exp(best.log_scale[ch]);
+    if (start != nullptr && static_cast<int>(best.segments.size()) > num_coarse)
+      start->sets[set].segments = best.segments;
     fit.report.num_outliers += best.num_rejected;
     fit.report.num_samples = best.num_samples;
     fit.report.iterations += best.iterations;

@@ -183,12 +183,13 @@ struct PointFit {
   std::vector<FitReport> segment_reports;
 };
 
-// The isotropic fits inside one FitPointModel call, one per profile set (each channel, or one
-// for a shared fall-off), kept so that the fits of other direction counts on the same samples
-// with the same options start from them instead of fitting them again: an 8-segment fit starts
-// from the isotropic one, so iso_channel and seg8_channel share it (nodes/fit_variants).
-struct IsotropicStart {
-  // One profile set's isotropic fit.
+// The fits inside FitPointModel calls on the same samples, one entry per profile set (each
+// channel, or one for a shared fall-off), kept so that the fits of other direction counts start
+// from them instead of fitting them again: an 8-segment fit starts from the isotropic one, so
+// iso_channel and seg8_channel share it, and a 12-segment fit from the 8-segment one
+// (nodes/fit_variants fits the variants in the order of their segment counts).
+struct FitStart {
+  // One profile set's isotropic fit and its finest anisotropic fit so far.
   struct Set {
     ExpProfile profile;
     // Per-channel log-scales (first 0; one entry per channel of a shared fall-off).
@@ -196,6 +197,8 @@ struct IsotropicStart {
     // The valid samples (in order) that its final solve used.
     std::vector<int> inliers;
     FitReport report;
+    // The anisotropic fit of the set with the most segments so far (empty: none yet).
+    std::vector<ExpProfile> segments;
   };
   std::vector<Set> sets;
   // Whether the sets were fitted with a shared fall-off (they start only such fits).
@@ -205,12 +208,14 @@ struct IsotropicStart {
 // Fits Eq. 1, 3 or 5 (as the options say) to the samples of one lit point.
 PointFit FitPointModel(const PointSamples& samples, const ExpFitOptions& options);
 
-// The same; `start` carries the isotropic fits between calls on the same samples whose options
-// differ in num_segments alone: when it holds sets of this shared_falloff, they are used (the
-// result is bit-identical to a fresh fit, the isotropic iterations are not counted again);
-// when empty, it receives this call's.
+// The same; `start` carries the fits between calls on the same samples whose options differ
+// in num_segments alone: when it holds sets of this shared_falloff, their isotropic fits are used
+// (bit-identical to fitting them again; their iterations are not counted again), and an
+// anisotropic fit with more segments than the finest one held starts from that one's segments
+// (each segment from the coarse segment nearest its direction); when
+// empty, it receives this call's.
 PointFit FitPointModel(const PointSamples& samples,
                        const ExpFitOptions& options,
-                       IsotropicStart* start);
+                       FitStart* start);
 
 }  // namespace lucent

@@ -475,7 +475,7 @@ void ExpectSameModel(const PointModel& a, const PointModel& b) {
   }
 }
 
-TEST(ExpFitter, AnIsotropicStartGivesTheSameFitAsAFreshOne) {
+TEST(ExpFitter, AnFitStartGivesTheSameFitAsAFreshOne) {
   PointSamples s = GridSamples(0.15, 3.0, 3);
   Synthesize(AnisotropicTruth(8, 3, false), 0.03, 22, &s);
   for (const bool shared : {false, true}) {
@@ -484,7 +484,7 @@ TEST(ExpFitter, AnIsotropicStartGivesTheSameFitAsAFreshOne) {
     iso.shared_falloff = shared;
     ExpFitOptions seg8 = iso;
     seg8.num_segments = 8;
-    IsotropicStart start;
+    FitStart start;
     const PointFit iso_fit = FitPointModel(s, iso, &start);
     ASSERT_TRUE(iso_fit.report.converged) << iso_fit.report;
     ASSERT_EQ(start.sets.size(), shared ? 1u : 3u);
@@ -504,6 +504,43 @@ TEST(ExpFitter, AnIsotropicStartGivesTheSameFitAsAFreshOne) {
     const PointFit switched = FitPointModel(s, other, &start);
     ExpectSameModel(switched.model, FitPointModel(s, other).model);
     EXPECT_EQ(start.shared_falloff, !shared);
+  }
+}
+
+// A 12-segment fit started from an 8-segment one of the same samples (FitStart) lands where a
+// fresh 12-segment fit from the isotropic one does, on a truth of 12 segments the 8 cannot
+// represent, in fewer iterations; the start then holds the finer fit.
+TEST(ExpFitter, AFinerFitFromACoarserOneMatchesAFreshOne) {
+  for (const bool shared : {false, true}) {
+    SCOPED_TRACE(shared ? "shared fall-off" : "per channel");
+    PointSamples s = GridSamples(0.1, 3.0, 3);
+    const PointModel truth = AnisotropicTruth(12, 3, shared);
+    Synthesize(truth, 0.02, 31, &s);
+    ExpFitOptions seg8;
+    seg8.max_terms = 2;
+    seg8.num_segments = 8;
+    seg8.shared_falloff = shared;
+    ExpFitOptions seg12 = seg8;
+    seg12.num_segments = 12;
+    FitStart start;
+    const PointFit coarse = FitPointModel(s, seg8, &start);
+    ASSERT_TRUE(coarse.report.converged) << coarse.report;
+    for (const FitStart::Set& set : start.sets) EXPECT_EQ(set.segments.size(), 8u);
+    const PointFit fresh = FitPointModel(s, seg12);
+    const PointFit refined = FitPointModel(s, seg12, &start);
+    ASSERT_TRUE(fresh.report.converged) << fresh.report;
+    ASSERT_TRUE(refined.report.converged) << refined.report;
+    for (const FitStart::Set& set : start.sets) EXPECT_EQ(set.segments.size(), 12u);
+    const double coarse_error = LogErrorAgainstTruth(coarse.model, truth, s);
+    const double fresh_error = LogErrorAgainstTruth(fresh.model, truth, s);
+    const double refined_error = LogErrorAgainstTruth(refined.model, truth, s);
+    // Measured (coarse / fresh / refined): per channel 0.059 / 0.0062 / 0.0048, shared 0.076 /
+    // 0.0019 / 0.0017; iterations 498 / 413 and 246 / 207.
+    EXPECT_LT(fresh_error, 0.6 * coarse_error);
+    EXPECT_LT(refined_error, 1.1 * fresh_error) << "fresh " << fresh_error;
+    EXPECT_LT(refined.report.iterations, fresh.report.iterations);
+    // A coarser fit after a finer one starts from the isotropic fit as before.
+    ExpectSameModel(FitPointModel(s, seg8, &start).model, FitPointModel(s, seg8).model);
   }
 }
 

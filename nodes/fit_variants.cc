@@ -5,9 +5,12 @@
 
 #include <Eigen/Dense>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstdio>
 #include <limits>
+#include <numeric>
 #include <sstream>
 
 namespace lucent {
@@ -29,6 +32,10 @@ constexpr KnownVariant kKnown[] = {
     {"seg4_shared", VariantKind::kExponential, 4, true},
     {"seg8_channel", VariantKind::kExponential, 8, false},
     {"seg8_shared", VariantKind::kExponential, 8, true},
+    {"seg12_channel", VariantKind::kExponential, 12, false},
+    {"seg12_shared", VariantKind::kExponential, 12, true},
+    {"seg16_channel", VariantKind::kExponential, 16, false},
+    {"seg16_shared", VariantKind::kExponential, 16, true},
     {"dipole_jensen", VariantKind::kDipole, 1, false},
     {"dipole_better", VariantKind::kDipole, 1, false},
 };
@@ -117,19 +124,35 @@ const std::vector<std::string>& KnownVariantNames() {
 }
 
 VariantSpec ParseVariantName(const std::string& name, int max_terms) {
+  VariantSpec spec;
+  spec.name = name;
+  spec.max_terms = max_terms;
   for (const KnownVariant& k : kKnown) {
     if (name != k.name) continue;
-    VariantSpec spec;
-    spec.name = name;
     spec.kind = k.kind;
     spec.num_segments = k.num_segments;
     spec.shared_falloff = k.shared_falloff;
-    spec.max_terms = k.kind == VariantKind::kDipole ? 1 : max_terms;
+    if (k.kind == VariantKind::kDipole) spec.max_terms = 1;
+    return spec;
+  }
+  // segL_channel / segL_shared for any L of kMaxVariantSegments and below.
+  int segments = 0;
+  char kind[8] = {};
+  int consumed = 0;
+  if (std::sscanf(name.c_str(), "seg%d_%7[a-z]%n", &segments, kind, &consumed) == 2 &&
+      consumed == static_cast<int>(name.size()) && segments >= 2 &&
+      segments <= kMaxVariantSegments && name == "seg" + std::to_string(segments) + "_" + kind &&
+      (std::string(kind) == "channel" || std::string(kind) == "shared")) {
+    spec.kind = VariantKind::kExponential;
+    spec.num_segments = segments;
+    spec.shared_falloff = std::string(kind) == "shared";
     return spec;
   }
   std::string known;
   for (const std::string& n : KnownVariantNames()) known += (known.empty() ? "" : ", ") + n;
-  throw ConfigError("unknown model variant '" + name + "' (known: " + known + ")");
+  throw ConfigError("unknown model variant '" + name + "' (known: " + known +
+                    "; segL_channel and segL_shared for any L in 2.." +
+                    std::to_string(kMaxVariantSegments) + ")");
 }
 
 DipoleModel DipoleModelOf(const VariantSpec& spec) {
@@ -265,7 +288,7 @@ std::vector<PointResult> FitVariants(const PointSamples& samples,
 
   // The isotropic fits inside the exponential fits, per channel [0] and shared [1]: the
   // anisotropic variants start from the isotropic variant's instead of fitting it again.
-  IsotropicStart starts[2];
+  FitStart starts[2];
   auto fit_exp = [&](int segments, bool shared, PointModel* model) -> bool {
     ExpFitOptions o = options.exp;
     o.num_segments = segments;
@@ -313,7 +336,14 @@ std::vector<PointResult> FitVariants(const PointSamples& samples,
     return is_isotropic;
   };
 
-  for (size_t v = 0; v < variants.size(); ++v) {
+  // Fewer segments first, so that an anisotropic fit starts from the next coarser one
+  // (FitStart) whatever the order of the config's list.
+  std::vector<size_t> order(variants.size());
+  std::iota(order.begin(), order.end(), size_t{0});
+  std::stable_sort(order.begin(), order.end(), [&](size_t a, size_t b) {
+    return variants[a].num_segments < variants[b].num_segments;
+  });
+  for (const size_t v : order) {
     const auto start = std::chrono::steady_clock::now();
     const VariantTimer timer{variant_seconds, v, start};
     const VariantSpec& spec = variants[v];

@@ -7,6 +7,8 @@
 //   iso_channel, iso_shared          Eq. 1 per channel / Eq. 5 (one fall-off, channel scales)
 //   seg4_channel, seg4_shared        Eq. 3 / Eq. 5 with L = 4 direction segments
 //   seg8_channel, seg8_shared        the same with L = 8
+//   seg12_..., seg16_...             L = 12, 16; segL_channel / segL_shared parse for any
+//                                    L in 2..kMaxVariantSegments
 //   dipole_jensen, dipole_better     the dipole baselines (model/dipole_fitter.h), per channel
 //
 // What the stage skips because the samples do not need it (each counted in FitStageCounters):
@@ -35,10 +37,15 @@
 
 namespace lucent {
 
-// The variant names the fit stage knows, in the order of the paper's Table 1.
+// The most direction segments a variant may have (the run file's limit).
+inline constexpr int kMaxVariantSegments = 64;
+
+// The variant names the fit stage lists, in the order of the paper's Table 1 (segL of other L
+// parse too).
 const std::vector<std::string>& KnownVariantNames();
 
-// The VariantSpec of a known name; ConfigError "unknown model variant 'NAME' (known: ...)"
+// The VariantSpec of a listed name or of segL_channel / segL_shared (2 <= L <=
+// kMaxVariantSegments, no leading zeros); ConfigError "unknown model variant 'NAME' (known: ...)"
 // otherwise. `max_terms` sets the room for terms of exponential variants.
 VariantSpec ParseVariantName(const std::string& name, int max_terms);
 

@@ -68,8 +68,8 @@ TEST(FitVariants, IsotropicPointSkipsAnisotropicFitsAndFitsEveryVariant) {
     if (variants[v].kind == VariantKind::kExponential)
       EXPECT_LE(LogE(variants[v], results[v], s), /*max_log_error=*/0.025) << variants[v].name;
   }
-  // seg4/seg8 x channel/shared: four anisotropic fits not needed.
-  EXPECT_EQ(counters.anisotropic_fits_skipped, 4) << counters;
+  // seg4/8/12/16 x channel/shared: eight anisotropic fits not needed.
+  EXPECT_EQ(counters.anisotropic_fits_skipped, 8) << counters;
   EXPECT_EQ(counters.points, 1);
   EXPECT_EQ(counters.fits_failed, 0);
   // A skipped anisotropic variant holds the isotropic profiles in every segment.
@@ -168,6 +168,32 @@ TEST(ParseVariantName, UnknownNameIsAConfigError) {
     EXPECT_NE(std::string(e.what()).find("unknown model variant 'seg16' (known: iso_channel"),
               std::string::npos)
         << e.what();
+  }
+  for (const char* bad : {"seg1_channel", "seg65_shared", "seg08_channel", "seg8_chan",
+                          "seg8_channelx", "seg-8_shared", "seg_shared", "Seg8_shared"}) {
+    try {
+      ParseVariantName(bad, 3);
+      ADD_FAILURE() << bad << ": no error";
+    } catch (const ConfigError& e) {
+      EXPECT_NE(std::string(e.what()).find("segL_channel and segL_shared for any L in 2..64"),
+                std::string::npos)
+          << e.what();
+    }
+  }
+}
+
+TEST(ParseVariantName, AnySegmentCountUpTo64) {
+  for (const int segments : {2, 6, 12, 16, 64}) {
+    for (const bool shared : {false, true}) {
+      const std::string name =
+          "seg" + std::to_string(segments) + (shared ? "_shared" : "_channel");
+      const VariantSpec spec = ParseVariantName(name, 4);
+      EXPECT_EQ(spec.name, name);
+      EXPECT_EQ(spec.kind, VariantKind::kExponential);
+      EXPECT_EQ(spec.num_segments, segments);
+      EXPECT_EQ(spec.shared_falloff, shared);
+      EXPECT_EQ(spec.max_terms, 4);
+    }
   }
 }
 
