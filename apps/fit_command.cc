@@ -118,12 +118,11 @@ int RunFitCommand(const FitArgs& args) {
     PrintError("fit", e.what());
     return kExitUsage;
   }
-  if (args.threads > 0) options.config.pipeline.threads = args.threads;
   try {
     options.manifest = LoadSweepManifest(args.sweep_dir);
     // Without a config a mesh sweep gets the paper's Section 5 variants (docs/mesh.md).
     if (args.config_path.empty() && options.manifest.kind == SweepKind::kMesh)
-      options.config.variants = MeshDefaultVariants();
+      options.config = MeshDefaultFitConfig();
   } catch (const ConfigError& e) {
     PrintError("fit", e.what());
     return kExitBadData;
@@ -131,6 +130,7 @@ int RunFitCommand(const FitArgs& args) {
     PrintError("fit", e.what());
     return kExitBadData;
   }
+  if (args.threads > 0) options.config.pipeline.threads = args.threads;
   ProgressPrinter printer;
   options.progress = [&printer](const FitProgress& p) { printer(p); };
   g_stop.store(false);

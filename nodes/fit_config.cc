@@ -276,8 +276,11 @@ FitConfig Parse(const YamlMap& map) {
 
 }  // namespace
 
-std::vector<std::string> MeshDefaultVariants() {
-  return {"iso_shared", "iso_channel", "seg8_shared", "dipole_jensen"};
+FitConfig MeshDefaultFitConfig() {
+  FitConfig config;
+  config.variants = {"iso_shared", "iso_channel", "seg8_shared", "dipole_jensen"};
+  config.binning.noise_threshold = kMeshNoiseThreshold;
+  return config;
 }
 
 FitConfig LoadFitConfig(const std::string& path) { return Parse(YamlMap::LoadFile(path)); }

@@ -7,7 +7,7 @@
 //   variants: [iso_channel, iso_shared, seg8_shared, dipole_jensen]   # nodes/fit_variants.h
 //   detection: {min_snr: 10, ...}        # SpotDetectorOptions (saturation/noise from the sweep)
 //   noise:     {min_distance_px: 12}     # NoiseFloorOptions, used when sweep.yaml has none
-//   binning:   {noise_threshold: 3, max_radius_mm: 5}  # SampleBinningOptions
+//   binning:   {noise_threshold: 1.5, max_radius_mm: 5}  # SampleBinningOptions
 //   fitting:   {max_terms: 3, outlier_sigmas: 5, isotropy_test: true, ...}
 //                                        # ExpFitOptions + the FitStageOptions switches
 //   dipole:    {eta: 1.3}                # DipoleFitOptions
@@ -57,7 +57,7 @@ struct PipelineOptions {
 struct FitConfig {
   // The model variants to fit, in report order.
   std::vector<std::string> variants = {
-      "iso_channel", "iso_shared", "seg4_shared", "seg8_channel", "seg8_shared", "dipole_jensen"};
+      "iso_channel", "iso_shared", "seg8_channel", "seg8_shared", "seg12_channel", "dipole_jensen"};
   SpotDetectorOptions detection;
   NoiseFloorOptions noise;
   SampleBinningOptions binning;
@@ -77,10 +77,13 @@ struct FitConfig {
 
 // Reads a fit config file; ConfigError naming the file and key for unknown or mistyped keys and
 // for values that fail Check().
-// The variants a mesh sweep is fitted with when no config is given (configs/fit/mesh.yaml):
-// Eq. 9 (iso_shared, the paper's Section 5 model), its per-channel twin, the tangent-frame
-// 8-segment variant and the dipole baseline.
-std::vector<std::string> MeshDefaultVariants();
+// The config a mesh sweep is fitted with when none is given (configs/fit/mesh.yaml): the
+// variants Eq. 9 (iso_shared, the paper's Section 5 model), its per-channel twin, the
+// tangent-frame 8-segment variant and the dipole baseline; samples above 3 noise floors
+// (kMeshNoiseThreshold: the mesh binning has no reach test, so a lower threshold would pass
+// the vertices of pure noise far from the light that the planar reach test cuts).
+FitConfig MeshDefaultFitConfig();
+inline constexpr double kMeshNoiseThreshold = 3.0;
 
 FitConfig LoadFitConfig(const std::string& path);
 // As LoadFitConfig from text; `where` names it in messages.

@@ -25,9 +25,8 @@ TEST(FitConfig, DefaultsSpelledOutHaveTheDefaultFingerprint) {
   EXPECT_EQ(LoadFitConfig(dir + "default.yaml").CanonicalText(), FitConfig{}.CanonicalText());
   EXPECT_EQ(ParseFitConfig("fitting: {}\n", "x.yaml").CanonicalText(), FitConfig{}.CanonicalText());
   // The mesh preset is what a mesh sweep gets without --config.
-  FitConfig mesh;
-  mesh.variants = MeshDefaultVariants();
-  EXPECT_EQ(LoadFitConfig(dir + "mesh.yaml").CanonicalText(), mesh.CanonicalText());
+  EXPECT_EQ(LoadFitConfig(dir + "mesh.yaml").CanonicalText(),
+            MeshDefaultFitConfig().CanonicalText());
   EXPECT_EQ(ErrorOf([] { ParseFitConfig("mesh: {max_falloff_edges: 0}\n", "x.yaml"); }),
             "x.yaml: mesh: max_falloff_edges must be > 0 and finite");
 }

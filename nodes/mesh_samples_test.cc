@@ -68,7 +68,7 @@ TEST(MeshSamples, BinsChordDistancesTangentAnglesAndSkipsTheLitVertex) {
   for (int v = 0; v < s.num_vertices(); ++v) {
     bool valid = false;
     for (int ch = 0; ch < 3; ++ch)
-      valid = valid || (std::isfinite(f.at(v, 0, ch)) && f.at(v, 0, ch) > 3.0 * b.noise_floor &&
+      valid = valid || (std::isfinite(f.at(v, 0, ch)) && f.at(v, 0, ch) > b.noise_threshold * b.noise_floor &&
                         f.at(v, 0, ch) < b.saturation);
     expected += v != lit && valid ? 1 : 0;
   }
@@ -95,7 +95,7 @@ TEST(MeshSamples, BinsChordDistancesTangentAnglesAndSkipsTheLitVertex) {
     EXPECT_DOUBLE_EQ(out.samples.r_mm[i], Norm(d));
     EXPECT_DOUBLE_EQ(out.samples.theta[i], TangentAngle(s.frames[lit], d));
     const float g = f.at(v, 0, 1);
-    if (std::isfinite(g) && g > 3.0 * b.noise_floor) {
+    if (std::isfinite(g) && g > b.noise_threshold * b.noise_floor) {
       EXPECT_EQ(out.samples.value[i * 3 + 1], g);
     } else {
       EXPECT_TRUE(std::isnan(out.samples.value[i * 3 + 1])) << "vertex " << v;

@@ -45,8 +45,13 @@ struct SampleBinningOptions {
   double pixel_pitch_mm = 0.1;
   // Camera noise floor in frame units (the manifest's, or the estimate of noise_floor.h).
   double noise_floor = 0.0;
-  // A value must exceed noise_threshold x noise_floor to be a sample.
-  double noise_threshold = 3.0;
+  // A value must exceed noise_threshold x noise_floor to be a sample, and the reach test below
+  // uses the same threshold. 1.5 rather than the 3 floors above which held-out pixels are
+  // scored (SPEC.md section 4), so that a channel's samples cover the whole range where its
+  // pixels are scored instead of ending about where it ends: on the analytic isotropic scene the
+  // held-out error is 0.053 at 3, 0.043 at 2, 0.034 at 1.5 (docs/fitters.md "The sample
+  // threshold"); the other analytic scenes stay bright over their field and do not change.
+  double noise_threshold = 1.5;
   // Values at or above this are unusable; infinity = never.
   double saturation = std::numeric_limits<double>::infinity();
   // Pixels whose centre lies farther than this from the spot (pixels) are dropped; inf = none.

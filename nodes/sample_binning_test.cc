@@ -187,12 +187,13 @@ TEST(SampleBinning, NoChannelLosesItsTailToADarkerOne) {
     for (int ch = 0; ch < 3; ++ch)
       if (std::isfinite(b.samples.value[i * 3 + ch]))
         reach[ch] = std::max(reach[ch], b.samples.r_mm[i]);
-  // Each channel reaches where its glow crosses the threshold (ln(c pitch^2 / 3e-4) / d, less
+  // Each channel reaches where its glow crosses the threshold (ln(c pitch^2 / t) / d, less
   // than a pixel's pitch short of it).
   const double pitch2 = scene.pixel_pitch_mm * scene.pixel_pitch_mm;
+  const double threshold = options.noise_threshold * options.noise_floor;
   for (int ch = 0; ch < 3; ++ch) {
     const double d = scene.glow_profiles[ch].falloff_per_mm[0];
-    const double expected = std::log(scene.glow_power * pitch2 / 3e-4) / d;
+    const double expected = std::log(scene.glow_power * pitch2 / threshold) / d;
     EXPECT_NEAR(reach[ch], std::min(expected, 5.95), /*max_abs_error=*/0.1) << "channel " << ch;
   }
   EXPECT_GT(reach[0], 3.0 * reach[2]);
@@ -225,8 +226,9 @@ TEST(SampleBinning, AChannelsSamplesEndAtItsReach) {
         if (std::isfinite(b.samples.value[i * 3 + ch])) r = std::max(r, b.samples.r_mm[i]);
       return r;
     };
-    // Blue's glow meets the threshold where 10 pitch^2 e^(-6 r) = 3e-4: r = 0.97 mm.
-    const double blue_reach = std::log(10.0 * 0.01 / 3e-4) / 6.0;
+    // Blue's glow meets the threshold t where 10 pitch^2 e^(-6 r) = t (r = 1.08 mm at 1.5e-4).
+    const double blue_reach =
+        std::log(10.0 * 0.01 / (options.noise_threshold * options.noise_floor)) / 6.0;
     EXPECT_GT(reach(plain, 2), blue_reach + 0.25) << "seed " << seed << ": noise passes far out";
     EXPECT_LT(reach(cut, 2), blue_reach + /*two rings=*/0.2) << "seed " << seed;
     EXPECT_GT(reach(cut, 2), blue_reach - 0.15) << "seed " << seed;
@@ -268,7 +270,7 @@ TEST(SampleBinning, NoisyFrameSamplesLieBetweenThresholdAndSaturation) {
       const double v = b.samples.value[i * 3 + ch];
       if (std::isnan(v)) continue;  // not a sample of this channel
       ++valid;
-      EXPECT_GT(v, 3e-4);
+      EXPECT_GT(v, options.noise_threshold * options.noise_floor);
       EXPECT_LT(v, 0.05);
     }
     EXPECT_GT(valid, 0) << "sample " << i << " holds no channel";
@@ -286,7 +288,7 @@ TEST(SampleBinning, OptionsAndBadInput) {
   EXPECT_THROW(BinSamples(frame, 1.5, 1.5, 1, 1, options), ConfigError);
   options = {};
   options.noise_floor = 1.0;
-  options.saturation = 2.0;  // below 3 x noise floor: nothing could ever be valid
+  options.saturation = 1.4;  // below 1.5 x noise floor: nothing could ever be valid
   EXPECT_FALSE(options.Check(&why));
   options = {};
   options.num_segments = 0;

@@ -153,9 +153,9 @@ TEST_F(SynthRenderTest, DiffuseAndPatternRendersMatchTheMonteCarloTruth) {
   std::map<std::string, Score> diffuse, pattern;
   for (const char* variant : {"iso_channel",
                               "iso_shared",
-                              "seg4_shared",
                               "seg8_channel",
                               "seg8_shared",
+                              "seg12_channel",
                               "dipole_jensen"}) {
     diffuse[variant] = Compare(Render({"--diffuse"}, variant), diffuse_truth);
     pattern[variant] = Compare(Render({"--pattern", edge}, variant), edge_truth);
@@ -168,7 +168,7 @@ TEST_F(SynthRenderTest, DiffuseAndPatternRendersMatchTheMonteCarloTruth) {
                 pattern[variant].total_ratio);
     EXPECT_GT(diffuse[variant].scored, 90) << variant;
   }
-  for (const char* variant : {"iso_channel", "seg8_channel"}) {
+  for (const char* variant : {"iso_channel", "seg8_channel", "seg12_channel"}) {
     SCOPED_TRACE(variant);
     EXPECT_LT(diffuse[variant].log_rms, kDiffuseLogRmsBound);
     EXPECT_LT(pattern[variant].log_rms, kEdgeLogRmsBound);

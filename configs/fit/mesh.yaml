@@ -3,6 +3,9 @@
 # with a fall-off per channel, the tangent-frame 8-segment variant and the dipole baseline; the
 # other keys as configs/fit/default.
 variants: [iso_shared, iso_channel, seg8_shared, dipole_jensen]
+binning:
+  noise_threshold: 3          # 3 noise floors: a mesh has no reach test to end a dim channel's
+                              # samples, so a lower threshold would pass vertices of pure noise
 fitting:
   max_terms: 3                # n of Eq. 9, reduced where a fit is unstable
 texture:
