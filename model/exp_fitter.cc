@@ -1255,7 +1255,7 @@ PointFit FitPointModel(const PointSamples& samples,
       iso_set = start->sets[set];
     } else {
       const CoreFit core = FitCore(data, options);
-      iso_set = {ToProfile(core.params), core.log_scale, core.inliers, core.report, {}};
+      iso_set = {ToProfile(core.params), core.log_scale, core.inliers, core.report, {}, {}};
       if (start != nullptr) start->sets.push_back(iso_set);
       fit.report.iterations += core.report.iterations;
     }
@@ -1289,21 +1289,42 @@ PointFit FitPointModel(const PointSamples& samples,
     // still rejects more than wedge_restart_fraction of the samples, the fit is repeated with
     // each segment started from an isotropic fit of its own wedge (the samples nearest its
     // centre, its outliers rejected), and the fit with the lower trimmed cost wins.
-    std::vector<ExpProfile> segment_starts(options.num_segments, iso);
+    const std::vector<ExpProfile> iso_starts(options.num_segments, iso);
+    std::vector<ExpProfile> segment_starts = iso_starts;
     const std::vector<ExpProfile>& coarse = iso_set.segments;
     const int num_coarse = static_cast<int>(coarse.size());
-    if (num_coarse > 1 && num_coarse < options.num_segments) {
+    const bool refine = num_coarse > 1 && num_coarse < options.num_segments;
+    if (refine) {
       for (int l = 0; l < options.num_segments; ++l) {
         const long nearest = std::lround(static_cast<double>(l) * num_coarse / options.num_segments);
         segment_starts[l] = coarse[nearest % num_coarse];
       }
     }
-    AnisotropicSet best = FitAnisotropicSet(data,
-                                            theta,
-                                            std::move(segment_starts),
-                                            core.inliers,
-                                            core.log_scale,
-                                            options);
+    AnisotropicSet best = FitAnisotropicSet(
+        data, theta, std::move(segment_starts), core.inliers, core.log_scale, options);
+    if (refine) {
+      // A coarse segment's fast near-field term (fitted to the one or two samples nearest the
+      // spot in its direction) can start a neighbouring direction where it does not fit, and
+      // block coordinate descent does not always leave it (logE 5-10 in one channel at 4 of
+      // 1,024 points of graph/fit_pipeline_benchmark's sweep). A finer fit that explains the
+      // samples worse than the coarse model is fitted again from the isotropic start, and the
+      // better of the two kept.
+      AnisotropicSet coarse_set;
+      coarse_set.segments = coarse;
+      coarse_set.log_scale = iso_set.segment_log_scale;
+      const double tau = best.threshold > 0.0 ? best.threshold : kInf;
+      const double fine_cost = TrimmedCost(data, theta, best, tau);
+      if (fine_cost > TrimmedCost(data, theta, coarse_set, tau)) {
+        AnisotropicSet fresh =
+            FitAnisotropicSet(data, theta, iso_starts, core.inliers, core.log_scale, options);
+        if (TrimmedCost(data, theta, fresh, tau) < fine_cost) {
+          fresh.iterations += best.iterations;
+          best = std::move(fresh);
+        } else {
+          best.iterations += fresh.iterations;
+        }
+      }
+    }
     if (best.num_rejected > options.wedge_restart_fraction * data.size()) {
       // Wedge starts are each segment's own fit already: one sweep from them (measured: the
       // same logE on the benchmark and tests/fit_pipeline as three, 28 % less seg8 time).
@@ -1325,8 +1346,10 @@ PointFit FitPointModel(const PointSamples& samples,
     if (options.shared_falloff)
       for (int ch = 0; ch < channels; ++ch)
         fit.model.channel_scale[ch] = std::exp(best.log_scale[ch]);
-    if (start != nullptr && static_cast<int>(best.segments.size()) > num_coarse)
+    if (start != nullptr && static_cast<int>(best.segments.size()) > num_coarse) {
       start->sets[set].segments = best.segments;
+      start->sets[set].segment_log_scale = best.log_scale;
+    }
     fit.report.num_outliers += best.num_rejected;
     fit.report.num_samples = best.num_samples;
     fit.report.iterations += best.iterations;

@@ -197,8 +197,10 @@ struct FitStart {
     // The valid samples (in order) that its final solve used.
     std::vector<int> inliers;
     FitReport report;
-    // The anisotropic fit of the set with the most segments so far (empty: none yet).
+    // The anisotropic fit of the set with the most segments so far (empty: none yet), and its
+    // per-channel log-scales.
     std::vector<ExpProfile> segments;
+    std::vector<double> segment_log_scale;
   };
   std::vector<Set> sets;
   // Whether the sets were fitted with a shared fall-off (they start only such fits).

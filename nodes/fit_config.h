@@ -57,7 +57,7 @@ struct PipelineOptions {
 struct FitConfig {
   // The model variants to fit, in report order.
   std::vector<std::string> variants = {
-      "iso_channel", "iso_shared", "seg8_channel", "seg8_shared", "seg12_channel", "dipole_jensen"};
+      "iso_channel", "iso_shared", "seg8_shared", "seg12_channel", "dipole_jensen"};
   SpotDetectorOptions detection;
   NoiseFloorOptions noise;
   SampleBinningOptions binning;

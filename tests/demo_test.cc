@@ -68,7 +68,7 @@ TEST(Demo, SynthesizesFitsAndScoresTheHeldOutSpots) {
   }
   // The default variants, each scored.
   for (const char* name :
-       {"iso_channel", "iso_shared", "seg8_channel", "seg8_shared", "seg12_channel", "dipole_jensen"})
+       {"iso_channel", "iso_shared", "seg8_shared", "seg12_channel", "dipole_jensen"})
     EXPECT_EQ(heldout.count(name), 1u) << name;
   EXPECT_LT(heldout.at("iso_shared"), 1.0);
   EXPECT_LT(heldout.at("seg8_shared"), 1.0);

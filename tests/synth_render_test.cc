@@ -9,6 +9,7 @@
 //
 // LUCENT_SYNTH_RENDER_TEST_SEED (default 1) changes the scene's seed; the bounds below were
 // measured over seeds 1-4 (docs/performance.md, "Relighting").
+#include "nodes/fit_config.h"
 #include "storage/exr_io.h"
 #include "tests/run_lucent.h"
 #include "tests/sweep_fixture.h"
@@ -61,7 +62,7 @@ std::string SceneText(uint64_t seed) {
 // not scored, as in the held-out error.
 constexpr double kNoiseFloor = 2.0e-4;
 
-// The best exponential variant (iso_channel or seg8_channel) against the truth, log RMS over the
+// The best exponential variant (iso_channel or seg12_channel) against the truth, log RMS over the
 // scored pixels: measured 0.121-0.129 (diffuse) and 0.152-0.160 (edge) over seeds 1-4, about the
 // Monte Carlo noise of the 20,000-path frames the model was fitted to. The bounds are 1.4 times
 // the worst. The totals were within 2.5 % of the truth's (0.976-1.005).
@@ -153,7 +154,6 @@ TEST_F(SynthRenderTest, DiffuseAndPatternRendersMatchTheMonteCarloTruth) {
   std::map<std::string, Score> diffuse, pattern;
   for (const char* variant : {"iso_channel",
                               "iso_shared",
-                              "seg8_channel",
                               "seg8_shared",
                               "seg12_channel",
                               "dipole_jensen"}) {
@@ -168,7 +168,7 @@ TEST_F(SynthRenderTest, DiffuseAndPatternRendersMatchTheMonteCarloTruth) {
                 pattern[variant].total_ratio);
     EXPECT_GT(diffuse[variant].scored, 90) << variant;
   }
-  for (const char* variant : {"iso_channel", "seg8_channel", "seg12_channel"}) {
+  for (const char* variant : {"iso_channel", "seg12_channel"}) {
     SCOPED_TRACE(variant);
     EXPECT_LT(diffuse[variant].log_rms, kDiffuseLogRmsBound);
     EXPECT_LT(pattern[variant].log_rms, kEdgeLogRmsBound);
@@ -190,7 +190,7 @@ TEST_F(SynthRenderTest, TheReportScoresEveryVariantsDiffuseRenderAgainstTheTruth
   ASSERT_TRUE(truth["available"].get<bool>()) << truth.dump();
   EXPECT_TRUE(fs::exists(fs::path(out) / "diffuse_truth.png"));
   const Frame diffuse_truth = ReadExrFrame(Path("sweep/truth/diffuse.exr"), {"R", "G", "B"});
-  ASSERT_EQ(truth["variants"].size(), 6u) << truth.dump();
+  ASSERT_EQ(truth["variants"].size(), FitConfig{}.variants.size()) << truth.dump();
   for (const nlohmann::json& v : truth["variants"]) {
     const std::string variant = v["variant"].get<std::string>();
     // The report's figures are this test's scoring of the CLI's render (written as FLOAT).

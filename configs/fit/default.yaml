@@ -1,6 +1,6 @@
 # The default fit (what `lucent fit` does without --config), spelled out. Keys mirror the
 # Options structs (nodes/fit_config.h); absent keys keep their defaults; unknown keys are errors.
-variants: [iso_channel, iso_shared, seg8_channel, seg8_shared, seg12_channel, dipole_jensen]
+variants: [iso_channel, iso_shared, seg8_shared, seg12_channel, dipole_jensen]
 binning:
   noise_threshold: 1.5        # samples must stand 1.5 noise floors above zero (docs/fitters.md)
   cut_at_reach: true          # ... and lie inside their channel's reach (docs/fitters.md)
