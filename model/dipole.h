@@ -84,10 +84,12 @@ struct Medium {
 
 std::ostream& operator<<(std::ostream& os, const Medium& medium);
 
-// A medium measured by Jensen et al. 2001 as PAPER.md lists it: reduced sigma_s' (so g = 0),
-// eta = 1.3, channels R, G, B.
+// A medium measured by Jensen et al. 2001 (Table 2): reduced sigma_s' (so g = 0), eta = 1.3,
+// channels R, G, B.
 struct MeasuredMedium {
-  // Name as in PAPER.md: "marble", "apple", "skin1", "whole milk", "ketchup".
+  // The table's name, lower case: "apple", "chicken1", "chicken2", "cream", "ketchup",
+  // "marble", "potato", "skim milk", "skin1", "skin2", "spectralon" (no absorption: no
+  // diffusion length), "whole milk".
   std::string_view name;
   // Reduced scattering coefficients sigma_s' in 1/mm for R, G, B.
   std::array<double, 3> sigma_s_prime_per_mm;
@@ -98,7 +100,7 @@ struct MeasuredMedium {
   Medium Channel(int channel, double eta = 1.3) const;
 };
 
-// The five media of PAPER.md's table, in its order.
+// The twelve media of the table, in its (alphabetical) order.
 std::span<const MeasuredMedium> MeasuredMedia();
 
 // The measured medium with this name, or nullptr.

@@ -46,11 +46,14 @@ double AlphaPrime(const Medium& m) {
 }
 
 // Every channel of every PAPER.md medium at several indices of refraction.
+// Every channel of every table medium that absorbs (spectralon does not: its profile has no
+// finite range to integrate, and ConserveEnergyWithoutAbsorption covers sigma_a = 0).
 std::vector<Medium> TableMedia(std::initializer_list<double> etas) {
   std::vector<Medium> media;
   for (const MeasuredMedium& m : MeasuredMedia())
     for (int c = 0; c < 3; ++c)
-      for (double eta : etas) media.push_back(m.Channel(c, eta));
+      for (double eta : etas)
+        if (m.sigma_a_per_mm[c] > 0.0) media.push_back(m.Channel(c, eta));
   return media;
 }
 
@@ -88,8 +91,32 @@ TEST(Medium, PrintsItselfAndReducesScattering) {
   EXPECT_DOUBLE_EQ(BetterDipoleRd(m, 0.7), BetterDipoleRd(Medium{1.0, 0.01, 0.0, 1.4}, 0.7));
 }
 
-TEST(MeasuredMedia, HoldThePaperTable) {
-  ASSERT_EQ(MeasuredMedia().size(), 5u);
+TEST(MeasuredMedia, HoldJensensTable) {
+  ASSERT_EQ(MeasuredMedia().size(), 12u);
+  for (const MeasuredMedium& m : MeasuredMedia()) {
+    SCOPED_TRACE(m.name);
+    EXPECT_EQ(FindMeasuredMedium(m.name), &m);
+    for (int ch = 0; ch < 3; ++ch) {
+      std::string why;
+      EXPECT_TRUE(m.Channel(ch).Check(&why)) << why;
+    }
+  }
+  // Spot values of the table, and the diffusion lengths 1 / sigma_tr, sigma_tr = sqrt(3 sigma_a
+  // (sigma_a + sigma_s')), that say how far light reaches (computed by hand).
+  EXPECT_EQ(FindMeasuredMedium("chicken1")->sigma_a_per_mm[2], 0.19);
+  EXPECT_EQ(FindMeasuredMedium("potato")->sigma_s_prime_per_mm[0], 0.68);
+  EXPECT_EQ(FindMeasuredMedium("skin2")->sigma_a_per_mm[1], 0.070);
+  EXPECT_EQ(FindMeasuredMedium("cream")->sigma_s_prime_per_mm[0], 7.38);
+  EXPECT_EQ(FindMeasuredMedium("skim milk")->sigma_a_per_mm[2], 0.0142);
+  EXPECT_EQ(FindMeasuredMedium("spectralon")->sigma_a_per_mm[0], 0.0);
+  auto diffusion_length = [](const char* name, int ch) {
+    const Medium m = FindMeasuredMedium(name)->Channel(ch);
+    return 1.0 / std::sqrt(3.0 * m.sigma_a_per_mm * (m.sigma_a_per_mm + m.sigma_s_per_mm));
+  };
+  EXPECT_NEAR(diffusion_length("marble", 0), 8.509, 0.001);
+  EXPECT_NEAR(diffusion_length("skin1", 0), 3.673, 0.001);
+  EXPECT_NEAR(diffusion_length("ketchup", 2), 0.3941, 0.0001);
+  EXPECT_NEAR(diffusion_length("chicken1", 0), 11.605, 0.001);
   const MeasuredMedium* skin = FindMeasuredMedium("skin1");
   ASSERT_NE(skin, nullptr);
   const Medium blue = skin->Channel(2);

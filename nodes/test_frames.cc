@@ -46,7 +46,7 @@ bool SpotSceneOptions::Check(std::string* why) const {
     for (const ExpProfile& p : glow_profiles)
       if (!p.IsValid()) return fail("glow_profiles must be valid ExpProfiles");
   } else if (!dipole_medium.empty() && FindMeasuredMedium(dipole_medium) == nullptr) {
-    return fail("dipole_medium '" + dipole_medium + "' is not in PAPER.md's table");
+    return fail("dipole_medium '" + dipole_medium + "' is not a measured medium of model/dipole.h");
   }
   if (!(glow_power >= 0.0) || !std::isfinite(glow_power))
     return fail("glow_power must be finite and >= 0");

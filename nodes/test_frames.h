@@ -13,7 +13,7 @@
 //
 // G is a unit-integral Gaussian (the first-surface reflection, integrated exactly over the
 // pixel with erf); Rd_ch is an ExpProfile per channel (Eq. 1) or the better dipole (B7 of
-// model/dipole.h) of a measured medium of PAPER.md, evaluated at the pixel centre by default
+// model/dipole.h) of a measured medium (Jensen et al. 2001), evaluated at the pixel centre by default
 // (so the samples equal the model there, which is what recovery tests compare against) or
 // averaged over glow_supersampling^2 points of the pixel. Anisotropy as in synth/profile_set.h:
 //
@@ -55,7 +55,7 @@ struct SpotSceneOptions {
   double reflection_sigma_px = 0.8;
   // Subsurface glow per channel (Eq. 1); empty: use dipole_medium (or no glow if that is empty).
   std::vector<ExpProfile> glow_profiles;
-  // Medium of PAPER.md's table whose better dipole is the glow when glow_profiles is empty
+  // Measured medium (model/dipole.h) whose better dipole is the glow when glow_profiles is empty
   // ("marble", "apple", "skin1", "whole milk", "ketchup"); channel ch uses the medium's channel
   // ch (a single "Y" channel uses green). Empty: no glow.
   std::string dipole_medium;

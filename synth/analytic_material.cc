@@ -87,6 +87,20 @@ const MeasuredMedium& MediumNamed(const std::string& name) {
   return *m;  // Check() made sure it exists
 }
 
+// True when every channel of the named (existing) medium absorbs: the profiles' constants need a
+// finite diffusion length 1 / sigma_tr (spectralon has none).
+bool Absorbs(const std::string& name) {
+  for (double a : MediumNamed(name).sigma_a_per_mm)
+    if (!(a > 0.0)) return false;
+  return true;
+}
+
+std::string NoDiffusionLength(const std::string& what, const std::string& name) {
+  return what + " '" + name +
+         "' does not absorb (sigma_a = 0): it has no diffusion length, which the closed-form "
+         "profiles need";
+}
+
 std::string MediumNames() {
   std::string names;
   for (const MeasuredMedium& m : MeasuredMedia()) {
@@ -145,6 +159,7 @@ bool AnalyticMaterialOptions::Check(std::string* why) const {
   if (FindMeasuredMedium(medium) == nullptr) {
     return fail("medium '" + medium + "' is not one of " + MediumNames());
   }
+  if (!Absorbs(medium)) return fail(NoDiffusionLength("medium", medium));
   if (!(eta >= 1.0 && eta <= 2.5)) return fail("eta must be in [1, 2.5]");
   if (!(finite(dipole_weight) && finite(dipole_weight_variation) && dipole_weight_variation >= 0 &&
         dipole_weight - dipole_weight_variation >= 0.0 &&
@@ -171,6 +186,8 @@ bool AnalyticMaterialOptions::Check(std::string* why) const {
   if (!v.medium.empty() && FindMeasuredMedium(v.medium) == nullptr) {
     return fail("veins: medium '" + v.medium + "' is not one of " + MediumNames());
   }
+  if (!v.medium.empty() && !Absorbs(v.medium))
+    return fail(NoDiffusionLength("veins: medium", v.medium));
   if (!(finite(v.angle_deg) && finite(v.period_mm) && v.period_mm > 0.0 && finite(v.width_mm) &&
         v.width_mm > 0.0 && finite(v.turbulence) && v.turbulence >= 0.0 && v.strength >= 0.0 &&
         v.strength <= 1.0)) {

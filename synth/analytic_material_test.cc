@@ -29,10 +29,11 @@ AnalyticLocal Homogeneous(const std::string& medium, double w) {
   return l;
 }
 
-// 2 pi int R(r) r dr of channel ch, isotropic, by Simpson in log r over [1e-6, 400] mm.
+// 2 pi int R(r) r dr of channel ch, isotropic, by Simpson in log r over [1e-6, 4000] mm (the
+// Burley tail of skim milk's red falls by e over 57 mm).
 double TotalOf(const AnalyticLocal& l, double eta, int ch) {
-  const int n = 6000;
-  const double la = std::log(1e-6), lb = std::log(400.0), h = (lb - la) / n;
+  const int n = 8000;
+  const double la = std::log(1e-6), lb = std::log(4000.0), h = (lb - la) / n;
   double sum = 0.0;
   for (int i = 0; i <= n; ++i) {
     const double r = std::exp(la + i * h);
@@ -91,6 +92,7 @@ TEST(AnalyticMaterial, BetterDipoleTotalReflectanceByQuadrature) {
   EXPECT_NEAR(TotalOf(dipole, 1.3, 1), 0.840638, 2e-5);
   // And for every medium and channel the mixture carries the dipole's R_d, whatever w.
   for (const MeasuredMedium& m : MeasuredMedia()) {
+    if (m.name == "spectralon") continue;  // no absorption: not an analytic scene's medium
     for (double w : {0.0, 0.5, 1.0}) {
       const AnalyticLocal l = Homogeneous(std::string(m.name), w);
       for (int ch = 0; ch < 3; ++ch) {

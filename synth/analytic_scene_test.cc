@@ -437,6 +437,8 @@ TEST_F(AnalyticSceneTest, BadKeysAreRefusedWithOneLineMessages) {
       {"kind: analytic\nveins: {angle_deg: 10}\n", "key 'veins.medium'"},
       {"kind: analytic\nanisotropy: {elongation: 0.5}\n", "anisotropy: elongation"},
       {"kind: analytic\nmaterial: {medium: cheese}\n", "'cheese' is not one of"},
+      {"kind: analytic\nmaterial: {medium: spectralon}\n", "'spectralon' does not absorb"},
+      {"kind: analytic\nveins: {medium: spectralon}\n", "veins: medium 'spectralon' does not absorb"},
       {"kind: analytic\nsweep: {decoy_frames: -1}\n", "decoy_frames must be >= 0"},
       {"kind: analytic\nlaser: {sigma_px: 0}\n", "laser: sigma_px"},
       {"kind: analytic\nvolume: {medium: marble}\n", "key 'volume': unknown key"},

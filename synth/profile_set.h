@@ -3,7 +3,7 @@
 // A built-in synthetic material patch with known truth, sampled as a camera would see it around
 // each lit point: the demo's data, and a fixture for tests that need lit points before
 // `lucent synth` exists. It is model-based, not a light-transport simulation: the truth at a lit
-// point is the better dipole (model/dipole.h) of a measured medium from PAPER.md whose
+// point is the better dipole (model/dipole.h) of a measured medium (Jensen et al. 2001) whose
 // coefficients vary over the patch along marble-like veins, and whose profile is stretched
 // along the vein direction, so the material is heterogeneous and anisotropic:
 //
@@ -41,7 +41,7 @@ struct ProfileSetOptions {
   double noise = 0.02;
   // Samples below peak / dynamic_range are under the noise floor and dropped.
   double dynamic_range = 1e4;
-  // Name of the base medium in PAPER.md's table (marble, apple, skin1, whole milk, ketchup).
+  // Name of the base medium in Jensen et al.'s table (model/dipole.h MeasuredMedia).
   std::string medium = "marble";
   // Largest stretch a of the profile along the veins (1 = isotropic).
   double max_stretch = 1.6;

@@ -35,9 +35,11 @@
 
 namespace lucent {
 
-// One homogeneous medium: a named one from PAPER.md's Jensen table or explicit coefficients.
+// One homogeneous medium: a named one of Jensen et al.'s table (model/dipole.h) or explicit
+// coefficients.
 struct MediumOptions {
-  // Name from PAPER.md's table ("marble", "apple", "skin1", "whole milk", "ketchup"), or empty
+  // Name of a medium of Jensen et al.'s table (model/dipole.h MeasuredMedia: "marble", "apple",
+  // "skin1", "whole milk", "ketchup", "potato", ...), or empty
   // when the coefficients were given explicitly; informative only once resolved.
   std::string name;
   // Scattering coefficient sigma_s per channel in 1/mm (1 or 3 values, >= 0).
@@ -53,7 +55,7 @@ struct MediumOptions {
 
 std::ostream& operator<<(std::ostream& os, const MediumOptions& medium);
 
-// The medium of PAPER.md's table with this name, with g; the table gives sigma_s' so that
+// The medium of Jensen et al.'s table (model/dipole.h) with this name, with g; the table gives sigma_s' so that
 // sigma_s = sigma_s' / (1 - g) keeps the reduced coefficient. Throws ConfigError("NAME: unknown
 // medium ...") for another name.
 MediumOptions NamedMedium(std::string_view name, double g = 0.0);

@@ -1,5 +1,5 @@
-# One homogeneous medium: marble from PAPER.md's Jensen table (a walk per colour channel,
-# closed-form free flights). 16 x 16 px of 0.2 mm, lit at every pixel: about 2 minutes on 2 cores
+# One homogeneous medium: marble of Jensen et al. 2001's measured media (model/dipole.h; a walk
+# per colour channel, closed-form free flights). 16 x 16 px of 0.2 mm, lit at every pixel: about 2 minutes on 2 cores
 # (marble absorbs little, so its walks are long).
 seed: 1
 volume:

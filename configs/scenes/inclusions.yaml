@@ -1,4 +1,4 @@
-# Apple (PAPER.md's Jensen table) with 40 random spheres of ketchup, 0.1-0.3 mm in radius:
+# Apple (Jensen et al. 2001's measured media, model/dipole.h) with 40 random spheres of ketchup, 0.1-0.3 mm in radius:
 # dark red spots under the surface. 16 x 16 px of 0.2 mm, every pixel lit.
 seed: 4
 volume:

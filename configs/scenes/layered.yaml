@@ -1,4 +1,4 @@
-# A thin layer (0.15 mm) of ketchup over a bulk of whole milk (PAPER.md's Jensen table), lit
+# A thin layer (0.15 mm) of ketchup over a bulk of whole milk (Jensen et al. 2001's measured media, model/dipole.h), lit
 # at 30 degrees: the red top layer absorbs green and blue near the spot, the milk carries red
 # far. A finite slab of 3 mm, so light also leaves through the bottom.
 seed: 3

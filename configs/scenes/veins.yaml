@@ -1,5 +1,5 @@
-# Marble with veins of skin1 (both from PAPER.md's Jensen table) along 30 degrees: the
-# subsurface highlight is elongated along the veins. Every fourth pixel is lit (a sparse sweep of
+# Marble with veins of skin1 (both of Jensen et al. 2001's measured media, model/dipole.h) along
+# 30 degrees: the subsurface highlight is elongated along the veins. Every fourth pixel is lit (a sparse sweep of
 # 8 x 8 spots over 32 x 32 px of 0.1 mm, which the fit interpolates), two thirds repeated
 # slightly off-centre, and a few frames without a spot.
 seed: 2
