@@ -63,7 +63,7 @@ bool SampleCollector::Offer(
     const float* p, double r_mm, double theta, int32_t pixel, BinnedSamples* out) {
   // Each channel on its own: a value is a sample of its channel when finite, below saturation
   // and above the noise threshold; the others are stored as NaN (not a sample of that channel).
-  bool non_finite = false, saturated = false, below = false;
+  bool non_finite = false, saturated = false;
   int valid = 0;
   float kept[kMaxSampleChannels];
   for (int ch = 0; ch < channels_; ++ch) {
@@ -72,12 +72,10 @@ bool SampleCollector::Offer(
       non_finite = true;
     } else if (p[ch] >= saturation_) {
       saturated = true;
-    } else if (!(p[ch] > threshold_) || !(p[ch] > 0.0f)) {
-      below = true;
-    } else {
+    } else if (p[ch] > threshold_ && p[ch] > 0.0f) {
       kept[ch] = p[ch];
       ++valid;
-    }
+    }  // else below the threshold: not a sample of this channel
   }
   if (valid == 0) {
     if (non_finite) {
