@@ -1,5 +1,7 @@
 #include "model/dipole.h"
 
+#include <cmath>
+#include <numbers>
 #include <sstream>
 
 namespace lucent {
@@ -138,6 +140,33 @@ double BetterDipoleTotalReflectance(double alpha_prime, double eta) {
   const double ratio = x > 0.0 ? -std::expm1(-x) / x : 1.0;
   const double fluence = e_r * (z_v - 1.0) * ratio / diffusion;
   return 0.5 * alpha_prime * (c_phi * fluence + c_e * (e_r + e_v));
+}
+
+double PhotonBeamDiffusionRd(const Medium& medium, double r_mm, int num_depths) {
+  const double sigma_s_prime = medium.sigma_s_prime_per_mm();
+  const double sigma_a = medium.sigma_a_per_mm;
+  const double sigma_t_prime = sigma_a + sigma_s_prime;
+  const double alpha_prime = sigma_s_prime / sigma_t_prime;
+  const double diffusion = (2.0 * sigma_a + sigma_s_prime) / (3.0 * sigma_t_prime * sigma_t_prime);
+  const double sigma_tr = std::sqrt(sigma_a / diffusion);
+  const double c1 = FresnelMoment1(medium.eta), c2 = FresnelMoment2(medium.eta);
+  const double z_e = -2.0 * diffusion * (1.0 + 3.0 * c2) / (1.0 - 2.0 * c1);
+  const double c_phi = 0.25 * (1.0 - 2.0 * c1), c_e = 0.5 * (1.0 - 3.0 * c2);
+  const double inv_four_pi = 0.25 / std::numbers::pi;
+  double sum = 0.0;
+  for (int i = 0; i < num_depths; ++i) {
+    // The depth of the (i + 1/2)-th quantile of sigma_t' e^(-sigma_t' t).
+    const double z_r = -std::log1p(-(i + 0.5) / num_depths) / sigma_t_prime;
+    const double z_v = 2.0 * z_e - z_r;
+    const double d_r = std::hypot(r_mm, z_r), d_v = std::hypot(r_mm, z_v);
+    const double e_r = std::exp(-sigma_tr * d_r), e_v = std::exp(-sigma_tr * d_v);
+    const double fluence = inv_four_pi / diffusion * (e_r / d_r - e_v / d_v);
+    const double flux = inv_four_pi * (z_r * (1.0 + sigma_tr * d_r) * e_r / (d_r * d_r * d_r) -
+                                       z_v * (1.0 + sigma_tr * d_v) * e_v / (d_v * d_v * d_v));
+    const double kappa = -std::expm1(-2.0 * sigma_t_prime * (d_r + z_r));
+    sum += kappa * alpha_prime * alpha_prime * (c_phi * fluence + c_e * flux);
+  }
+  return sum / num_depths;
 }
 
 }  // namespace lucent

@@ -254,6 +254,15 @@ double JensenDipoleRd(const Medium& medium, double r_mm);
 // (B7) for a medium at distance r_mm, using the medium's eta.
 double BetterDipoleRd(const Medium& medium, double r_mm);
 
+// Photon beam diffusion (Habel et al. 2013), its multiple-scattering part, in 1/mm^2 at r_mm:
+// the better dipole's fluence and flux of a point source at depth t (virtual source mirrored
+// about the extrapolated boundary z_e = -2 D A_b), integrated over the beam's first-scattering
+// depths t ~ sigma_t' e^(-sigma_t' t) (num_depths midpoint quantiles), each weighted by
+// alpha'^2 and by kappa = 1 - e^(-2 sigma_t' (d_r + t)), the share of the source's light that
+// has not left towards the surface unscattered. Closer to a random walk than the dipole near
+// the spot and at low albedo (tests/synth: skin1 against the walk). Needs sigma_a > 0.
+double PhotonBeamDiffusionRd(const Medium& medium, double r_mm, int num_depths = 100);
+
 // (J2): total diffuse reflectance of the Jensen dipole from alpha' and A.
 double JensenDipoleTotalReflectance(double alpha_prime, double a);
 

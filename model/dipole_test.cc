@@ -220,6 +220,34 @@ TEST(BetterDipole, IntegralMatchesClosedForm) {
   }
 }
 
+// Photon beam diffusion: converged in its depth quadrature, positive and finite from the spot
+// to far out, and far from the spot of a nearly non-absorbing medium a point source at about
+// one mean free path, as the better dipole (synth/transport_test checks it against the walk).
+TEST(PhotonBeamDiffusion, ConvergesAndMeetsTheDipoleFarOut) {
+  for (const MeasuredMedium& mm : MeasuredMedia()) {
+    for (int ch = 0; ch < 3; ++ch) {
+      const Medium m = mm.Channel(ch);
+      if (!(m.sigma_a_per_mm > 0.0)) continue;
+      SCOPED_TRACE(testing::Message() << mm.name << " channel " << ch);
+      const double mfp = 1.0 / (m.sigma_s_per_mm + m.sigma_a_per_mm);
+      for (double r : {0.01, 0.3, 1.0, 4.0, 10.0}) {
+        const double rd = PhotonBeamDiffusionRd(m, r * mfp);
+        EXPECT_TRUE(std::isfinite(rd) && rd > 0.0) << r << " mfp: " << rd;
+        // 100 depths against 4,000: 0.93 % at 0.01 mfp (the integrand peaks at the shallowest
+        // depths there), within 0.2 % from 0.3 mfp on, where the walk is compared.
+        const double max_rel_error = r < 0.1 ? 0.015 : 2e-3;
+        EXPECT_NEAR(PhotonBeamDiffusionRd(m, r * mfp, 4000) / rd, 1.0, max_rel_error)
+            << r << " mfp";
+      }
+    }
+  }
+  const Medium white{0.999, 0.001, 0.0, 1.3};  // lengths in mean free paths
+  for (double r : {15.0, 30.0}) {
+    const double ratio = PhotonBeamDiffusionRd(white, r) / BetterDipoleRd(white, r);
+    EXPECT_NEAR(ratio, 1.0, 0.03) << r << " mfp";
+  }
+}
+
 // Without absorption every photon leaves again: both totals tend to 1. For the better dipole
 // this holds only because 2 A_b C_phi + C_E = 1, so it checks C_phi, C_E, the 1/D of the
 // fluence and z_v = z_r + 4 A_b D together, independently of the polynomial fits.

@@ -172,6 +172,71 @@ TEST(Transport, RadialProfileFollowsTheBetterDipoleBeyondTwoMeanFreePaths) {
   }
 }
 
+// A measured medium, skin1 (Jensen et al. 2001), channel by channel (reduced albedo 0.96, 0.84,
+// 0.68), against photon beam diffusion (model/dipole.h) at r >= 4 mean free paths. Measured
+// (8 x 60,000 paths): beyond 6 mfp the walk and PBD agree within 2.3 MC standard errors in
+// every channel (walk / PBD 0.999, 0.988, 0.956); from 4 to 6 mfp PBD's diffusion error shows
+// (0.966, 0.943, 0.890, standard errors 0.3-1.2 %), and the better dipole is much farther off
+// (walk / dipole 0.84, 0.71, 0.54). So the test asserts: 6-8 mfp pooled per channel within 4 standard
+// errors of PBD (the bound is the MC error alone); 4-6 mfp within PBD's measured error for that
+// albedo (4 %, 7 %, 15 %) plus 4 standard errors; and PBD at least twice as close to the walk as
+// the better dipole over 4-8 mfp. (Single scattering, which PBD's multiple-scattering part leaves
+// out, would only add to PBD.)
+TEST(Transport, Skin1FollowsPhotonBeamDiffusionBeyondFourMeanFreePaths) {
+  const MeasuredMedium& skin1 = *FindMeasuredMedium("skin1");
+  const double eta = 1.3, pitch = 0.25;  // lengths in mean free paths 1 / sigma_t'
+  const int size = 64, rings = 8;        // 0.5 mfp rings from 4 to 8 mfp
+  const double max_near_error[3] = {0.04, 0.07, 0.15};
+  for (int ch = 0; ch < 3; ++ch) {
+    SCOPED_TRACE(testing::Message() << "skin1 channel " << ch);
+    const Medium m = skin1.Channel(ch, eta);
+    const double albedo = m.sigma_s_per_mm / (m.sigma_s_per_mm + m.sigma_a_per_mm);
+    const Volume volume = Volume::Build(UnitMedium(albedo, eta));
+    const Medium unit{albedo, 1.0 - albedo, 0.0, eta};
+    const double entered = 1.0 - FresnelDielectric(1.0, eta);
+    // Per seed, the walk's Rd summed over the pixels of the near (4-6 mfp) and far (6-8 mfp)
+    // rings; PBD and the dipole summed over the same pixels (each averaged over 4 x 4 points).
+    std::vector<double> near, far;
+    double pbd_near = 0.0, pbd_far = 0.0, dipole_near = 0.0, dipole_far = 0.0;
+    for (uint64_t seed = 1; seed <= 8; ++seed) {
+      const Frame f =
+          RenderSpot(volume, Pencil(), Exact(60000), {32, 32, size, size, pitch}, seed, nullptr);
+      double sum_near = 0.0, sum_far = 0.0;
+      for (int y = 0; y < size; ++y)
+        for (int x = 0; x < size; ++x) {
+          const double dx = (x + 0.5) * pitch - 8.0, dy = (y + 0.5) * pitch - 8.0;
+          const int ring = static_cast<int>((std::hypot(dx, dy) - 4.0) / 0.5);
+          if (ring < 0 || ring >= rings) continue;
+          const bool is_near = ring < rings / 2;
+          (is_near ? sum_near : sum_far) += kPi * f.at(x, y) / entered;
+          if (seed != 1) continue;
+          double p = 0.0, d = 0.0;
+          for (int a = 0; a < 4; ++a)
+            for (int b = 0; b < 4; ++b) {
+              const double r = std::hypot(dx + (a - 1.5) * pitch / 4, dy + (b - 1.5) * pitch / 4);
+              p += PhotonBeamDiffusionRd(unit, r) / 16.0;
+              d += BetterDipoleRd(unit, r) / 16.0;
+            }
+          (is_near ? pbd_near : pbd_far) += p;
+          (is_near ? dipole_near : dipole_far) += d;
+        }
+      near.push_back(sum_near);
+      far.push_back(sum_far);
+    }
+    const Estimate n = MeanOf(near), fa = MeanOf(far);
+    std::printf("skin1 channel %d (albedo %.3f): walk / PBD %.4f at 4-6 mfp, %.4f at 6-8 mfp "
+                "(rel SE %.4f, %.4f); walk / dipole %.4f, %.4f\n",
+                ch, albedo, n.mean / pbd_near, fa.mean / pbd_far, n.std_error / n.mean,
+                fa.std_error / fa.mean, n.mean / dipole_near, fa.mean / dipole_far);
+    EXPECT_NEAR(fa.mean, pbd_far, 4.0 * fa.std_error) << "6-8 mfp: walk " << fa << ", PBD " << pbd_far;
+    EXPECT_NEAR(n.mean, pbd_near, max_near_error[ch] * pbd_near + 4.0 * n.std_error)
+        << "4-6 mfp: walk " << n << ", PBD " << pbd_near;
+    const double walk = n.mean + fa.mean;
+    EXPECT_LT(2.0 * std::abs(walk - (pbd_near + pbd_far)),
+              std::abs(walk - (dipole_near + dipole_far)));
+  }
+}
+
 // On a finite heterogeneous slab every path ends reflected, transmitted or absorbed: their sum
 // is 1 in expectation (Russian roulette only adds noise), within 4 MC standard errors measured
 // over 4 seeds.
