@@ -288,11 +288,16 @@ int RunSynthCommand(const SynthArgs& args) {
   }
   std::fprintf(stderr,
                "synth: %d frames (%d with a spot), %d held-out truth frames, %lld saturated "
-               "values, %.1f s, peak memory %.0f MiB -> %s\n",
+               "values, %.4g M scattering events in the frames (%.3g M events/s per thread), "
+               "%.1f s, peak memory %.0f MiB -> %s\n",
                summary.frames,
                summary.spot_frames,
                summary.heldout,
                static_cast<long long>(summary.saturated_values),
+               summary.scattering_events * 1e-6,
+               summary.transport_seconds > 0.0
+                   ? summary.scattering_events * 1e-6 / summary.transport_seconds
+                   : 0.0,
                seconds,
                PeakMemoryMiB(),
                args.out_dir.c_str());

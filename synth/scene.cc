@@ -125,15 +125,22 @@ SweepWriterOptions SceneWriterOptions(const SceneOptions& scene) {
   return w;
 }
 
-RenderSpotFn SceneRenderer(const Volume& volume, const SceneOptions& scene) {
+RenderSpotFn SceneRenderer(const Volume& volume, const SceneOptions& scene, TransportTally* tally) {
   TransportOptions transport = scene.transport;
   transport.threads = 1;
   const LaserOptions laser = scene.laser;
   const int width = scene.sweep.width_px, height = scene.sweep.height_px;
   const double pitch = scene.sweep.pixel_pitch_mm;
-  return [volume, laser, transport, width, height, pitch](double x_px, double y_px, uint64_t seed) {
+  return [volume, laser, transport, width, height, pitch, tally](
+             double x_px, double y_px, uint64_t seed) {
     const SpotGeometry geometry{x_px, y_px, width, height, pitch};
-    return RenderSpot(volume, laser, transport, geometry, seed, nullptr);
+    TransportStats stats;
+    Frame frame = RenderSpot(volume, laser, transport, geometry, seed, &stats);
+    if (tally) {
+      tally->scattering_events += stats.scattering_events;
+      tally->nanoseconds += static_cast<uint64_t>(stats.seconds * 1e9);
+    }
+    return frame;
   };
 }
 
@@ -176,13 +183,17 @@ SweepWriteSummary SynthesizeSweep(const SceneOptions& scene,
                      writer.stop);
     if (add_truth) add_truth(truth_dir);
   };
-  return WriteSweep(out_dir,
-                    plan,
-                    scene.camera,
-                    SweepManifestFor(plan, scene.camera, volume.channel_names()),
-                    SceneRenderer(volume, scene),
-                    writer,
-                    progress);
+  TransportTally tally;
+  SweepWriteSummary summary = WriteSweep(out_dir,
+                                         plan,
+                                         scene.camera,
+                                         SweepManifestFor(plan, scene.camera, volume.channel_names()),
+                                         SceneRenderer(volume, scene, &tally),
+                                         writer,
+                                         progress);
+  summary.scattering_events = tally.scattering_events;
+  summary.transport_seconds = static_cast<double>(tally.nanoseconds) * 1e-9;
+  return summary;
 }
 
 }  // namespace lucent

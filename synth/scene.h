@@ -40,6 +40,7 @@
 #include "synth/truth.h"
 #include "synth/volume.h"
 
+#include <atomic>
 #include <cstdint>
 #include <ostream>
 #include <string>
@@ -90,10 +91,20 @@ SceneOptions WithSeed(SceneOptions scene, uint64_t seed);
 // fields keep their defaults.
 SweepWriterOptions SceneWriterOptions(const SceneOptions& scene);
 
+// What the frames' Monte Carlo transport did, added up by the frames' threads.
+struct TransportTally {
+  std::atomic<uint64_t> scattering_events{0};
+  // Seconds of the RenderSpot calls, summed over frames (each runs on one thread).
+  std::atomic<uint64_t> nanoseconds{0};
+};
+
 // A RenderSpotFn over RenderSpot for this volume and scene (the frame is the sweep's field).
 // Frames are the unit of parallelism of WriteSweep, so each RenderSpot runs on one thread.
-// The volume is copied (it is shared and immutable).
-RenderSpotFn SceneRenderer(const Volume& volume, const SceneOptions& scene);
+// The volume is copied (it is shared and immutable). With a tally, every frame adds its
+// counts to it (the tally must outlive the function's calls).
+RenderSpotFn SceneRenderer(const Volume& volume,
+                           const SceneOptions& scene,
+                           TransportTally* tally = nullptr);
 
 // What `lucent synth` runs once the scene is parsed: builds the volume, plans the sweep and writes
 // it into out_dir with WriteSweep, adding truth/volume.vdb (Volume::Save), truth/scene.yaml

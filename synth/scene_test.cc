@@ -148,6 +148,11 @@ TEST(Scene, SynthesizesASmallSweepThroughTheMonteCarloRenderer) {
   w.threads = 2;
   const SweepWriteSummary summary = SynthesizeSweep(s, kScene, (root / "sweep").string(), w);
   EXPECT_EQ(summary.frames, static_cast<int>(plan.frames.size())) << summary;
+  // The frames' transport is counted: every path that enters scatters at least once, and the
+  // 1,000 paths of a frame take time.
+  EXPECT_GE(summary.scattering_events, static_cast<uint64_t>(summary.spot_frames) * 1000 / 2)
+      << summary;
+  EXPECT_GT(summary.transport_seconds, 0.0) << summary;
   const SweepManifest m = LoadSweepManifest((root / "sweep").string());
   EXPECT_EQ(m.channels, (std::vector<std::string>{"R", "G", "B"}));
   ASSERT_EQ(m.frames.size(), plan.frames.size());

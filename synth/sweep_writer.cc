@@ -119,7 +119,8 @@ bool SweepWriterOptions::Check(std::string* why) const {
 std::ostream& operator<<(std::ostream& os, const SweepWriteSummary& s) {
   return os << "SweepWriteSummary{" << s.frames << " frames (" << s.spot_frames << " with a spot, "
             << s.bad_frames << " bad), " << s.heldout << " held out, " << s.saturated_values
-            << " saturated values" << (s.stopped ? ", stopped" : "") << "}";
+            << " saturated values, " << s.scattering_events << " scattering events in "
+            << s.transport_seconds << " s" << (s.stopped ? ", stopped" : "") << "}";
 }
 
 SweepManifest SweepManifestFor(const SweepPlan& plan,

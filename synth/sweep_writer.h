@@ -101,6 +101,11 @@ struct SweepWriteSummary {
   int64_t saturated_values = 0;
   // True when the stop flag ended the run (and nothing was left behind).
   bool stopped = false;
+  // Monte Carlo sweeps only (SynthesizeSweep of synth/scene.h fills them; 0 otherwise): the sweep
+  // frames' real scattering events, and the seconds their transport took summed over the frames
+  // (each frame's walks run on one thread, so events / seconds is the rate of one thread).
+  uint64_t scattering_events = 0;
+  double transport_seconds = 0.0;
 };
 
 std::ostream& operator<<(std::ostream& os, const SweepWriteSummary& summary);
