@@ -30,7 +30,7 @@ if(LUCENT_NATIVE_ARCH)
   add_compile_options(-march=native)
 endif()
 
-# The layers, in link order (STYLE.md): model <- storage <- nodes <- graph <- apps; synth uses
+# The layers, in link order (docs/architecture.md): model <- storage <- nodes <- graph <- apps; synth uses
 # model and storage.
 add_subdirectory(model)
 add_subdirectory(storage)

@@ -1,4 +1,4 @@
-# graph/: topology only (STYLE.md): the oneTBB flow graphs of `lucent fit` over the stage bodies
+# graph/: topology only (docs/architecture.md): the oneTBB flow graphs of `lucent fit` over the stage bodies
 # of nodes/, with the run file as the single source of truth.
 lucent_add_library(lucent_graph
   SRCS fit_run.cc

@@ -10,7 +10,7 @@
 //   z_r      = 1 / sigma_t'             depth of the real point source
 //   d_r      = sqrt(r^2 + z_r^2),  d_v = sqrt(r^2 + z_v^2)
 //
-// Jensen et al. 2001 (PAPER.md, "Baselines and reference formulas"), exactly as written there:
+// Jensen et al. 2001 ("A Practical Model for Subsurface Light Transport"), as published:
 //   sigma_tr = sqrt(3 sigma_a sigma_t')
 //   F_dr     = -1.440 / eta^2 + 0.710 / eta + 0.668 + 0.0636 eta
 //   A        = (1 + F_dr) / (1 - F_dr)
@@ -106,7 +106,7 @@ std::span<const MeasuredMedium> MeasuredMedia();
 // The measured medium with this name, or nullptr.
 const MeasuredMedium* FindMeasuredMedium(std::string_view name);
 
-// F_dr of Jensen 2001 (the diffuse Fresnel reflectance fit quoted in PAPER.md).
+// F_dr of Jensen 2001 (their fit of the diffuse Fresnel reflectance).
 double JensenFdr(double eta);
 
 // A = (1 + F_dr) / (1 - F_dr) of Jensen 2001.

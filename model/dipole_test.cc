@@ -45,7 +45,7 @@ double AlphaPrime(const Medium& m) {
   return m.sigma_s_prime_per_mm() / (m.sigma_a_per_mm + m.sigma_s_prime_per_mm());
 }
 
-// Every channel of every PAPER.md medium at several indices of refraction.
+// Every channel of every measured medium (model/dipole.h) at several indices of refraction.
 // Every channel of every table medium that absorbs (spectralon does not: its profile has no
 // finite range to integrate, and ConserveEnergyWithoutAbsorption covers sigma_a = 0).
 std::vector<Medium> TableMedia(std::initializer_list<double> etas) {

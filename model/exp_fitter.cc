@@ -148,7 +148,7 @@ int RedundantTerm(const SolveData& data, const ExpFitOptions& options, Params* p
   std::vector<double> c, d;
   FromParams(*p, &c, &d);
   // A slowest term that hardly decays over the data is a constant offset (a noise floor, not
-  // scattering): it breaks Rd -> 0 (PAPER.md), so it goes.
+  // scattering): it breaks Rd -> 0 (the paper's condition on Eq. 1), so it goes.
   if (!(d[p->n - 1] * data.r.maxCoeff() >= options.min_decay)) {
     c.pop_back();
     d.pop_back();

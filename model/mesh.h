@@ -1,6 +1,6 @@
 #pragma once
 
-// Triangle meshes for complex geometry (PAPER.md Section 5, issue 7): the surface of a mesh scene
+// Triangle meshes for complex geometry (Fuchs et al. 2005, Section 5; issue 7): the surface of a mesh scene
 // and of a mesh run, with the geometry both sides need: vertex areas and normals, neighbours,
 // tangent frames, ray casting and the irradiance of a point light.
 //

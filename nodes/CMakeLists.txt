@@ -1,5 +1,5 @@
 # nodes/: one pipeline stage per file, each a plain function with Options, input and output
-# (STYLE.md). OpenCV stays inside the .cc files.
+# (docs/architecture.md). OpenCV stays inside the .cc files.
 lucent_add_library(lucent_nodes
   SRCS
     fit_config.cc

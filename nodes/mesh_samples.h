@@ -1,6 +1,6 @@
 #pragma once
 
-// The mesh counterparts of selection, sample binning and interpolation (issue 7, PAPER.md
+// The mesh counterparts of selection, sample binning and interpolation (issue 7, Fuchs et al. 2005
 // Section 5; docs/mesh.md). A mesh run's points are vertices and its frames vertex frames (N x 1,
 // pixel i = vertex i); a frame's spot is its lit vertex, stored as that vertex's pixel centre
 // (v + 0.5, 0.5) so the frames table reads as for planar runs.

@@ -60,7 +60,7 @@ missing_packages() {
 if [[ "${install}" == yes ]]; then
   if ! command -v dpkg-query >/dev/null; then
     echo "setup.sh: dpkg-query not found: this script installs Debian packages (Debian 12);" \
-      "install the packages of DEPS.md by hand and run it with --no-install" >&2
+      "install the packages listed in scripts/setup.sh (PACKAGES) by hand and run it with --no-install" >&2
     exit 1
   fi
   mapfile -t missing < <(missing_packages)

@@ -1,4 +1,4 @@
-# storage/: every file format behind a small typed API (STYLE.md): YAML configs, EXR frames, the
+# storage/: every file format behind a small typed API (docs/architecture.md): YAML configs, EXR frames, the
 # sweep manifest, the HDF5 run file, VDB volumes. Heavy headers (OpenVDB, HDF5) stay inside the
 # .cc files.
 lucent_add_library(lucent_storage

@@ -1,6 +1,6 @@
 #pragma once
 
-// The two kinds of bad input of SPEC.md §5, as typed exceptions (STYLE.md "Options, errors").
+// The two kinds of bad input of docs/SPEC.md §5, as typed exceptions.
 // The message is the `WHERE: WHAT` part of `lucent: error: WHERE: WHAT`: it names the file (and
 // key, frame or pixel) first. The CLI maps DataError to exit status 1 and ConfigError to 2.
 

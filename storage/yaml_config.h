@@ -1,7 +1,7 @@
 #pragma once
 
 // Typed reading of the YAML files Lucent takes (sweep.yaml, scenes, fit presets) with the rule of
-// STYLE.md: unknown keys are errors (pbrt's ReportUnused). Every error is a ConfigError whose
+// Unknown keys are errors (pbrt's ReportUnused). Every error is a ConfigError whose
 // message names the file and the key: "configs/fit/fast.yaml: key 'fitting.max_terms': expected
 // an integer, got 'three'". yaml-cpp stays behind this header.
 

@@ -1,7 +1,7 @@
 // Scattering events per second of the Monte Carlo transport (synth/transport.h) on the three
 // procedural scenes, and the cost of one property lookup through the dense copy that the walk
-// uses versus OpenVDB's ValueAccessor and trilinear GridSampler (the choice DEPS.md asks to
-// measure).
+// uses versus OpenVDB's ValueAccessor and trilinear GridSampler (measured before the walk settled
+// on the dense copy).
 //
 //   <build>/synth/transport_benchmark                          # everything, ~30 s on 2 cores
 //   <build>/synth/transport_benchmark --benchmark_filter=transport/

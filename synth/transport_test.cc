@@ -96,7 +96,7 @@ TEST(Transport, TotalReflectanceMatchesTheHFunction) {
   EXPECT_LT(e.std_error, 0.005) << e;
 }
 
-// The closed forms of PAPER.md (Jensen 2001, J2) and of the better dipole (B8) against the walk
+// The closed forms of Jensen 2001 (J2, model/dipole.h) and of the better dipole (B8) against the walk
 // in the diffusion regime (albedo >= 0.99, eta = 1.3). Both are diffusion approximations: at
 // albedo 0.99 they come out 1.3 % (better) and 1.9 % (Jensen) below this walk (1.6 M paths;
 // the H-function test above shows the walk is exact to 0.1 %), so the tolerance is the

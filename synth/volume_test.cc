@@ -49,7 +49,7 @@ TEST(VolumeOptions, ParsesNamedAndExplicitMedia) {
       "  veins: {angle_deg: 45, period_mm: 1.5, stretch: 3}\n");
   EXPECT_EQ(o.generator, VolumeGenerator::kVeins);
   EXPECT_EQ(o.medium.name, "marble");
-  EXPECT_DOUBLE_EQ(o.medium.sigma_s_per_mm[1], 2.62);  // PAPER.md: sigma_s' with g = 0
+  EXPECT_DOUBLE_EQ(o.medium.sigma_s_per_mm[1], 2.62);  // Jensen's table gives sigma_s' (g = 0)
   EXPECT_DOUBLE_EQ(o.medium.sigma_a_per_mm[2], 0.0071);
   EXPECT_EQ(o.second_medium.sigma_s_per_mm, (std::vector<double>{1, 2, 3}));
   EXPECT_DOUBLE_EQ(o.second_medium.g, 0.4);
