@@ -62,17 +62,19 @@ TEST(Demo, SynthesizesFitsAndScoresTheHeldOutSpots) {
     EXPECT_GT(v["heldout_scored"].get<int>(), 0) << v.dump();
     for (const auto& e : v["mean_log_error"]) EXPECT_TRUE(e.is_number_float()) << v.dump();
     heldout[name] = v["heldout_log_rms"].get<double>();
-    // A prediction within a factor e of the truth on average: a broken model, texture or
-    // render (wrong units, wrong spot, wrong pixels) is far off.
+    // A prediction within a factor e of the truth on average (log RMS below 1): a broken model,
+    // texture or render (wrong units, wrong spot, wrong pixels) is far off.
     EXPECT_GT(heldout[name], 0.0) << name;
+    EXPECT_LT(heldout[name], 1.0) << name;
   }
   // The default variants, each scored.
   for (const char* name :
        {"iso_channel", "iso_shared", "seg8_shared", "seg12_channel", "dipole_jensen"})
     EXPECT_EQ(heldout.count(name), 1u) << name;
-  EXPECT_LT(heldout.at("iso_shared"), 1.0);
-  EXPECT_LT(heldout.at("seg8_shared"), 1.0);
-  EXPECT_LT(heldout.at("seg12_channel"), 1.0);
+  // The paper's finding, which the README's demo table shows: the sums of exponentials predict
+  // unseen spots better than the dipole (there 0.127 and 0.127 against 0.283).
+  EXPECT_LT(heldout.at("iso_channel"), heldout.at("dipole_jensen"));
+  EXPECT_LT(heldout.at("seg12_channel"), heldout.at("dipole_jensen"));
   std::filesystem::remove_all(dir);
   std::filesystem::remove_all(dir.string() + "_scene");
 }
