@@ -7,8 +7,8 @@
 //
 // Parametrisation. A profile with n terms is solved in x = (a_1..a_n, u_1..u_n) with
 //   c_k = exp(a_k),   d_n = exp(u_n),   d_k = d_{k+1} + exp(u_k)   (k < n),
-// so every fall-off stays positive (Rd -> 0 as r -> infinity, as the paper requires of Eq. 1) and the terms stay
-// ordered d_1 > d_2 > ... > d_n whatever step the solver takes. log Rd is evaluated as a
+// so every fall-off stays positive (Rd -> 0 as r -> infinity, as the paper requires of Eq. 1)
+// and the terms stay ordered d_1 > d_2 > ... > d_n whatever step the solver takes. log Rd is evaluated as a
 // log-sum-exp, so fall-offs of 50/mm at 20 mm neither underflow nor lose the gradient. The
 // Jacobian is analytic: with q_ik = c_k e^{-d_k r_i} / Rd(r_i),
 //   d log Rd / d a_k = q_ik,   d log Rd / d u_j = -r_i e^{u_j} sum_{k <= j} q_ik.

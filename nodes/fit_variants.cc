@@ -135,12 +135,11 @@ VariantSpec ParseVariantName(const std::string& name, int max_terms) {
     if (k.kind == VariantKind::kDipole) spec.max_terms = 1;
     return spec;
   }
-  // segL_channel / segL_shared for any L of kMaxVariantSegments and below.
+  // segL_channel / segL_shared for any L of kMaxVariantSegments and below: the name must be the
+  // canonical spelling of what it scans to (no sign, leading zeros or trailing characters).
   int segments = 0;
   char kind[8] = {};
-  int consumed = 0;
-  if (std::sscanf(name.c_str(), "seg%d_%7[a-z]%n", &segments, kind, &consumed) == 2 &&
-      consumed == static_cast<int>(name.size()) && segments >= 2 &&
+  if (std::sscanf(name.c_str(), "seg%d_%7[a-z]", &segments, kind) == 2 && segments >= 2 &&
       segments <= kMaxVariantSegments && name == "seg" + std::to_string(segments) + "_" + kind &&
       (std::string(kind) == "channel" || std::string(kind) == "shared")) {
     spec.kind = VariantKind::kExponential;

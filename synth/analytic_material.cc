@@ -87,26 +87,26 @@ const MeasuredMedium& MediumNamed(const std::string& name) {
   return *m;  // Check() made sure it exists
 }
 
-// True when every channel of the named (existing) medium absorbs: the profiles' constants need a
-// finite diffusion length 1 / sigma_tr (spectralon has none).
-bool Absorbs(const std::string& name) {
-  for (double a : MediumNamed(name).sigma_a_per_mm)
-    if (!(a > 0.0)) return false;
-  return true;
-}
-
-std::string NoDiffusionLength(const std::string& what, const std::string& name) {
-  return what + " '" + name +
-         "' does not absorb (sigma_a = 0): it has no diffusion length, which the closed-form "
-         "profiles need";
-}
-
 std::string MediumNames() {
   std::string names;
   for (const MeasuredMedium& m : MeasuredMedia()) {
     names += (names.empty() ? "" : ", ") + std::string(m.name);
   }
   return names;
+}
+
+// Why the medium `what` named `name` cannot be an analytic scene's, or "" when it can: it must be
+// a measured one, and absorb in every channel, since the profiles' constants need a finite
+// diffusion length 1 / sigma_tr (spectralon has none).
+std::string MediumProblem(const std::string& what, const std::string& name) {
+  const MeasuredMedium* m = FindMeasuredMedium(name);
+  if (m == nullptr) return what + " '" + name + "' is not one of " + MediumNames();
+  for (double a : m->sigma_a_per_mm)
+    if (!(a > 0.0))
+      return what + " '" + name +
+             "' does not absorb (sigma_a = 0): it has no diffusion length, which the "
+             "closed-form profiles need";
+  return "";
 }
 
 // The r-independent constants of one channel's mixture (ChannelConstants): the better dipole's
@@ -156,10 +156,8 @@ bool AnalyticMaterialOptions::Check(std::string* why) const {
     return false;
   };
   auto finite = [](double v) { return std::isfinite(v); };
-  if (FindMeasuredMedium(medium) == nullptr) {
-    return fail("medium '" + medium + "' is not one of " + MediumNames());
-  }
-  if (!Absorbs(medium)) return fail(NoDiffusionLength("medium", medium));
+  if (const std::string problem = MediumProblem("medium", medium); !problem.empty())
+    return fail(problem);
   if (!(eta >= 1.0 && eta <= 2.5)) return fail("eta must be in [1, 2.5]");
   if (!(finite(dipole_weight) && finite(dipole_weight_variation) && dipole_weight_variation >= 0 &&
         dipole_weight - dipole_weight_variation >= 0.0 &&
@@ -183,11 +181,9 @@ bool AnalyticMaterialOptions::Check(std::string* why) const {
     return fail("anisotropy: angle_deg must be finite and angle_variation_deg >= 0");
   }
   const AnalyticVeins& v = veins;
-  if (!v.medium.empty() && FindMeasuredMedium(v.medium) == nullptr) {
-    return fail("veins: medium '" + v.medium + "' is not one of " + MediumNames());
-  }
-  if (!v.medium.empty() && !Absorbs(v.medium))
-    return fail(NoDiffusionLength("veins: medium", v.medium));
+  if (!v.medium.empty())
+    if (const std::string problem = MediumProblem("veins: medium", v.medium); !problem.empty())
+      return fail(problem);
   if (!(finite(v.angle_deg) && finite(v.period_mm) && v.period_mm > 0.0 && finite(v.width_mm) &&
         v.width_mm > 0.0 && finite(v.turbulence) && v.turbulence >= 0.0 && v.strength >= 0.0 &&
         v.strength <= 1.0)) {
