@@ -359,7 +359,12 @@ class BeamCost {
 struct BeamFit {
   double x_px = 0.0;
   double y_px = 0.0;
+  // The reflection's sigma (pixels).
+  double sigma_px = 0.0;
   int iterations = 0;
+  // The fitted parameters of BeamCost and their reference (x0, y0).
+  Eigen::Matrix<double, 9, 1> params;
+  double x0 = 0.0, y0 = 0.0;
 };
 
 // Fits the beam model (BeamCost) to the pixels of `window` that are not bad, from each of
@@ -472,7 +477,226 @@ bool FitBeam(const cv::Mat& image,
   if (!best.allFinite() || std::hypot(best[0], best[1]) > max_move_px) return false;
   fit->x_px = x0 + best[0];
   fit->y_px = y0 + best[1];
+  fit->sigma_px = std::exp(best[3]);
   fit->iterations = iterations;
+  fit->params = best;
+  fit->x0 = x0;
+  fit->y0 = y0;
+  return true;
+}
+
+// The local beam model of the refinement (see the header): the reflection and a quadratic
+// surface for whatever lies under it, in parameters relative to a start (x0, y0) and a height
+// scale h:
+//   p = (cx - x0, cy - y0, ln(A / h), ln sigma, c0..c5),
+//   m_i / h = A/h gx_i gy_i + c0 + c1 u + c2 v + c3 u^2 + c4 u v + c5 v^2,
+// (u, v) = the offset of the pixel's centre from (x0, y0), gx_i and gy_i as in BeamCost. A
+// saturated pixel only bounds the model from below, as there; sigma stays within
+// [kMinBeamSigmaPx, kMaxLocalSigmaPx] (else the cost is infinite).
+constexpr double kMaxLocalSigmaPx = 4.0;
+class LocalBeamCost {
+ public:
+  static constexpr int kNumParameters = 10;
+  using Parameters = Eigen::Matrix<double, kNumParameters, 1>;
+
+  // fixed_sigma_px > 0: the reflection's sigma is that, not p[3] (whose Jacobian column is 0).
+  LocalBeamCost(const std::vector<BeamPixel>& pixels,
+                const cv::Rect& window,
+                double x0,
+                double y0,
+                double background,
+                double scale,
+                double fixed_sigma_px)
+      : pixels_(pixels),
+        window_(window),
+        x0_(x0),
+        y0_(y0),
+        b_(background),
+        inv_h_(1.0 / scale),
+        fixed_sigma_px_(fixed_sigma_px) {}
+
+  double Evaluate(const Parameters& p,
+                  double* residuals = nullptr,
+                  double* jacobian = nullptr) const {
+    const int n = static_cast<int>(pixels_.size());
+    if (!(p[3] > std::log(kMinBeamSigmaPx) && p[3] < std::log(kMaxLocalSigmaPx) && p[2] < 30.0)) {
+      if (residuals) std::fill_n(residuals, n, std::numeric_limits<double>::quiet_NaN());
+      return std::numeric_limits<double>::infinity();
+    }
+    const bool fixed_sigma = fixed_sigma_px_ > 0.0;
+    const double sigma = fixed_sigma ? fixed_sigma_px_ : std::exp(p[3]), a = std::exp(p[2]);
+    double gx[kMaxBeamWindow], dgx_c[kMaxBeamWindow], dgx_s[kMaxBeamWindow];
+    double gy[kMaxBeamWindow], dgy_c[kMaxBeamWindow], dgy_s[kMaxBeamWindow];
+    BeamCost::Masses(window_.x, window_.width, x0_ + p[0], sigma, gx, dgx_c, dgx_s);
+    BeamCost::Masses(window_.y, window_.height, y0_ + p[1], sigma, gy, dgy_c, dgy_s);
+    double sum_sq = 0.0;
+    Parameters row;
+    for (int i = 0; i < n; ++i) {
+      const BeamPixel& px = pixels_[i];
+      const int ix = px.x - window_.x, iy = px.y - window_.y;
+      const double u = px.x + 0.5 - x0_, v = px.y + 0.5 - y0_;
+      const double reflection = a * gx[ix] * gy[iy];
+      const double under = p[4] + p[5] * u + p[6] * v + p[7] * u * u + p[8] * u * v + p[9] * v * v;
+      const double r = reflection + under - (px.value - b_) * inv_h_;
+      if (px.at_least && r > 0.0) {
+        if (residuals) residuals[i] = 0.0;
+        if (jacobian)
+          for (int k = 0; k < kNumParameters; ++k) jacobian[k * n + i] = 0.0;
+        continue;
+      }
+      sum_sq += r * r;
+      if (residuals) residuals[i] = r;
+      if (!jacobian) continue;
+      row << a * dgx_c[ix] * gy[iy], a * gx[ix] * dgy_c[iy], reflection,
+          fixed_sigma ? 0.0 : a * (dgx_s[ix] * gy[iy] + gx[ix] * dgy_s[iy]), 1.0, u, v, u * u, u * v,
+          v * v;
+      for (int k = 0; k < kNumParameters; ++k) jacobian[k * n + i] = row[k];
+    }
+    return std::isfinite(sum_sq) ? sum_sq : std::numeric_limits<double>::infinity();
+  }
+
+  using Scalar = double;
+  enum { NUM_RESIDUALS = Eigen::Dynamic, NUM_PARAMETERS = kNumParameters };
+  int NumResiduals() const { return static_cast<int>(pixels_.size()); }
+  bool operator()(const double* p, double* residuals, double* jacobian) const {
+    Evaluate(Eigen::Map<const Parameters>(p), residuals, jacobian);
+    return true;
+  }
+
+ private:
+  const std::vector<BeamPixel>& pixels_;
+  cv::Rect window_;
+  double x0_, y0_, b_, inv_h_, fixed_sigma_px_;
+};
+
+// Half-width of the refinement's window: this many of the fitted sigmas, at least
+// kMinLocalRadius pixels (5 x 5 for a beam of sigma <= 0.8 px).
+constexpr double kLocalRadiusSigmas = 2.5;
+constexpr int kMinLocalRadius = 2;
+// The refinement needs this many unsaturated pixels (the model has ten parameters).
+constexpr int kMinLocalPixels = 16;
+// A refinement that moves the centre farther than this from its start (pixels) is no refinement.
+constexpr double kMaxLocalMovePx = 1.0;
+// The local model's reflection must be at least this share of the model at its brightest pixel.
+// Measured: true spots at physical brightness (reflection 1-5x the glow beside it) >= 0.40 on
+// the frames of spot_detector_test.cc and >= 0.52 on the analytic scenes; the glow of a spot up
+// to 2 px beyond the edge, fitted as a reflection in the outermost row, 0.21.
+constexpr double kMinLocalReflectionShare = 0.3;
+
+// The refinement (see the header, step 5): the local beam model (LocalBeamCost) over the square of
+// half-width max(kMinLocalRadius, kLocalRadiusSigmas * sigma) around the pixel that holds the beam
+// fit's centre, moved inside the frame where the edge cuts it; from the beam fit's centre and from
+// each of `other_starts`, the linear parameters by least squares there, sigma = beam_sigma_px
+// when > 0 (then held), else the beam fit's. The lowest cost of the fits that end within
+// kMaxLocalMovePx of their start replaces the beam fit's centre (and sigma) in *fit, unless the
+// beam fit explains the window's pixels at least as well or the local reflection is less than
+// kMinLocalReflectionShare of the model at its brightest pixel. False (nothing changed) then, or
+// when fewer than kMinLocalPixels unsaturated pixels are in the window.
+bool RefineOnBeam(const cv::Mat& image,
+                  const cv::Mat& bad,
+                  const cv::Mat& saturated,
+                  std::span<const cv::Point2d> other_starts,
+                  double background,
+                  double height,
+                  double beam_sigma_px,
+                  BeamFit* fit) {
+  std::vector<cv::Point2d> starts{cv::Point2d(fit->x_px, fit->y_px)};
+  starts.insert(starts.end(), other_starts.begin(), other_starts.end());
+  const int radius = std::min(
+      std::max(kMinLocalRadius, static_cast<int>(std::ceil(kLocalRadiusSigmas * fit->sigma_px))),
+      (kMaxBeamWindow - 1) / 2);
+  const int side = 2 * radius + 1;
+  if (image.cols < side || image.rows < side) return false;
+  const int cx = std::clamp(static_cast<int>(std::floor(fit->x_px)), radius, image.cols - 1 - radius);
+  const int cy = std::clamp(static_cast<int>(std::floor(fit->y_px)), radius, image.rows - 1 - radius);
+  const cv::Rect window(cx - radius, cy - radius, side, side);
+  std::vector<BeamPixel> pixels;
+  pixels.reserve(window.area());
+  int unsaturated = 0;
+  for (int y = window.y; y < window.y + window.height; ++y) {
+    const float* row = image.ptr<float>(y);
+    const uint8_t* sat_row = saturated.ptr<uint8_t>(y);
+    const uint8_t* bad_row = bad.empty() ? nullptr : bad.ptr<uint8_t>(y);
+    for (int x = window.x; x < window.x + window.width; ++x) {
+      if ((bad_row && bad_row[x]) || !std::isfinite(row[x])) continue;
+      pixels.push_back({x, y, row[x], sat_row[x] != 0});
+      if (!sat_row[x]) ++unsaturated;
+    }
+  }
+  if (unsaturated < kMinLocalPixels) return false;
+  // The reference of the parameters: the beam fit's centre.
+  const double x0 = fit->x_px, y0 = fit->y_px;
+  const double sigma =
+      beam_sigma_px > 0.0
+          ? beam_sigma_px
+          : std::clamp(fit->sigma_px, 1.01 * kMinBeamSigmaPx, 0.99 * kMaxLocalSigmaPx);
+  const LocalBeamCost cost(pixels, window, x0, y0, background, height, beam_sigma_px);
+  ceres::TinySolver<LocalBeamCost> solver;
+  solver.options.max_num_iterations = kMaxBeamIterations;
+  solver.options.parameter_tolerance = 1e-4;
+  solver.options.function_tolerance = 1e-14;
+  solver.options.gradient_tolerance = 1e-14;
+  LocalBeamCost::Parameters best;
+  double best_cost = std::numeric_limits<double>::infinity();
+  for (const cv::Point2d& start : starts) {
+    // The linear parameters (A/h, c0..c5) at the start, saturated pixels at their clipped value.
+    double gx[kMaxBeamWindow], gy[kMaxBeamWindow], unused_c[kMaxBeamWindow],
+        unused_s[kMaxBeamWindow];
+    BeamCost::Masses(window.x, window.width, start.x, sigma, gx, unused_c, unused_s);
+    BeamCost::Masses(window.y, window.height, start.y, sigma, gy, unused_c, unused_s);
+    using Linear = Eigen::Matrix<double, 7, 1>;
+    Eigen::Matrix<double, 7, 7> ata = Eigen::Matrix<double, 7, 7>::Zero();
+    Linear atb = Linear::Zero();
+    for (const BeamPixel& px : pixels) {
+      const double u = px.x + 0.5 - x0, v = px.y + 0.5 - y0;
+      Linear row;
+      row << gx[px.x - window.x] * gy[px.y - window.y], 1.0, u, v, u * u, u * v, v * v;
+      ata += row * row.transpose();
+      atb += row * ((px.value - background) / height);
+    }
+    const Linear lin = ata.ldlt().solve(atb);
+    if (!lin.allFinite() || !(lin[0] > 0.0)) continue;
+    LocalBeamCost::Parameters p;
+    p << start.x - x0, start.y - y0, std::log(lin[0]), std::log(sigma), lin.tail<6>();
+    solver.Solve(cost, &p);
+    fit->iterations += solver.summary.iterations;
+    const double c = cost.Evaluate(p);
+    // A fit that runs away from its start is no refinement.
+    if (!p.allFinite() || !std::isfinite(c) ||
+        std::hypot(x0 + p[0] - start.x, y0 + p[1] - start.y) > kMaxLocalMovePx)
+      continue;
+    if (c < best_cost) {
+      best_cost = c;
+      best = p;
+    }
+  }
+  if (!std::isfinite(best_cost)) return false;
+  // The beam fit stays where it explains the window's pixels at least as well.
+  const double beam_cost =
+      BeamCost(pixels, window, fit->x0, fit->y0, background, height).Evaluate(fit->params);
+  if (beam_cost <= best_cost) return false;
+  // And where the local model's reflection is no spot: less than kMinLocalReflectionShare of the
+  // model at its brightest pixel (the glow's rise by the edge of a spot outside the frame).
+  const double fitted_sigma = beam_sigma_px > 0.0 ? beam_sigma_px : std::exp(best[3]);
+  double gx[kMaxBeamWindow], gy[kMaxBeamWindow], unused_c[kMaxBeamWindow],
+      unused_s[kMaxBeamWindow];
+  BeamCost::Masses(window.x, window.width, x0 + best[0], fitted_sigma, gx, unused_c, unused_s);
+  BeamCost::Masses(window.y, window.height, y0 + best[1], fitted_sigma, gy, unused_c, unused_s);
+  double brightest = -std::numeric_limits<double>::infinity(), share = 0.0;
+  for (const BeamPixel& px : pixels) {
+    const double u = px.x + 0.5 - x0, v = px.y + 0.5 - y0;
+    const double reflection = std::exp(best[2]) * gx[px.x - window.x] * gy[px.y - window.y];
+    const double m = reflection + best[4] + best[5] * u + best[6] * v + best[7] * u * u +
+                     best[8] * u * v + best[9] * v * v;
+    if (m > brightest) {
+      brightest = m;
+      share = reflection / m;
+    }
+  }
+  if (!(share >= kMinLocalReflectionShare)) return false;
+  fit->x_px = x0 + best[0];
+  fit->y_px = y0 + best[1];
+  fit->sigma_px = fitted_sigma;
   return true;
 }
 
@@ -611,6 +835,8 @@ bool SpotDetectorOptions::Check(std::string* why) const {
     return fail("max_bad_pixel_fraction must be in [0, 1]");
   if (!(window_sigma_px >= 0.5 && window_sigma_px <= 10.0))
     return fail("window_sigma_px must be in [0.5, 10]");
+  if (!(beam_sigma_px == 0.0 || (beam_sigma_px >= 0.25 && beam_sigma_px <= 4.0)))
+    return fail("beam_sigma_px must be 0 (fitted) or in [0.25, 4]");
   if (max_iterations < 1) return fail("max_iterations must be at least 1");
   if (!(tolerance_px > 0.0)) return fail("tolerance_px must be > 0");
   return true;
@@ -628,7 +854,8 @@ std::ostream& operator<<(std::ostream& os, const SpotDetectorOptions& o) {
             << ", max_saturated_elongation=" << o.max_saturated_elongation
             << ", rim_min_fraction=" << o.rim_min_fraction
             << ", max_bad_pixel_fraction=" << o.max_bad_pixel_fraction
-            << ", window_sigma_px=" << o.window_sigma_px << "}";
+            << ", window_sigma_px=" << o.window_sigma_px << ", beam_sigma_px=" << o.beam_sigma_px
+            << "}";
 }
 
 std::string_view ToString(SpotStatus status) {
@@ -861,8 +1088,18 @@ SpotDetection DetectSpot(const Frame& frame, const SpotDetectorOptions& options)
                 kSaturatedBeamRadius,
                 /*all_starts_within_px=*/std::numeric_limits<double>::infinity(),
                 &fit)) {
+      const std::array refine_starts{plateau_centroid};
+      RefineOnBeam(image,
+                   bad,
+                   saturated,
+                   refine_starts,
+                   background,
+                   clip - background,
+                   options.beam_sigma_px,
+                   &fit);
       x = fit.x_px;
       y = fit.y_px;
+      result.beam_sigma_px = fit.sigma_px;
       result.iterations = fit.iterations;
     }
     return Located(x, y, image.size(), &result);
@@ -897,11 +1134,26 @@ SpotDetection DetectSpot(const Frame& frame, const SpotDetectorOptions& options)
               radius,
               /*all_starts_within_px=*/kAllStartsWithinPx,
               &fit)) {
+    const std::array refine_starts{starts[1]};
+    RefineOnBeam(
+        image, bad, saturated, refine_starts, background, height, options.beam_sigma_px, &fit);
     x = fit.x_px;
     y = fit.y_px;
+    result.beam_sigma_px = fit.sigma_px;
     result.iterations += fit.iterations;
   }
   return Located(x, y, image.size(), &result);
+}
+
+double SweepBeamSigma(std::span<const SpotDetection> detections) {
+  std::vector<double> sigmas;
+  for (const SpotDetection& d : detections)
+    if (d.found() && !d.saturated && !d.clipped_by_edge && std::isfinite(d.beam_sigma_px))
+      sigmas.push_back(d.beam_sigma_px);
+  if (static_cast<int>(sigmas.size()) < kMinBeamSigmaSpots) return 0.0;
+  const auto mid = sigmas.begin() + static_cast<std::ptrdiff_t>(sigmas.size() / 2);
+  std::nth_element(sigmas.begin(), mid, sigmas.end());
+  return std::clamp(*mid, 0.25, 4.0);
 }
 
 }  // namespace lucent

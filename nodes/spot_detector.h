@@ -75,6 +75,7 @@
 
 #include <limits>
 #include <ostream>
+#include <span>
 #include <string>
 #include <string_view>
 
@@ -112,6 +113,9 @@ struct SpotDetectorOptions {
   // Smallest standard deviation of the refinement's Gaussian window, in pixels; the window
   // grows to the spot's own sigma (from its half-maximum area) for wider spots.
   double window_sigma_px = 1.0;
+  // The laser beam's sigma in pixels where it is known (the same in every frame of a sweep): the
+  // local refinement then holds the reflection to it. 0 = fitted in each frame.
+  double beam_sigma_px = 0.0;
   // Most iterations of the refinement.
   int max_iterations = 100;
   // The refinement stops when the centre moves less than this (pixels).
@@ -167,6 +171,8 @@ struct SpotDetection {
   int saturated_line_px = 0;
   // Pixel values (pixel x channel) that were NaN or Inf.
   int non_finite_values = 0;
+  // The reflection's sigma in pixels (the option's where it is set; NaN when no beam was fitted).
+  double beam_sigma_px = std::numeric_limits<double>::quiet_NaN();
   // True when the spot's window reaches the frame's border: the centre is less accurate.
   bool clipped_by_edge = false;
   // Iterations the refinement took (0 for saturated spots, 1 when the rim fit was used).
@@ -181,5 +187,11 @@ std::ostream& operator<<(std::ostream& os, const SpotDetection& detection);
 // throws DataError for a frame whose size and pixel count disagree or that has no pixels, and
 // ConfigError when the options fail Check().
 SpotDetection DetectSpot(const Frame& frame, const SpotDetectorOptions& options);
+
+// The laser beam's sigma of a sweep (SpotDetectorOptions::beam_sigma_px) from detections of some
+// of its frames made without one: the median fitted sigma of the found, unsaturated spots whose
+// window the edge does not cut; 0 (fitted per frame) when fewer than kMinBeamSigmaSpots are.
+inline constexpr int kMinBeamSigmaSpots = 5;
+double SweepBeamSigma(std::span<const SpotDetection> detections);
 
 }  // namespace lucent

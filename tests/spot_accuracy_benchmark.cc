@@ -42,6 +42,9 @@ double ThreadCpuSeconds() {
 
 // Frames whose error exceeds this are listed (--list-over PX); infinity = none.
 double list_over_px = INFINITY;
+// --fit-sigma: the beam's sigma fitted in every frame rather than estimated from the first ones.
+bool fit_sigma = false;
+constexpr size_t kBeamSigmaFrames = 32;
 
 void Measure(const std::string& name, const std::string& dir) {
   const SweepManifest manifest = LoadSweepManifest(dir);
@@ -55,6 +58,13 @@ void Measure(const std::string& name, const std::string& dir) {
   SpotDetectorOptions options = FitConfig{}.detection;
   if (manifest.saturation) options.saturation = *manifest.saturation;
   if (manifest.noise_floor) options.noise_floor = *manifest.noise_floor;
+  // The beam's sigma from the first frames, as `lucent fit` estimates it (--fit-sigma: per frame).
+  if (!fit_sigma) {
+    std::vector<SpotDetection> first_spots;
+    for (size_t i = 0; i < std::min<size_t>(manifest.frames.size(), kBeamSigmaFrames); ++i)
+      first_spots.push_back(DetectSpot(ReadExrFrame(manifest.frames[i], manifest.channels), options));
+    options.beam_sigma_px = SweepBeamSigma(first_spots);
+  }
   SpotAccuracy accuracy;
   std::map<std::string, int> spotless;  // frames without a true spot, by status
   double detect_s = 0.0;
@@ -83,7 +93,10 @@ void Measure(const std::string& name, const std::string& dir) {
             << frames << " frames of " << first.width << " x " << first.height << " px, "
             << first.num_channels() << " channels; detection " << frames / detect_s
             << " frames/s (thread CPU, " << 1e6 * detect_s / frames << " us per frame, "
-            << static_cast<double>(iterations) / frames << " iterations per frame)\n"
+            << static_cast<double>(iterations) / frames << " iterations per frame), beam sigma "
+            << (options.beam_sigma_px > 0.0 ? std::to_string(options.beam_sigma_px) + " px"
+                                            : std::string("fitted per frame"))
+            << "\n"
             << accuracy << "\n";
   for (const auto& [status, n] : spotless)
     std::cout << "frames without a true spot (" << status << "): " << n << "\n";
@@ -97,6 +110,8 @@ int main(int argc, char** argv) {
   for (int i = 1; i < argc; ++i) {
     if (std::string(argv[i]) == "--list-over" && i + 1 < argc) {
       list_over_px = std::atof(argv[++i]);
+    } else if (std::string(argv[i]) == "--fit-sigma") {
+      fit_sigma = true;
     } else {
       dirs.push_back(argv[i]);
     }
