@@ -177,6 +177,13 @@ int RunFitCommand(const FitArgs& args) {
                  static_cast<long long>(summary.frames_skipped -
                                         static_cast<int64_t>(summary.skipped_frames.size())),
                  args.run_path.c_str());
+  char sigma_text[64];
+  std::snprintf(sigma_text,
+                sizeof(sigma_text),
+                "%.3g px%s",
+                summary.beam_sigma_px,
+                summary.beam_sigma_estimated ? " (estimated)" : "");
+  const std::string beam_sigma = summary.beam_sigma_px > 0.0 ? sigma_text : "fitted per frame";
   const int64_t skipped = summary.frames_no_spot + summary.frames_multiple_spots +
                           summary.frames_saturated_blob + summary.frames_unreadable +
                           summary.frames_bad_data + summary.frames_outside;
@@ -185,7 +192,7 @@ int RunFitCommand(const FitArgs& args) {
                "several spots, %lld saturated blob, %lld unreadable, %lld bad data, %lld "
                "outside); %lld of %lld %s lit, %lld samples; %lld fits (%lld failed, %lld "
                "anisotropic skipped as isotropic, %lld channel fits merged); noise floor %.4g%s; "
-               "%.1f s, peak memory %.0f MiB -> %s\n",
+               "beam sigma %s; %.1f s, peak memory %.0f MiB -> %s\n",
                static_cast<long long>(summary.frames),
                static_cast<long long>(summary.frames_used),
                static_cast<long long>(summary.frames_superseded),
@@ -206,6 +213,7 @@ int RunFitCommand(const FitArgs& args) {
                static_cast<long long>(summary.fitting.channel_fits_merged),
                summary.noise_floor,
                summary.noise_floor_estimated ? " (estimated)" : "",
+               beam_sigma.c_str(),
                summary.seconds,
                PeakMemoryMiB(),
                args.run_path.c_str());

@@ -34,6 +34,10 @@ namespace {
 namespace flow = tbb::flow;
 using Clock = std::chrono::steady_clock;
 
+// The laser beam's sigma is estimated from the spots of this many frames, evenly spaced over the
+// sweep (the first rows of a raster sweep all lie by the edge).
+constexpr int kBeamSigmaFrames = 64;
+
 // The fit stage's counters, kept in the run file's progress record so a resumed run reports the
 // whole run.
 const std::vector<std::string> kCounterNames = {"fit_points",
@@ -345,13 +349,13 @@ std::string SweepFingerprint(const std::string& sweep_dir, const SweepManifest& 
 
 std::ostream& operator<<(std::ostream& os, const FitRunSummary& s) {
   os << "FitRunSummary{frames=" << s.frames << " (spot " << s.frames_spot << ", used "
-     << s.frames_used << ", superseded " << s.frames_superseded << ", outside "
-     << s.frames_outside << ", no spot " << s.frames_no_spot << ", multiple spots "
-     << s.frames_multiple_spots << ", saturated blob " << s.frames_saturated_blob
-     << ", unreadable " << s.frames_unreadable << ", bad data " << s.frames_bad_data
-     << "), points=" << s.points << "/" << s.pixels << ", samples=" << s.samples << ", "
-     << s.fitting << ", noise_floor=" << s.noise_floor
-     << (s.noise_floor_estimated ? " (estimated)" : "") << ", seconds=" << s.seconds
+     << s.frames_used << ", superseded " << s.frames_superseded << ", outside " << s.frames_outside
+     << ", no spot " << s.frames_no_spot << ", multiple spots " << s.frames_multiple_spots
+     << ", saturated blob " << s.frames_saturated_blob << ", unreadable " << s.frames_unreadable
+     << ", bad data " << s.frames_bad_data << "), points=" << s.points << "/" << s.pixels
+     << ", samples=" << s.samples << ", " << s.fitting << ", noise_floor=" << s.noise_floor
+     << (s.noise_floor_estimated ? " (estimated)" : "") << ", beam_sigma_px=" << s.beam_sigma_px
+     << (s.beam_sigma_estimated ? " (estimated)" : "") << ", seconds=" << s.seconds
      << (s.stopped ? ", stopped" : "") << "}";
   return os;
 }
@@ -438,6 +442,27 @@ FitRunSummary RunFit(const FitRunOptions& options) {
   }
   summary.noise_floor = noise_floor;
 
+  // The detector's options, with what the sweep says: saturation, noise floor and, unless the
+  // config sets it, the laser beam's sigma from the spots of kBeamSigmaFrames frames spread over
+  // the sweep (deterministic, so a resumed run finds the same value).
+  SpotDetectorOptions detect = config.detection;
+  detect.saturation = saturation;
+  detect.noise_floor = noise_floor;
+  if (!is_mesh && detect.beam_sigma_px == 0.0) {
+    SpotDetectorOptions per_frame = detect;
+    std::vector<SpotDetection> sampled_spots;
+    const size_t n = std::min(paths.size(), static_cast<size_t>(kBeamSigmaFrames));
+    for (size_t k = 0; k < n; ++k) {
+      FrameStatus status;
+      if (const std::optional<Frame> frame =
+              DecodeFrame(paths[k * paths.size() / n], manifest.channels, field, &status))
+        sampled_spots.push_back(DetectSpot(*frame, per_frame));
+    }
+    detect.beam_sigma_px = SweepBeamSigma(sampled_spots);
+    summary.beam_sigma_estimated = detect.beam_sigma_px > 0.0;
+  }
+  summary.beam_sigma_px = is_mesh ? 0.0 : detect.beam_sigma_px;
+
   RunInfo info;
   info.sweep_fingerprint = SweepFingerprint(options.sweep_dir, manifest);
   // The config's identity without the settings that do not change the results (threads, the
@@ -468,9 +493,6 @@ FitRunSummary RunFit(const FitRunOptions& options) {
   const int commit_every = config.pipeline.commit_every;
 
   // 1. Detection, from the first frame the run file has not committed.
-  SpotDetectorOptions detect = config.detection;
-  detect.saturation = saturation;
-  detect.noise_floor = noise_floor;
   const int64_t first_frame = run.NumFrames();
   if (first_frame < summary.frames && !stopped()) {
     flow::graph g;

@@ -4,7 +4,9 @@
 // (storage/run_file.h) as the single source of truth.
 //
 //   0. set-up      the first frames give the field, channels and, when sweep.yaml has none,
-//                  the noise floor (nodes/noise_floor.h); the run file is created or resumed.
+//                  the noise floor (nodes/noise_floor.h); when the config sets none, the laser
+//                  beam's sigma (SweepBeamSigma of nodes/spot_detector.h); the run file is
+//                  created or resumed.
 //   1. detection   input (frame index) -> limiter -> decode + DetectSpot (parallel)
 //                  -> sequencer (frame order) -> writer (frames table, commits) -> decrement.
 //   2. selection   every frame with a spot is offered in index order (nodes/selection.h): the
@@ -94,6 +96,10 @@ struct FitRunSummary {
   // The noise floor used, and whether it was estimated.
   double noise_floor = 0.0;
   bool noise_floor_estimated = false;
+  // The laser beam's sigma (pixels) the detector held its fits to, and whether it was estimated
+  // from frames spread over the sweep; 0 when fitted per frame (too few clean spots; meshes).
+  double beam_sigma_px = 0.0;
+  bool beam_sigma_estimated = false;
   // Per variant, in config order.
   std::vector<VariantSpec> variants;
   std::vector<VariantSummary> variant_summary;

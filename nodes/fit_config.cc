@@ -37,6 +37,7 @@ std::vector<Section> Sections(FitConfig& c) {
         {"max_saturated_elongation", &d.max_saturated_elongation},
         {"max_bad_pixel_fraction", &d.max_bad_pixel_fraction},
         {"window_sigma_px", &d.window_sigma_px},
+        {"beam_sigma_px", &d.beam_sigma_px},
         {"max_iterations", &d.max_iterations},
         {"tolerance_px", &d.tolerance_px}}},
       {"noise",

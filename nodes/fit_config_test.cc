@@ -31,6 +31,14 @@ TEST(FitConfig, DefaultsSpelledOutHaveTheDefaultFingerprint) {
             "x.yaml: mesh: max_falloff_edges must be > 0 and finite");
 }
 
+TEST(FitConfig, TheBeamSigmaIsAKeyOfDetection) {
+  EXPECT_EQ(ParseFitConfig("detection: {beam_sigma_px: 0.7}\n", "x.yaml").detection.beam_sigma_px,
+            0.7);
+  EXPECT_EQ(FitConfig{}.detection.beam_sigma_px, 0.0);  // estimated from the sweep
+  EXPECT_EQ(ErrorOf([] { ParseFitConfig("detection: {beam_sigma_px: 9}\n", "x.yaml"); }),
+            "x.yaml: detection: beam_sigma_px must be 0 (fitted) or in [0.25, 4]");
+}
+
 TEST(FitConfig, EveryPresetLoadsAndDiffersFromTheDefault) {
   const std::string dir = std::string(std::getenv("LUCENT_SOURCE_DIR")) + "/configs/fit/";
   int presets = 0;

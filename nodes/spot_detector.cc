@@ -237,7 +237,9 @@ constexpr std::array kGlowWidthGridPx{1.5, 4.0, 10.0};
 // opposite signs, a reflection and a glow could cancel each other anywhere), and the parameters
 // are kept to sigma >= kMinBeamSigmaPx, l >= kMinGlowWidthPx, l >= kMinGlowToBeamWidth sigma
 // (else the glow could play the reflection) and e1^2 + e2^2 < 0.81: outside, the cost is
-// infinite, which makes Levenberg-Marquardt reject the step.
+// infinite, which makes Levenberg-Marquardt reject the step. With a fixed sigma (the sweep's
+// beam, SpotDetectorOptions::beam_sigma_px) the reflection's sigma is that, whatever p[3] holds,
+// and the Jacobian's column of ln sigma is zero.
 class BeamCost {
  public:
   static constexpr int kNumParameters = 9;
@@ -248,8 +250,16 @@ class BeamCost {
            double x0,
            double y0,
            double background,
-           double scale)
-      : pixels_(pixels), window_(window), x0_(x0), y0_(y0), b_(background), inv_h_(1.0 / scale) {}
+           double scale,
+           double fixed_sigma_px = 0.0)
+      : pixels_(pixels),
+        window_(window),
+        x0_(x0),
+        y0_(y0),
+        b_(background),
+        inv_h_(1.0 / scale),
+        log_fixed_sigma_(fixed_sigma_px > 0.0 ? std::log(fixed_sigma_px) : 0.0),
+        fixed_sigma_(fixed_sigma_px > 0.0) {}
 
   // The sum of squared residuals at p (infinity outside the bounds); with `residuals` (n) and
   // `jacobian` (n x 9, column-major), also the residuals and their Jacobian there.
@@ -257,16 +267,17 @@ class BeamCost {
                   double* residuals = nullptr,
                   double* jacobian = nullptr) const {
     const int n = static_cast<int>(pixels_.size());
+    const double log_sigma = fixed_sigma_ ? log_fixed_sigma_ : p[3];
     // Outside the bounds (see above) the model is no beam.
-    if (!(p[3] > std::log(kMinBeamSigmaPx) && p[3] < std::log(20.0) &&
-          p[5] - p[3] > std::log(kMinGlowToBeamWidth) && p[5] > std::log(kMinGlowWidthPx) &&
+    if (!(log_sigma > std::log(kMinBeamSigmaPx) && log_sigma < std::log(20.0) &&
+          p[5] - log_sigma > std::log(kMinGlowToBeamWidth) && p[5] > std::log(kMinGlowWidthPx) &&
           p[5] < std::log(200.0) && p[7] * p[7] + p[8] * p[8] < 0.81 && p[2] < 30.0 &&
           p[4] < 30.0)) {
       if (residuals) std::fill_n(residuals, n, std::numeric_limits<double>::quiet_NaN());
       return std::numeric_limits<double>::infinity();
     }
     const double cx = x0_ + p[0], cy = y0_ + p[1];
-    const double sigma = std::exp(p[3]), l = std::exp(p[5]);
+    const double sigma = std::exp(log_sigma), l = std::exp(p[5]);
     // Per column and row: the Gaussian's mass over the pixel and its derivatives by the centre
     // and by ln sigma, from erf and the density at the pixel's two edges.
     double gx[kMaxBeamWindow], dgx_c[kMaxBeamWindow], dgx_s[kMaxBeamWindow];
@@ -313,8 +324,8 @@ class BeamCost {
       const double k5 = glow * q2 * pl * inv_l2 / u;  // B q^2 u^(-5/2) / l^2
       row << a * dgx_c[ix] * gy[iy] + glow * dq2_x * pl + 3.0 * k5 * ex,
           a * gx[ix] * dgy_c[iy] + glow * dq2_y * pl + 3.0 * k5 * ey, reflection,
-          a * (dgx_s[ix] * gy[iy] + gx[ix] * dgy_s[iy]), glow_value, 3.0 * k5 * re2, 1.0,
-          glow * dq2_e1 * pl - 1.5 * k5 * (dx * dx - dy * dy),
+          fixed_sigma_ ? 0.0 : a * (dgx_s[ix] * gy[iy] + gx[ix] * dgy_s[iy]), glow_value,
+          3.0 * k5 * re2, 1.0, glow * dq2_e1 * pl - 1.5 * k5 * (dx * dx - dy * dy),
           glow * dq2_e2 * pl - 3.0 * k5 * dx * dy;
       for (int k = 0; k < kNumParameters; ++k) jacobian[k * n + i] = row[k];
     }
@@ -328,6 +339,31 @@ class BeamCost {
   bool operator()(const double* p, double* residuals, double* jacobian) const {
     Evaluate(Eigen::Map<const Parameters>(p), residuals, jacobian);
     return true;
+  }
+
+  // The reflection's share of the model (above b) at the window's brightest model pixel.
+  double ReflectionShare(const Parameters& p) const {
+    const double cx = x0_ + p[0], cy = y0_ + p[1];
+    const double sigma = std::exp(fixed_sigma_ ? log_fixed_sigma_ : p[3]), l = std::exp(p[5]);
+    double gx[kMaxBeamWindow], gy[kMaxBeamWindow], unused_c[kMaxBeamWindow],
+        unused_s[kMaxBeamWindow];
+    Masses(window_.x, window_.width, cx, sigma, gx, unused_c, unused_s);
+    Masses(window_.y, window_.height, cy, sigma, gy, unused_c, unused_s);
+    double brightest = -std::numeric_limits<double>::infinity(), share = 0.0;
+    for (const BeamPixel& px : pixels_) {
+      const double dx = px.x + 0.5 - cx, dy = px.y + 0.5 - cy;
+      const double ex = (1.0 + p[7]) * dx + p[8] * dy, ey = (1.0 - p[7]) * dy + p[8] * dx;
+      const double re2 = ex * dx + ey * dy, rr = dx * dx + dy * dy;
+      const double u = 1.0 + re2 / (l * l);
+      const double glow = std::exp(p[4]) * (rr > 1e-12 ? re2 / rr : 1.0) / (u * std::sqrt(u));
+      const double reflection = std::exp(p[2]) * gx[px.x - window_.x] * gy[px.y - window_.y];
+      const double m = reflection + glow + p[6];
+      if (m > brightest) {
+        brightest = m;
+        share = reflection / m;
+      }
+    }
+    return share;
   }
 
   // The mass of N(c, sigma^2) on [start + k, start + k + 1) for k < count, its derivative by c
@@ -352,8 +388,40 @@ class BeamCost {
  private:
   const std::vector<BeamPixel>& pixels_;
   cv::Rect window_;
-  double x0_, y0_, b_, inv_h_;
+  double x0_, y0_, b_, inv_h_, log_fixed_sigma_;
+  bool fixed_sigma_;
 };
+
+// A fitted centre less than this beyond the frame's edge is taken as on the edge (pixels).
+constexpr double kOutsideMarginPx = 0.2;
+// A beam fit by the edge whose reflection is less than this share of the model at the brightest
+// pixel (BeamFit::reflection_share) is also started kBeyondEdgeStartPx beyond the edge. Spots
+// inside the frame, by the edge, have 0.58-0.86 on the analytic scenes (reflection 1.4-2.5x
+// the glow); the glows of spots beyond the edge, fitted inside, 0-0.75, most below 0.35.
+constexpr double kBeyondStartShare = 0.5;
+constexpr int kBeyondEdgeStartPx = 1;
+
+// The point kBeyondEdgeStartPx beyond the edge of a frame of `size` nearest to p, level with p.
+cv::Point2d BeyondNearestEdge(const cv::Point2d& p, const cv::Size& size) {
+  const double w = size.width, h = size.height, d = kBeyondEdgeStartPx;
+  const std::array<double, 4> distance{p.x, w - p.x, p.y, h - p.y};
+  switch (std::min_element(distance.begin(), distance.end()) - distance.begin()) {
+    case 0:
+      return {-d, p.y};
+    case 1:
+      return {w + d, p.y};
+    case 2:
+      return {p.x, -d};
+    default:
+      return {p.x, h + d};
+  }
+}
+
+// True when (x_px, y_px) lies inside a frame of `size` or less than kOutsideMarginPx beyond it.
+bool InsideFrame(double x_px, double y_px, const cv::Size& size) {
+  return x_px > -kOutsideMarginPx && y_px > -kOutsideMarginPx &&
+         x_px < size.width + kOutsideMarginPx && y_px < size.height + kOutsideMarginPx;
+}
 
 // The beam fit's result in frame units.
 struct BeamFit {
@@ -362,9 +430,13 @@ struct BeamFit {
   // The reflection's sigma (pixels).
   double sigma_px = 0.0;
   int iterations = 0;
-  // The fitted parameters of BeamCost and their reference (x0, y0).
+  // The fitted parameters of BeamCost and their reference (x0, y0), and the cost there.
   Eigen::Matrix<double, 9, 1> params;
   double x0 = 0.0, y0 = 0.0;
+  double cost = 0.0;
+  // The reflection's share of the model at the brightest pixel (BeamCost::ReflectionShare, or
+  // the local model's after RefineOnBeam).
+  double reflection_share = 0.0;
 };
 
 // Fits the beam model (BeamCost) to the pixels of `window` that are not bad, from each of
@@ -374,7 +446,8 @@ struct BeamFit {
 // start that ends lowest wins (a start whose fit moves less than 0.5 px and ends at least
 // all_starts_within_px from the frame's edge ends the search). False when fewer than 10 unsaturated
 // pixels remain or the fit ends on no beam (a centre that moved more than max_move_px from the
-// first start, non-finite values).
+// first start to a place inside the frame, non-finite values); a fit that ran out of the frame
+// says the spot lies outside it.
 bool FitBeam(const cv::Mat& image,
              const cv::Mat& bad,
              const cv::Mat& saturated,
@@ -384,6 +457,7 @@ bool FitBeam(const cv::Mat& image,
              double height,
              double max_move_px,
              double all_starts_within_px,
+             double beam_sigma_px,
              BeamFit* fit) {
   std::vector<BeamPixel> pixels;
   pixels.reserve(window.area());
@@ -400,7 +474,7 @@ bool FitBeam(const cv::Mat& image,
   }
   if (static_cast<int>(pixels.size()) - saturated_pixels < 10) return false;
   const double x0 = starts[0].x, y0 = starts[0].y;
-  const BeamCost cost(pixels, window, x0, y0, background, height);
+  const BeamCost cost(pixels, window, x0, y0, background, height, beam_sigma_px);
   using Parameters = BeamCost::Parameters;
   ceres::TinySolver<BeamCost> solver;
   solver.options.max_num_iterations = kMaxBeamIterations;
@@ -412,11 +486,13 @@ bool FitBeam(const cv::Mat& image,
   double best_cost = std::numeric_limits<double>::infinity();
   int iterations = 0;
   for (const cv::Point2d& start : starts) {
-    // The linear parameters for each (sigma, l) of the grid.
     Parameters initial;
     double initial_cost = std::numeric_limits<double>::infinity();
-    // The linear parameters for each (sigma, l) of the grid.
-    for (double sigma : kBeamSigmaGridPx) {
+    // The linear parameters for each (sigma, l) of the grid (sigma: the sweep's where known).
+    const std::span<const double> sigma_grid = beam_sigma_px > 0.0
+                                                   ? std::span<const double>(&beam_sigma_px, 1)
+                                                   : std::span<const double>(kBeamSigmaGridPx);
+    for (double sigma : sigma_grid) {
       double gx[kMaxBeamWindow], gy[kMaxBeamWindow], unused_c[kMaxBeamWindow],
           unused_s[kMaxBeamWindow];
       BeamCost::Masses(window.x, window.width, start.x, sigma, gx, unused_c, unused_s);
@@ -474,14 +550,18 @@ bool FitBeam(const cv::Mat& image,
     if (std::hypot(cx - start.x, cy - start.y) < 0.5 && edge_px >= all_starts_within_px) break;
   }
   if (!std::isfinite(best_cost)) return false;
-  if (!best.allFinite() || std::hypot(best[0], best[1]) > max_move_px) return false;
+  if (!best.allFinite() || (std::hypot(best[0], best[1]) > max_move_px &&
+                            InsideFrame(x0 + best[0], y0 + best[1], image.size())))
+    return false;
   fit->x_px = x0 + best[0];
   fit->y_px = y0 + best[1];
-  fit->sigma_px = std::exp(best[3]);
+  fit->sigma_px = beam_sigma_px > 0.0 ? beam_sigma_px : std::exp(best[3]);
   fit->iterations = iterations;
   fit->params = best;
   fit->x0 = x0;
   fit->y0 = y0;
+  fit->cost = best_cost;
+  fit->reflection_share = cost.ReflectionShare(best);
   return true;
 }
 
@@ -548,8 +628,8 @@ class LocalBeamCost {
       if (residuals) residuals[i] = r;
       if (!jacobian) continue;
       row << a * dgx_c[ix] * gy[iy], a * gx[ix] * dgy_c[iy], reflection,
-          fixed_sigma ? 0.0 : a * (dgx_s[ix] * gy[iy] + gx[ix] * dgy_s[iy]), 1.0, u, v, u * u, u * v,
-          v * v;
+          fixed_sigma ? 0.0 : a * (dgx_s[ix] * gy[iy] + gx[ix] * dgy_s[iy]), 1.0, u, v, u * u,
+          u * v, v * v;
       for (int k = 0; k < kNumParameters; ++k) jacobian[k * n + i] = row[k];
     }
     return std::isfinite(sum_sq) ? sum_sq : std::numeric_limits<double>::infinity();
@@ -563,6 +643,27 @@ class LocalBeamCost {
     return true;
   }
 
+  // The reflection's share of the model (above b) at the window's brightest model pixel.
+  double ReflectionShare(const Parameters& p) const {
+    const double sigma = fixed_sigma_px_ > 0.0 ? fixed_sigma_px_ : std::exp(p[3]);
+    double gx[kMaxBeamWindow], gy[kMaxBeamWindow], unused_c[kMaxBeamWindow],
+        unused_s[kMaxBeamWindow];
+    BeamCost::Masses(window_.x, window_.width, x0_ + p[0], sigma, gx, unused_c, unused_s);
+    BeamCost::Masses(window_.y, window_.height, y0_ + p[1], sigma, gy, unused_c, unused_s);
+    double brightest = -std::numeric_limits<double>::infinity(), share = 0.0;
+    for (const BeamPixel& px : pixels_) {
+      const double u = px.x + 0.5 - x0_, v = px.y + 0.5 - y0_;
+      const double reflection = std::exp(p[2]) * gx[px.x - window_.x] * gy[px.y - window_.y];
+      const double m =
+          reflection + p[4] + p[5] * u + p[6] * v + p[7] * u * u + p[8] * u * v + p[9] * v * v;
+      if (m > brightest) {
+        brightest = m;
+        share = reflection / m;
+      }
+    }
+    return share;
+  }
+
  private:
   const std::vector<BeamPixel>& pixels_;
   cv::Rect window_;
@@ -573,15 +674,20 @@ class LocalBeamCost {
 // kMinLocalRadius pixels (5 x 5 for a beam of sigma <= 0.8 px).
 constexpr double kLocalRadiusSigmas = 2.5;
 constexpr int kMinLocalRadius = 2;
-// The refinement needs this many unsaturated pixels (the model has ten parameters).
+// The refinement needs this many unsaturated pixels (the model has ten parameters), and at most
+// this many saturated ones: a larger plateau hides the reflection's bell, and the beam fit, which
+// also uses the rim around it, does better (spot_detector_test.cc, a reflection 5x the glow
+// saturated at a quarter of its peak, 5-6 px plateaus: border 0.16 px RMS refined, 0.05 not).
 constexpr int kMinLocalPixels = 16;
+constexpr int kMaxLocalSaturatedPx = 4;
 // A refinement that moves the centre farther than this from its start (pixels) is no refinement.
 constexpr double kMaxLocalMovePx = 1.0;
-// The local model's reflection must be at least this share of the model at its brightest pixel.
-// Measured: true spots at physical brightness (reflection 1-5x the glow beside it) >= 0.40 on
-// the frames of spot_detector_test.cc and >= 0.52 on the analytic scenes; the glow of a spot up
-// to 2 px beyond the edge, fitted as a reflection in the outermost row, 0.21.
-constexpr double kMinLocalReflectionShare = 0.3;
+// A spot's reflection must be at least this share of the model at its brightest pixel (the local
+// model's, or the beam fit's). Measured: true spots at physical brightness (reflection 1-5x the
+// glow beside it) >= 0.40 on the frames of spot_detector_test.cc and >= 0.58 (all but 3 of 4,960)
+// on the analytic scenes; the glow of a spot 1-3 px beyond the edge, fitted as a reflection in
+// the outermost rows, 0-0.35.
+constexpr double kMinReflectionShare = 0.3;
 
 // The refinement (see the header, step 5): the local beam model (LocalBeamCost) over the square of
 // half-width max(kMinLocalRadius, kLocalRadiusSigmas * sigma) around the pixel that holds the beam
@@ -590,8 +696,9 @@ constexpr double kMinLocalReflectionShare = 0.3;
 // when > 0 (then held), else the beam fit's. The lowest cost of the fits that end within
 // kMaxLocalMovePx of their start replaces the beam fit's centre (and sigma) in *fit, unless the
 // beam fit explains the window's pixels at least as well or the local reflection is less than
-// kMinLocalReflectionShare of the model at its brightest pixel. False (nothing changed) then, or
-// when fewer than kMinLocalPixels unsaturated pixels are in the window.
+// kMinReflectionShare of the model at its brightest pixel. False (nothing changed) then, or
+// when fewer than kMinLocalPixels unsaturated or more than kMaxLocalSaturatedPx saturated pixels
+// are in the window.
 bool RefineOnBeam(const cv::Mat& image,
                   const cv::Mat& bad,
                   const cv::Mat& saturated,
@@ -607,8 +714,10 @@ bool RefineOnBeam(const cv::Mat& image,
       (kMaxBeamWindow - 1) / 2);
   const int side = 2 * radius + 1;
   if (image.cols < side || image.rows < side) return false;
-  const int cx = std::clamp(static_cast<int>(std::floor(fit->x_px)), radius, image.cols - 1 - radius);
-  const int cy = std::clamp(static_cast<int>(std::floor(fit->y_px)), radius, image.rows - 1 - radius);
+  const int cx =
+      std::clamp(static_cast<int>(std::floor(fit->x_px)), radius, image.cols - 1 - radius);
+  const int cy =
+      std::clamp(static_cast<int>(std::floor(fit->y_px)), radius, image.rows - 1 - radius);
   const cv::Rect window(cx - radius, cy - radius, side, side);
   std::vector<BeamPixel> pixels;
   pixels.reserve(window.area());
@@ -623,7 +732,9 @@ bool RefineOnBeam(const cv::Mat& image,
       if (!sat_row[x]) ++unsaturated;
     }
   }
-  if (unsaturated < kMinLocalPixels) return false;
+  if (unsaturated < kMinLocalPixels ||
+      static_cast<int>(pixels.size()) - unsaturated > kMaxLocalSaturatedPx)
+    return false;
   // The reference of the parameters: the beam fit's centre.
   const double x0 = fit->x_px, y0 = fit->y_px;
   const double sigma =
@@ -671,32 +782,23 @@ bool RefineOnBeam(const cv::Mat& image,
     }
   }
   if (!std::isfinite(best_cost)) return false;
-  // The beam fit stays where it explains the window's pixels at least as well.
+  // The beam fit stays where it explains the window's pixels at least as well, its reflection
+  // held to the refinement's sigma where that is the sweep's (so that the two differ only in
+  // what lies under the reflection: a glow or a quadratic surface; the saturated beam fit's
+  // sigma is free).
   const double beam_cost =
-      BeamCost(pixels, window, fit->x0, fit->y0, background, height).Evaluate(fit->params);
+      BeamCost(pixels, window, fit->x0, fit->y0, background, height, beam_sigma_px)
+          .Evaluate(fit->params);
   if (beam_cost <= best_cost) return false;
-  // And where the local model's reflection is no spot: less than kMinLocalReflectionShare of the
+  // And where the local model's reflection is no spot: less than kMinReflectionShare of the
   // model at its brightest pixel (the glow's rise by the edge of a spot outside the frame).
   const double fitted_sigma = beam_sigma_px > 0.0 ? beam_sigma_px : std::exp(best[3]);
-  double gx[kMaxBeamWindow], gy[kMaxBeamWindow], unused_c[kMaxBeamWindow],
-      unused_s[kMaxBeamWindow];
-  BeamCost::Masses(window.x, window.width, x0 + best[0], fitted_sigma, gx, unused_c, unused_s);
-  BeamCost::Masses(window.y, window.height, y0 + best[1], fitted_sigma, gy, unused_c, unused_s);
-  double brightest = -std::numeric_limits<double>::infinity(), share = 0.0;
-  for (const BeamPixel& px : pixels) {
-    const double u = px.x + 0.5 - x0, v = px.y + 0.5 - y0;
-    const double reflection = std::exp(best[2]) * gx[px.x - window.x] * gy[px.y - window.y];
-    const double m = reflection + best[4] + best[5] * u + best[6] * v + best[7] * u * u +
-                     best[8] * u * v + best[9] * v * v;
-    if (m > brightest) {
-      brightest = m;
-      share = reflection / m;
-    }
-  }
-  if (!(share >= kMinLocalReflectionShare)) return false;
+  const double share = cost.ReflectionShare(best);
+  if (!(share >= kMinReflectionShare)) return false;
   fit->x_px = x0 + best[0];
   fit->y_px = y0 + best[1];
   fit->sigma_px = fitted_sigma;
+  fit->reflection_share = share;
   return true;
 }
 
@@ -719,8 +821,6 @@ constexpr double kBeamRadiusSigmas = 4.0;
 // An unsaturated fit that ends within this of the frame's edge (pixels) is also started from the
 // peak pixel's centre.
 constexpr double kAllStartsWithinPx = 1.5;
-// A fitted centre less than this beyond the frame's edge is taken as on the edge (pixels).
-constexpr double kOutsideMarginPx = 0.2;
 
 // Ends a located spot: found when its centre lies inside the frame or less than kOutsideMarginPx
 // beyond its edge (then moved onto the edge: by the edge, and most in a corner, the fit errs by
@@ -728,8 +828,7 @@ constexpr double kOutsideMarginPx = 0.2;
 SpotDetection Located(double x_px, double y_px, const cv::Size& size, SpotDetection* result) {
   const double max_x = std::nextafter(static_cast<double>(size.width), 0.0);
   const double max_y = std::nextafter(static_cast<double>(size.height), 0.0);
-  const bool inside = x_px > -kOutsideMarginPx && y_px > -kOutsideMarginPx &&
-                      x_px < size.width + kOutsideMarginPx && y_px < size.height + kOutsideMarginPx;
+  const bool inside = InsideFrame(x_px, y_px, size);
   result->x_px = inside ? std::clamp(x_px, 0.0, max_x) : x_px;
   result->y_px = inside ? std::clamp(y_px, 0.0, max_y) : y_px;
   result->status = inside ? SpotStatus::kFound : SpotStatus::kOutside;
@@ -886,6 +985,7 @@ std::ostream& operator<<(std::ostream& os, const SpotDetection& d) {
      << ", noise_sigma=" << d.noise_sigma << ", blobs=" << d.num_blobs;
   if (d.saturated) os << ", saturated " << d.saturated_area_px << " px";
   if (d.clipped_by_edge) os << ", clipped by the edge";
+  if (std::isfinite(d.beam_sigma_px)) os << ", beam_sigma=" << d.beam_sigma_px << " px";
   if (d.hot_pixels > 0) os << ", hot_pixels=" << d.hot_pixels;
   if (d.saturated_line_px > 0) os << ", saturated_line_px=" << d.saturated_line_px;
   return os << ", non_finite=" << d.non_finite_values << ", iterations=" << d.iterations << "}";
@@ -1087,6 +1187,10 @@ SpotDetection DetectSpot(const Frame& frame, const SpotDetectorOptions& options)
                 clip - background,
                 kSaturatedBeamRadius,
                 /*all_starts_within_px=*/std::numeric_limits<double>::infinity(),
+                // (sigma free: held to the sweep's, the plateau's rim placed it worse on the
+                // frames of spot_detector_test.cc, skin1 glow 1x the reflection saturated at half
+                // its peak: border 0.094 px RMS held, 0.053 free; the refinement holds it.)
+                /*beam_sigma_px=*/0.0,
                 &fit)) {
       const std::array refine_starts{plateau_centroid};
       RefineOnBeam(image,
@@ -1123,24 +1227,63 @@ SpotDetection DetectSpot(const Frame& frame, const SpotDetectorOptions& options)
   BeamFit fit;
   // From the refined centroid and, by the edge (where that is pulled inwards), from the peak
   // pixel's centre.
-  const std::array starts{cv::Point2d(x, y), cv::Point2d(max_loc.x + 0.5, max_loc.y + 0.5)};
-  if (FitBeam(image,
-              bad,
-              saturated,
-              beam,
-              starts,
-              background,
-              height,
-              radius,
-              /*all_starts_within_px=*/kAllStartsWithinPx,
-              &fit)) {
-    const std::array refine_starts{starts[1]};
+  const cv::Point2d peak(max_loc.x + 0.5, max_loc.y + 0.5);
+  const std::array starts{cv::Point2d(x, y), peak};
+  bool fitted = FitBeam(image,
+                        bad,
+                        saturated,
+                        beam,
+                        starts,
+                        background,
+                        height,
+                        radius,
+                        /*all_starts_within_px=*/kAllStartsWithinPx,
+                        options.beam_sigma_px,
+                        &fit);
+  // Where the beam's sigma is known (so that a reflection is the beam's, not a wide share of the
+  // glow), a fit by the edge that found no clear reflection inside the frame (or none at all) is
+  // also started beyond the edge nearest to the peak: the glow of a spot outside the frame lies
+  // in another basin of the cost. The lower cost wins.
+  const bool known_beam = options.beam_sigma_px > 0.0;
+  if (known_beam && result.clipped_by_edge &&
+      (!fitted || (InsideFrame(fit.x_px, fit.y_px, image.size()) &&
+                   fit.reflection_share < kBeyondStartShare))) {
+    const std::array beyond_start{BeyondNearestEdge(peak, image.size())};
+    BeamFit beyond;
+    if (FitBeam(image,
+                bad,
+                saturated,
+                beam,
+                beyond_start,
+                background,
+                height,
+                radius + kBeyondEdgeStartPx,
+                /*all_starts_within_px=*/0.0,
+                options.beam_sigma_px,
+                &beyond) &&
+        (!fitted || beyond.cost < fit.cost)) {
+      beyond.iterations += fitted ? fit.iterations : 0;
+      fit = beyond;
+      fitted = true;
+    } else if (fitted) {
+      fit.iterations += beyond.iterations;
+    }
+  }
+  if (fitted) {
+    const std::array refine_starts{peak};
     RefineOnBeam(
         image, bad, saturated, refine_starts, background, height, options.beam_sigma_px, &fit);
     x = fit.x_px;
     y = fit.y_px;
     result.beam_sigma_px = fit.sigma_px;
     result.iterations += fit.iterations;
+    // A spot by the edge whose reflection (of the known beam) is too faint for the brightest
+    // pixel is the glow of a spot beyond the edge.
+    if (known_beam && result.clipped_by_edge && fit.reflection_share < kMinReflectionShare) {
+      Located(x, y, image.size(), &result);
+      result.status = SpotStatus::kOutside;
+      return result;
+    }
   }
   return Located(x, y, image.size(), &result);
 }

@@ -50,6 +50,22 @@
 //      the start. The centre may leave the frame: a spot whose centre lies outside it (only its
 //      glow in the frame) is `outside`; a centre less than 0.2 px beyond the edge is put on the
 //      edge and found (by the edge, and most in a corner, the fit errs by up to ~0.2 px).
+//      Where the sweep's beam sigma is known (SpotDetectorOptions::beam_sigma_px; `lucent fit`
+//      estimates it, SweepBeamSigma), the unsaturated fit holds sigma to it (the saturated one
+//      keeps it free), and a fit whose window the edge cuts and whose reflection is less than half
+//      of the model at the brightest pixel is also started 1 px beyond the edge nearest to the
+//      peak (the glow of a spot outside the frame lies in another basin of the cost): the lower
+//      cost wins. A fit that runs more than its window's half-width out of the frame says the
+//      spot lies outside it.
+//   5. The local refinement, for glows that the point-symmetric model cannot follow (a vein
+//      beside the spot): the reflection (sigma held where known) over a quadratic surface, on
+//      the max(5, 2.5 sigma)-pixel square around the centre's pixel (shifted inside the frame),
+//      from the beam fit's centre and the peak pixel's. It replaces the beam fit's centre when it
+//      ends within 1 px of its start and explains the square better than the beam model (its
+//      sigma, too, held) and its reflection is at least 0.3 of the model at the brightest pixel;
+//      never on plateaus of more than 4 saturated pixels (the beam fit's rim places those).
+//   6. By the edge, with the beam known: a spot whose reflection (of the model kept) is less
+//      than 0.3 of the brightest pixel is the glow of a spot beyond the edge: `outside`.
 //   Why a model: the centroid is unbiased only for a point-symmetric signal fully inside its
 //   window; at physical brightness (reflection peak 1-5x the glow beside it) the window that
 //   the edge cuts, or a plateau, leaves a bias of 0.1-0.5 px, which fitting both terms removes.
@@ -68,7 +84,10 @@
 // noise 1e-3 (0.004 with the centroid), 0.03 px at 1e-2; saturated 4x / 40x: 0.011 / 0.04 px
 // (the rim bell alone gave 0.001 / 0.0014 px there: the model's glow is not the frames'
 // direction-dependent one at the spot). Cost: 2.2-3x the centroid's (docs/performance.md,
-// "Spot detection accuracy").
+// "Spot detection accuracy"). On twelve analytic sweeps (docs/analytic.md; 20-32 px, the beam
+// sigma estimated): interior 0.011-0.038 px, edge 0.014-0.041 px, saturated 0.024-0.060 px RMS;
+// 2 of ~7,000 spots in the field skipped as `outside`; 5 of 47 spots 0.5-3 px beyond the edge
+// still located in the outermost pixels (docs/performance.md).
 // Positions are in SPEC.md §1 pixel units: the centre of pixel (c, r) is (c + 0.5, r + 0.5).
 
 #include "storage/frame.h"
@@ -114,7 +133,8 @@ struct SpotDetectorOptions {
   // grows to the spot's own sigma (from its half-maximum area) for wider spots.
   double window_sigma_px = 1.0;
   // The laser beam's sigma in pixels where it is known (the same in every frame of a sweep): the
-  // local refinement then holds the reflection to it. 0 = fitted in each frame.
+  // unsaturated beam fit and the local refinement then hold the reflection to it, and a spot by
+  // the edge without the beam's reflection is `outside` (steps 4-6). 0 = fitted in each frame.
   double beam_sigma_px = 0.0;
   // Most iterations of the refinement.
   int max_iterations = 100;

@@ -275,9 +275,14 @@ std::ostream& operator<<(std::ostream& os, const SplitErrors& e) {
             << e.outermost;
 }
 
-SplitErrors MeasureOverTheFrame(const SpotSceneOptions& scene, int count, uint64_t seed) {
+// beam_sigma_px: SpotDetectorOptions::beam_sigma_px (0: fitted in each frame).
+SplitErrors MeasureOverTheFrame(const SpotSceneOptions& scene,
+                                int count,
+                                uint64_t seed,
+                                double beam_sigma_px = 0.0) {
   SpotDetectorOptions options;
   options.saturation = scene.saturation;
+  options.beam_sigma_px = beam_sigma_px;
   std::mt19937_64 rng(seed);
   std::uniform_real_distribution<double> ux(0.0, scene.width), uy(0.0, scene.height);
   struct Sums {
@@ -356,6 +361,52 @@ TEST(SpotDetector, PhysicalBrightnessSaturatedSpotsWithinTargetRms) {
       EXPECT_LE(e.border.not_found, 1) << medium << " " << ratio << ": " << e;
     }
   }
+}
+
+TEST(SpotDetector, PhysicalBrightnessWithTheSweepsBeamSigmaWithinTargetRms) {
+  // As `lucent fit` detects: the refinement holds the reflection to the beam's sigma, known from
+  // the sweep (here the scenes' 0.8 px), unsaturated and saturated alike.
+  for (const std::string medium : {"marble", "skin1"}) {
+    for (auto [ratio, over] : {std::pair{1.0, 0.0}, {5.0, 0.0}, {1.0, 2.0}, {5.0, 4.0}}) {
+      const SpotSceneOptions scene = PhysicalScene(medium, ratio, over);
+      const SplitErrors e = MeasureOverTheFrame(scene, 100, 43, scene.reflection_sigma_px);
+      std::cout << medium << ", reflection " << ratio << "x glow, saturation " << over
+                << ", beam sigma given: " << e << "\n";
+      const double interior = over > 0.0 ? kPhysicalSaturatedRmsPx : kPhysicalInteriorRmsPx;
+      EXPECT_LT(e.interior.rms_px, interior) << medium << " " << ratio << ": " << e;
+      EXPECT_LT(e.border.rms_px, kPhysicalBorderRmsPx) << medium << " " << ratio << ": " << e;
+      EXPECT_EQ(e.interior.not_found, 0) << medium << " " << ratio << ": " << e;
+      EXPECT_LE(e.border.not_found, 1) << medium << " " << ratio << ": " << e;
+    }
+  }
+}
+
+TEST(SpotDetector, SweepBeamSigmaIsTheMedianOfCleanSpots) {
+  // Found, unsaturated spots inside the frame give the reflection's sigma (0.8 px)...
+  const SpotSceneOptions scene = PhysicalScene("marble", 2.0);
+  std::vector<SpotDetection> spots;
+  std::mt19937_64 rng(59);
+  std::uniform_real_distribution<double> u(6.0, 26.0);
+  for (int i = 0; i < 9; ++i) {
+    spots.push_back(DetectSpot(RenderSpotFrame(scene, u(rng), u(rng), 200 + i), {}));
+    ASSERT_TRUE(spots.back().found()) << spots.back();
+    EXPECT_NEAR(spots.back().beam_sigma_px, scene.reflection_sigma_px, 0.1) << spots.back();
+  }
+  EXPECT_NEAR(SweepBeamSigma(spots), scene.reflection_sigma_px, 0.05);
+  // ... saturated ones, those the edge cuts and those not found do not count (so eight wild ones
+  // leave the median where it was) ...
+  SpotDetection saturated = spots[0], by_the_edge = spots[0], outside = spots[0];
+  saturated.saturated = true;
+  by_the_edge.clipped_by_edge = true;
+  outside.status = SpotStatus::kOutside;
+  for (SpotDetection* d : {&saturated, &by_the_edge, &outside}) d->beam_sigma_px = 3.5;
+  std::vector<SpotDetection> mixed = spots;
+  for (int i = 0; i < 3; ++i) mixed.insert(mixed.end(), {saturated, by_the_edge, outside});
+  EXPECT_DOUBLE_EQ(SweepBeamSigma(mixed), SweepBeamSigma(spots));
+  // ... and fewer than kMinBeamSigmaSpots clean spots give none (fitted per frame).
+  spots.resize(kMinBeamSigmaSpots - 1);
+  EXPECT_EQ(SweepBeamSigma(spots), 0.0);
+  EXPECT_EQ(SweepBeamSigma({}), 0.0);
 }
 
 TEST(SpotDetector, PhysicalBrightnessGlowSaturatedInteriorWithinTargetRms) {
@@ -674,6 +725,14 @@ TEST(SpotDetector, BadOptionsAndMalformedFramesThrow) {
   EXPECT_NE(why.find("second_spot_ratio"), std::string::npos) << why;
   const Frame frame = RenderSpotFrame(MarbleScene(), 20.5, 21.5, 1);
   EXPECT_THROW(DetectSpot(frame, options), ConfigError);
+  for (double sigma : {-1.0, 0.1, 5.0, std::numeric_limits<double>::quiet_NaN()}) {
+    options = {};
+    options.beam_sigma_px = sigma;
+    EXPECT_FALSE(options.Check(&why)) << sigma;
+    EXPECT_NE(why.find("beam_sigma_px"), std::string::npos) << why;
+  }
+  options.beam_sigma_px = 0.7;
+  EXPECT_TRUE(options.Check(&why)) << why;
 
   Frame truncated = frame;
   truncated.pixels.resize(10);

@@ -44,7 +44,7 @@ double ThreadCpuSeconds() {
 double list_over_px = INFINITY;
 // --fit-sigma: the beam's sigma fitted in every frame rather than estimated from the first ones.
 bool fit_sigma = false;
-constexpr size_t kBeamSigmaFrames = 32;
+constexpr size_t kBeamSigmaFrames = 64;  // as graph/fit_run.cc
 
 void Measure(const std::string& name, const std::string& dir) {
   const SweepManifest manifest = LoadSweepManifest(dir);
@@ -55,15 +55,28 @@ void Measure(const std::string& name, const std::string& dir) {
     if (row.size() == 3 && row[0] != "frame")
       truth[std::stoi(row[0])] = SpotRow{std::stoi(row[0]), std::stod(row[1]), std::stod(row[2])};
   if (truth.empty()) throw DataError(dir + "/truth/spots.csv: no spots");
+  // truth/bad_frames.csv (analytic sweeps): frame,kind,object,x_px,y_px; the frames whose spot
+  // lies beyond the field.
+  std::map<int, SpotRow> off_field;
+  for (const std::vector<std::string>& row :
+       testing::ReadCsv((std::filesystem::path(dir) / "truth" / "bad_frames.csv").string()))
+    if (row.size() == 5 && row[1] == "off_field")
+      off_field[std::stoi(row[0])] =
+          SpotRow{std::stoi(row[0]), std::stod(row[3]), std::stod(row[4])};
+  int off_field_located = 0;
   SpotDetectorOptions options = FitConfig{}.detection;
   if (manifest.saturation) options.saturation = *manifest.saturation;
   if (manifest.noise_floor) options.noise_floor = *manifest.noise_floor;
-  // The beam's sigma from the first frames, as `lucent fit` estimates it (--fit-sigma: per frame).
+  // The beam's sigma from 64 frames spread over the sweep, as `lucent fit` estimates it
+  // (--fit-sigma: per frame).
   if (!fit_sigma) {
-    std::vector<SpotDetection> first_spots;
-    for (size_t i = 0; i < std::min<size_t>(manifest.frames.size(), kBeamSigmaFrames); ++i)
-      first_spots.push_back(DetectSpot(ReadExrFrame(manifest.frames[i], manifest.channels), options));
-    options.beam_sigma_px = SweepBeamSigma(first_spots);
+    std::vector<SpotDetection> sampled_spots;
+    const size_t n = std::min<size_t>(manifest.frames.size(), kBeamSigmaFrames);
+    for (size_t k = 0; k < n; ++k)
+      sampled_spots.push_back(DetectSpot(
+          ReadExrFrame(manifest.frames[k * manifest.frames.size() / n], manifest.channels),
+          options));
+    options.beam_sigma_px = SweepBeamSigma(sampled_spots);
   }
   SpotAccuracy accuracy;
   std::map<std::string, int> spotless;  // frames without a true spot, by status
@@ -82,6 +95,12 @@ void Measure(const std::string& name, const std::string& dir) {
     const auto it = truth.find(static_cast<int>(i));
     if (it == truth.end()) {
       ++spotless[std::string(ToString(d.status))];
+      if (const auto off = off_field.find(static_cast<int>(i));
+          off != off_field.end() && d.found()) {
+        ++off_field_located;
+        std::cout << "frame " << i << " beyond the field at (" << off->second.x_px << ", "
+                  << off->second.y_px << "): " << d << "\n";
+      }
       continue;
     }
     accuracy.Add(d, it->second.x_px, it->second.y_px);
@@ -98,6 +117,9 @@ void Measure(const std::string& name, const std::string& dir) {
                                             : std::string("fitted per frame"))
             << "\n"
             << accuracy << "\n";
+  if (!off_field.empty())
+    std::cout << "spots beyond the field located: " << off_field_located << " of "
+              << off_field.size() << "\n";
   for (const auto& [status, n] : spotless)
     std::cout << "frames without a true spot (" << status << "): " << n << "\n";
   std::cout << "\n";

@@ -14,6 +14,8 @@ fitting:
   wedge_restart_fraction: 0.02  # repeat an anisotropic fit from wedge starts when > 2 % stay rejected
   min_decay: 0                # keep a slowest term that decays little over the samples
   min_term_samples: 0         # keep a term visible at few samples (fast near-field terms)
+detection:
+  beam_sigma_px: 0            # the laser beam's sigma in px where known; 0: estimated from the sweep
 texture:
   min_noise_multiple: 10      # Eq. 6 uses medium intensities only
   max_saturation_fraction: 0.5
