@@ -69,6 +69,11 @@ add_dependencies(tests_mesh_pipeline lucent)
 set_tests_properties(tests/mesh_pipeline PROPERTIES TIMEOUT 600)
 
 # Lucent against scripts/scipy_fit.py --sweep on held-out spots (needs python3 with numpy/scipy).
+lucent_add_test(spot_accuracy SRCS spot_accuracy_test.cc
+  DEPS lucent_test_sweeps lucent_test_run lucent_storage yaml-cpp)
+add_dependencies(tests_spot_accuracy lucent)
+set_tests_properties(tests/spot_accuracy PROPERTIES TIMEOUT 600)
+
 lucent_add_test(scipy_baseline SRCS scipy_baseline_test.cc
   DEPS lucent_test_run lucent_storage nlohmann_json::nlohmann_json yaml-cpp OpenEXR::OpenEXR)
 add_dependencies(tests_scipy_baseline lucent)
