@@ -177,12 +177,13 @@ int RunFitCommand(const FitArgs& args) {
                  static_cast<long long>(summary.frames_skipped -
                                         static_cast<int64_t>(summary.skipped_frames.size())),
                  args.run_path.c_str());
-  char sigma_text[64];
+  char sigma_text[96];
   std::snprintf(sigma_text,
                 sizeof(sigma_text),
-                "%.3g px%s",
+                "%.3g px%s, reflection share %.2f",
                 summary.beam_sigma_px,
-                summary.beam_sigma_estimated ? " (estimated)" : "");
+                summary.beam_sigma_estimated ? " (estimated)" : "",
+                summary.reflection_share);
   const std::string beam_sigma = summary.beam_sigma_px > 0.0 ? sigma_text : "fitted per frame";
   const int64_t skipped = summary.frames_no_spot + summary.frames_multiple_spots +
                           summary.frames_saturated_blob + summary.frames_unreadable +

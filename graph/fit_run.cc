@@ -355,7 +355,8 @@ std::ostream& operator<<(std::ostream& os, const FitRunSummary& s) {
      << ", bad data " << s.frames_bad_data << "), points=" << s.points << "/" << s.pixels
      << ", samples=" << s.samples << ", " << s.fitting << ", noise_floor=" << s.noise_floor
      << (s.noise_floor_estimated ? " (estimated)" : "") << ", beam_sigma_px=" << s.beam_sigma_px
-     << (s.beam_sigma_estimated ? " (estimated)" : "") << ", seconds=" << s.seconds
+     << (s.beam_sigma_estimated ? " (estimated)" : "")
+     << ", reflection_share=" << s.reflection_share << ", seconds=" << s.seconds
      << (s.stopped ? ", stopped" : "") << "}";
   return os;
 }
@@ -443,13 +444,15 @@ FitRunSummary RunFit(const FitRunOptions& options) {
   summary.noise_floor = noise_floor;
 
   // The detector's options, with what the sweep says: saturation, noise floor and, unless the
-  // config sets it, the laser beam's sigma from the spots of kBeamSigmaFrames frames spread over
-  // the sweep (deterministic, so a resumed run finds the same value).
+  // config sets them, the laser beam's sigma and its reflection's typical share from the spots of
+  // kBeamSigmaFrames frames spread over the sweep (deterministic, so a resumed run finds the same
+  // values).
   SpotDetectorOptions detect = config.detection;
   detect.saturation = saturation;
   detect.noise_floor = noise_floor;
-  if (!is_mesh && detect.beam_sigma_px == 0.0) {
+  if (!is_mesh && (detect.beam_sigma_px == 0.0 || detect.reflection_share == 0.0)) {
     SpotDetectorOptions per_frame = detect;
+    per_frame.beam_sigma_px = 0.0;
     std::vector<SpotDetection> sampled_spots;
     const size_t n = std::min(paths.size(), static_cast<size_t>(kBeamSigmaFrames));
     for (size_t k = 0; k < n; ++k) {
@@ -458,10 +461,15 @@ FitRunSummary RunFit(const FitRunOptions& options) {
               DecodeFrame(paths[k * paths.size() / n], manifest.channels, field, &status))
         sampled_spots.push_back(DetectSpot(*frame, per_frame));
     }
-    detect.beam_sigma_px = SweepBeamSigma(sampled_spots);
-    summary.beam_sigma_estimated = detect.beam_sigma_px > 0.0;
+    if (detect.beam_sigma_px == 0.0) {
+      detect.beam_sigma_px = SweepBeamSigma(sampled_spots);
+      summary.beam_sigma_estimated = detect.beam_sigma_px > 0.0;
+    }
+    if (detect.reflection_share == 0.0)
+      detect.reflection_share = SweepReflectionShare(sampled_spots);
   }
   summary.beam_sigma_px = is_mesh ? 0.0 : detect.beam_sigma_px;
+  summary.reflection_share = is_mesh ? 0.0 : detect.reflection_share;
 
   RunInfo info;
   info.sweep_fingerprint = SweepFingerprint(options.sweep_dir, manifest);

@@ -100,6 +100,9 @@ struct FitRunSummary {
   // from frames spread over the sweep; 0 when fitted per frame (too few clean spots; meshes).
   double beam_sigma_px = 0.0;
   bool beam_sigma_estimated = false;
+  // The typical share of the beam's reflection at a spot's brightest pixel the detector used
+  // (SweepReflectionShare of nodes/spot_detector.h); 0 when unknown.
+  double reflection_share = 0.0;
   // Per variant, in config order.
   std::vector<VariantSpec> variants;
   std::vector<VariantSummary> variant_summary;

@@ -936,6 +936,8 @@ bool SpotDetectorOptions::Check(std::string* why) const {
     return fail("window_sigma_px must be in [0.5, 10]");
   if (!(beam_sigma_px == 0.0 || (beam_sigma_px >= 0.25 && beam_sigma_px <= 4.0)))
     return fail("beam_sigma_px must be 0 (fitted) or in [0.25, 4]");
+  if (!(reflection_share >= 0.0 && reflection_share <= 1.0))
+    return fail("reflection_share must be in [0, 1] (0: unknown)");
   if (max_iterations < 1) return fail("max_iterations must be at least 1");
   if (!(tolerance_px > 0.0)) return fail("tolerance_px must be > 0");
   return true;
@@ -954,7 +956,7 @@ std::ostream& operator<<(std::ostream& os, const SpotDetectorOptions& o) {
             << ", rim_min_fraction=" << o.rim_min_fraction
             << ", max_bad_pixel_fraction=" << o.max_bad_pixel_fraction
             << ", window_sigma_px=" << o.window_sigma_px << ", beam_sigma_px=" << o.beam_sigma_px
-            << "}";
+            << ", reflection_share=" << o.reflection_share << "}";
 }
 
 std::string_view ToString(SpotStatus status) {
@@ -986,6 +988,7 @@ std::ostream& operator<<(std::ostream& os, const SpotDetection& d) {
   if (d.saturated) os << ", saturated " << d.saturated_area_px << " px";
   if (d.clipped_by_edge) os << ", clipped by the edge";
   if (std::isfinite(d.beam_sigma_px)) os << ", beam_sigma=" << d.beam_sigma_px << " px";
+  if (std::isfinite(d.reflection_share)) os << ", reflection_share=" << d.reflection_share;
   if (d.hot_pixels > 0) os << ", hot_pixels=" << d.hot_pixels;
   if (d.saturated_line_px > 0) os << ", saturated_line_px=" << d.saturated_line_px;
   return os << ", non_finite=" << d.non_finite_values << ", iterations=" << d.iterations << "}";
@@ -1204,6 +1207,7 @@ SpotDetection DetectSpot(const Frame& frame, const SpotDetectorOptions& options)
       x = fit.x_px;
       y = fit.y_px;
       result.beam_sigma_px = fit.sigma_px;
+      result.reflection_share = fit.reflection_share;
       result.iterations = fit.iterations;
     }
     return Located(x, y, image.size(), &result);
@@ -1277,9 +1281,12 @@ SpotDetection DetectSpot(const Frame& frame, const SpotDetectorOptions& options)
     y = fit.y_px;
     result.beam_sigma_px = fit.sigma_px;
     result.iterations += fit.iterations;
+    result.reflection_share = fit.reflection_share;
     // A spot by the edge whose reflection (of the known beam) is too faint for the brightest
-    // pixel is the glow of a spot beyond the edge.
-    if (known_beam && result.clipped_by_edge && fit.reflection_share < kMinReflectionShare) {
+    // pixel, or for the sweep's spots, is the glow of a spot beyond the edge.
+    const double min_share =
+        std::max(kMinReflectionShare, kEdgeShareFraction * options.reflection_share);
+    if (known_beam && result.clipped_by_edge && fit.reflection_share < min_share) {
       Located(x, y, image.size(), &result);
       result.status = SpotStatus::kOutside;
       return result;
@@ -1288,15 +1295,32 @@ SpotDetection DetectSpot(const Frame& frame, const SpotDetectorOptions& options)
   return Located(x, y, image.size(), &result);
 }
 
-double SweepBeamSigma(std::span<const SpotDetection> detections) {
-  std::vector<double> sigmas;
+namespace {
+
+// The median of `value` over the found, unsaturated detections whose window the edge does not cut
+// and whose value is finite; 0 when fewer than kMinBeamSigmaSpots are.
+double CleanSpotMedian(std::span<const SpotDetection> detections,
+                       double (*value)(const SpotDetection&)) {
+  std::vector<double> values;
   for (const SpotDetection& d : detections)
-    if (d.found() && !d.saturated && !d.clipped_by_edge && std::isfinite(d.beam_sigma_px))
-      sigmas.push_back(d.beam_sigma_px);
-  if (static_cast<int>(sigmas.size()) < kMinBeamSigmaSpots) return 0.0;
-  const auto mid = sigmas.begin() + static_cast<std::ptrdiff_t>(sigmas.size() / 2);
-  std::nth_element(sigmas.begin(), mid, sigmas.end());
-  return std::clamp(*mid, 0.25, 4.0);
+    if (d.found() && !d.saturated && !d.clipped_by_edge && std::isfinite(value(d)))
+      values.push_back(value(d));
+  if (static_cast<int>(values.size()) < kMinBeamSigmaSpots) return 0.0;
+  const auto mid = values.begin() + static_cast<std::ptrdiff_t>(values.size() / 2);
+  std::nth_element(values.begin(), mid, values.end());
+  return *mid;
+}
+
+}  // namespace
+
+double SweepBeamSigma(std::span<const SpotDetection> detections) {
+  const double sigma =
+      CleanSpotMedian(detections, [](const SpotDetection& d) { return d.beam_sigma_px; });
+  return sigma > 0.0 ? std::clamp(sigma, 0.25, 4.0) : 0.0;
+}
+
+double SweepReflectionShare(std::span<const SpotDetection> detections) {
+  return CleanSpotMedian(detections, [](const SpotDetection& d) { return d.reflection_share; });
 }
 
 }  // namespace lucent

@@ -65,7 +65,9 @@
 //      sigma, too, held) and its reflection is at least 0.3 of the model at the brightest pixel;
 //      never on plateaus of more than 4 saturated pixels (the beam fit's rim places those).
 //   6. By the edge, with the beam known: a spot whose reflection (of the model kept) is less
-//      than 0.3 of the brightest pixel is the glow of a spot beyond the edge: `outside`.
+//      than 0.3 of the brightest pixel, or less than 0.75 of the sweep's typical share
+//      (SweepReflectionShare) where that is known, is the glow of a spot beyond the edge:
+//      `outside`.
 //   Why a model: the centroid is unbiased only for a point-symmetric signal fully inside its
 //   window; at physical brightness (reflection peak 1-5x the glow beside it) the window that
 //   the edge cuts, or a plateau, leaves a bias of 0.1-0.5 px, which fitting both terms removes.
@@ -84,10 +86,10 @@
 // noise 1e-3 (0.004 with the centroid), 0.03 px at 1e-2; saturated 4x / 40x: 0.011 / 0.04 px
 // (the rim bell alone gave 0.001 / 0.0014 px there: the model's glow is not the frames'
 // direction-dependent one at the spot). Cost: 2.2-3x the centroid's (docs/performance.md,
-// "Spot detection accuracy"). On twelve analytic sweeps (docs/analytic.md; 20-32 px, the beam
-// sigma estimated): interior 0.011-0.038 px, edge 0.014-0.041 px, saturated 0.024-0.060 px RMS;
-// 2 of ~7,000 spots in the field skipped as `outside`; 5 of 47 spots 0.5-3 px beyond the edge
-// still located in the outermost pixels (docs/performance.md).
+// "Spot detection accuracy"). On fifteen analytic sweeps (docs/analytic.md; 20-32 px, the beam
+// estimated): interior 0.011-0.038 px, edge 0.014-0.043 px, saturated 0.024-0.061 px RMS; none
+// of 58 spots 0.5-3 px beyond the edge located, 8 of ~8,000 spots in the field by the edge
+// skipped as `outside`.
 // Positions are in SPEC.md §1 pixel units: the centre of pixel (c, r) is (c + 0.5, r + 0.5).
 
 #include "storage/frame.h"
@@ -136,6 +138,10 @@ struct SpotDetectorOptions {
   // unsaturated beam fit and the local refinement then hold the reflection to it, and a spot by
   // the edge without the beam's reflection is `outside` (steps 4-6). 0 = fitted in each frame.
   double beam_sigma_px = 0.0;
+  // The sweep's typical reflection share (SweepReflectionShare) where known: with the beam's
+  // sigma, a spot by the edge whose reflection is less than kEdgeShareFraction of it at the
+  // brightest pixel is `outside` (step 6). 0 = unknown (0.3 of the brightest pixel then).
+  double reflection_share = 0.0;
   // Most iterations of the refinement.
   int max_iterations = 100;
   // The refinement stops when the centre moves less than this (pixels).
@@ -193,6 +199,9 @@ struct SpotDetection {
   int non_finite_values = 0;
   // The reflection's sigma in pixels (the option's where it is set; NaN when no beam was fitted).
   double beam_sigma_px = std::numeric_limits<double>::quiet_NaN();
+  // The reflection's share of the model at the brightest pixel of the fit kept (the beam fit's or
+  // the refinement's; NaN when no beam was fitted).
+  double reflection_share = std::numeric_limits<double>::quiet_NaN();
   // True when the spot's window reaches the frame's border: the centre is less accurate.
   bool clipped_by_edge = false;
   // Iterations the refinement took (0 for saturated spots, 1 when the rim fit was used).
@@ -213,5 +222,16 @@ SpotDetection DetectSpot(const Frame& frame, const SpotDetectorOptions& options)
 // window the edge does not cut; 0 (fitted per frame) when fewer than kMinBeamSigmaSpots are.
 inline constexpr int kMinBeamSigmaSpots = 5;
 double SweepBeamSigma(std::span<const SpotDetection> detections);
+
+// The sweep's typical reflection share (SpotDetectorOptions::reflection_share) from the same
+// spots: the median SpotDetection::reflection_share of the found, unsaturated spots whose window
+// the edge does not cut; 0 (unknown) when fewer than kMinBeamSigmaSpots are. A spot by the edge
+// needs at least kEdgeShareFraction of it. The share s = R / (R + G) of a reflection R over a glow
+// G falls to 0.75 s only where the glow is (1 - 0.75 s) / (0.75 (1 - s)) times the typical one
+// beside the same reflection: 2.7x for s = 0.8 (on the analytic sweeps, 8 of 5,817 unsaturated
+// spots by the edge inside the field fall below it; none of the glows of spots beyond it rise
+// above: docs/performance.md).
+inline constexpr double kEdgeShareFraction = 0.75;
+double SweepReflectionShare(std::span<const SpotDetection> detections);
 
 }  // namespace lucent

@@ -393,20 +393,28 @@ TEST(SpotDetector, SweepBeamSigmaIsTheMedianOfCleanSpots) {
     EXPECT_NEAR(spots.back().beam_sigma_px, scene.reflection_sigma_px, 0.1) << spots.back();
   }
   EXPECT_NEAR(SweepBeamSigma(spots), scene.reflection_sigma_px, 0.05);
+  const double share = SweepReflectionShare(spots);
+  EXPECT_GT(share, 0.3);
+  EXPECT_LT(share, 1.0);
   // ... saturated ones, those the edge cuts and those not found do not count (so eight wild ones
   // leave the median where it was) ...
   SpotDetection saturated = spots[0], by_the_edge = spots[0], outside = spots[0];
   saturated.saturated = true;
   by_the_edge.clipped_by_edge = true;
   outside.status = SpotStatus::kOutside;
-  for (SpotDetection* d : {&saturated, &by_the_edge, &outside}) d->beam_sigma_px = 3.5;
+  for (SpotDetection* d : {&saturated, &by_the_edge, &outside}) {
+    d->beam_sigma_px = 3.5;
+    d->reflection_share = 0.01;
+  }
   std::vector<SpotDetection> mixed = spots;
   for (int i = 0; i < 3; ++i) mixed.insert(mixed.end(), {saturated, by_the_edge, outside});
   EXPECT_DOUBLE_EQ(SweepBeamSigma(mixed), SweepBeamSigma(spots));
+  EXPECT_DOUBLE_EQ(SweepReflectionShare(mixed), share);
   // ... and fewer than kMinBeamSigmaSpots clean spots give none (fitted per frame).
   spots.resize(kMinBeamSigmaSpots - 1);
   EXPECT_EQ(SweepBeamSigma(spots), 0.0);
   EXPECT_EQ(SweepBeamSigma({}), 0.0);
+  EXPECT_EQ(SweepReflectionShare(spots), 0.0);
 }
 
 TEST(SpotDetector, PhysicalBrightnessGlowSaturatedInteriorWithinTargetRms) {
@@ -427,30 +435,44 @@ TEST(SpotDetector, PhysicalBrightnessGlowSaturatedInteriorWithinTargetRms) {
 }
 
 TEST(SpotDetector, SpotOutsideTheFieldIsOutside) {
-  // Spots 0.3-2 px beyond an edge: only their glow (and the reflection's tail) is in the frame.
-  // They used to be placed in the border pixel.
+  // Spots 0.3-2 px beyond an edge (3 px with the sweep's beam known): only their glow (and the
+  // reflection's tail) is in the frame. They used to be placed in the border pixel.
   for (double ratio : {1.0, 5.0}) {
     const SpotSceneOptions scene = PhysicalScene("marble", ratio);
-    std::mt19937 rng(53);
-    std::uniform_real_distribution<double> beyond(0.3, 2.0), along(4.0, 28.0);
-    for (int i = 0; i < 40; ++i) {
-      const double d = beyond(rng), a = along(rng);
-      const auto [x, y] = NearAnEdge(scene, i, -d, a);
-      const SpotDetection det = DetectSpot(RenderSpotFrame(scene, x, y, i), {});
-      EXPECT_TRUE(det.status == SpotStatus::kOutside || det.status == SpotStatus::kNoSpot)
-          << "ratio " << ratio << ", spot at (" << x << ", " << y << "): " << det;
-      EXPECT_FALSE(det.found()) << "ratio " << ratio << ", spot at (" << x << ", " << y
-                                << "): " << det;
-    }
-    // The same spots in the outermost pixel are found there.
-    for (int i = 0; i < 40; ++i) {
-      const double d = 0.05 + 0.9 * i / 39.0, a = 4.0 + 0.6 * i;
-      const auto [x, y] = NearAnEdge(scene, i, d, a);
-      const SpotDetection det = DetectSpot(RenderSpotFrame(scene, x, y, 100 + i), {});
-      ASSERT_TRUE(det.found()) << "ratio " << ratio << ", spot at (" << x << ", " << y
-                               << "): " << det;
-      EXPECT_LT(std::hypot(det.x_px - x, det.y_px - y), /*max_error_px=*/0.25)
-          << "ratio " << ratio << ", spot at (" << x << ", " << y << "): " << det;
+    // The options of a sweep whose beam is known, as `lucent fit` estimates it: the sigma and the
+    // typical reflection share of spots inside the frame.
+    SpotDetectorOptions known;
+    std::vector<SpotDetection> inside;
+    for (int i = 0; i < 9; ++i)
+      inside.push_back(DetectSpot(RenderSpotFrame(scene, 8.3 + 2 * i, 16.6 - i, 300 + i), {}));
+    known.beam_sigma_px = SweepBeamSigma(inside);
+    known.reflection_share = SweepReflectionShare(inside);
+    EXPECT_NEAR(known.beam_sigma_px, scene.reflection_sigma_px, 0.1);
+    EXPECT_GT(known.reflection_share, 0.3);
+    EXPECT_LT(known.reflection_share, 1.0);
+    for (const SpotDetectorOptions& options : {SpotDetectorOptions{}, known}) {
+      const bool beam = options.beam_sigma_px > 0.0;
+      std::mt19937 rng(53);
+      std::uniform_real_distribution<double> beyond(0.3, beam ? 3.0 : 2.0), along(4.0, 28.0);
+      for (int i = 0; i < 40; ++i) {
+        const double d = beyond(rng), a = along(rng);
+        const auto [x, y] = NearAnEdge(scene, i, -d, a);
+        const SpotDetection det = DetectSpot(RenderSpotFrame(scene, x, y, i), options);
+        EXPECT_TRUE(det.status == SpotStatus::kOutside || det.status == SpotStatus::kNoSpot)
+            << "ratio " << ratio << ", beam known " << beam << ", spot at (" << x << ", " << y
+            << "): " << det;
+      }
+      // The same spots in the outermost pixel are found there.
+      for (int i = 0; i < 40; ++i) {
+        const double d = 0.05 + 0.9 * i / 39.0, a = 4.0 + 0.6 * i;
+        const auto [x, y] = NearAnEdge(scene, i, d, a);
+        const SpotDetection det = DetectSpot(RenderSpotFrame(scene, x, y, 100 + i), options);
+        ASSERT_TRUE(det.found()) << "ratio " << ratio << ", beam known " << beam << ", spot at ("
+                                 << x << ", " << y << "): " << det;
+        EXPECT_LT(std::hypot(det.x_px - x, det.y_px - y), /*max_error_px=*/0.25)
+            << "ratio " << ratio << ", beam known " << beam << ", spot at (" << x << ", " << y
+            << "): " << det;
+      }
     }
   }
   EXPECT_EQ(ToString(SpotStatus::kOutside), "outside");
@@ -731,7 +753,15 @@ TEST(SpotDetector, BadOptionsAndMalformedFramesThrow) {
     EXPECT_FALSE(options.Check(&why)) << sigma;
     EXPECT_NE(why.find("beam_sigma_px"), std::string::npos) << why;
   }
+  for (double share : {-0.1, 1.5, std::numeric_limits<double>::quiet_NaN()}) {
+    options = {};
+    options.reflection_share = share;
+    EXPECT_FALSE(options.Check(&why)) << share;
+    EXPECT_NE(why.find("reflection_share"), std::string::npos) << why;
+  }
+  options = {};
   options.beam_sigma_px = 0.7;
+  options.reflection_share = 0.8;
   EXPECT_TRUE(options.Check(&why)) << why;
 
   Frame truncated = frame;

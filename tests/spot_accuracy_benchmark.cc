@@ -77,6 +77,7 @@ void Measure(const std::string& name, const std::string& dir) {
           ReadExrFrame(manifest.frames[k * manifest.frames.size() / n], manifest.channels),
           options));
     options.beam_sigma_px = SweepBeamSigma(sampled_spots);
+    options.reflection_share = SweepReflectionShare(sampled_spots);
   }
   SpotAccuracy accuracy;
   std::map<std::string, int> spotless;  // frames without a true spot, by status
@@ -115,7 +116,7 @@ void Measure(const std::string& name, const std::string& dir) {
             << static_cast<double>(iterations) / frames << " iterations per frame), beam sigma "
             << (options.beam_sigma_px > 0.0 ? std::to_string(options.beam_sigma_px) + " px"
                                             : std::string("fitted per frame"))
-            << "\n"
+            << ", reflection share " << options.reflection_share << "\n"
             << accuracy << "\n";
   if (!off_field.empty())
     std::cout << "spots beyond the field located: " << off_field_located << " of "
