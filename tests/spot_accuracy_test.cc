@@ -42,13 +42,13 @@ struct AccuracyScene {
 };
 
 // Sizes and seeds that none of the detector's choices was measured on (those were: the shipped
-// scenes at 32 px, seeds 3-11, and 20-28 px sweeps of seeds 7-37, docs/performance.md); the
+// scenes at 32 px, seeds 3-11, and 18-30 px sweeps of seeds 7-59, docs/performance.md); the
 // veined marble, whose glow is the least point-symmetric, twice.
 constexpr AccuracyScene kScenes[] = {
-    {"configs/scenes/analytic_marble.yaml", 26, 43},
-    {"configs/scenes/analytic_marble.yaml", 22, 53},
-    {"configs/scenes/analytic_fruit.yaml", 30, 47},
-    {"configs/scenes/analytic_isotropic.yaml", 18, 59},
+    {"configs/scenes/analytic_marble.yaml", 30, 67},
+    {"configs/scenes/analytic_marble.yaml", 24, 61},
+    {"configs/scenes/analytic_fruit.yaml", 22, 71},
+    {"configs/scenes/analytic_isotropic.yaml", 26, 73},
 };
 
 // Issue 13's targets (px RMS).
@@ -61,11 +61,8 @@ constexpr double kBorderPx = 2.0;
 // a spot the detector cannot tell from its glow is skipped, never misplaced, but skipping many
 // would leave the fit without lit points.
 constexpr double kMaxRefusedShare = 0.01;
-// Issue 13 asks for none of the spots beyond the field to be located. Not met: the glow of a spot
-// up to ~3 px beyond the edge, cut by it, is sometimes fitted as a faint reflection in the
-// outermost rows (5 of 47 such frames over twelve analytic sweeps, docs/performance.md "Spot
-// detection accuracy"); a sweep has 3-4 of them, and at most one may be located here.
-constexpr int kMaxBeyondLocated = 1;
+// Issue 13: a spot beyond the field, only its glow inside, is never placed in the border pixel.
+constexpr int kMaxBeyondLocated = 0;
 
 std::string SourceDir() {
   const char* dir = std::getenv("LUCENT_SOURCE_DIR");
