@@ -444,13 +444,13 @@ FitRunSummary RunFit(const FitRunOptions& options) {
   summary.noise_floor = noise_floor;
 
   // The detector's options, with what the sweep says: saturation, noise floor and, unless the
-  // config sets them, the laser beam's sigma and its reflection's typical share from the spots of
-  // kBeamSigmaFrames frames spread over the sweep (deterministic, so a resumed run finds the same
-  // values).
+  // config sets it, the laser beam's sigma, and where the config asks for it (-1) its
+  // reflection's typical share, from the spots of kBeamSigmaFrames frames spread over the sweep
+  // (deterministic, so a resumed run finds the same values).
   SpotDetectorOptions detect = config.detection;
   detect.saturation = saturation;
   detect.noise_floor = noise_floor;
-  if (!is_mesh && (detect.beam_sigma_px == 0.0 || detect.reflection_share == 0.0)) {
+  if (!is_mesh && (detect.beam_sigma_px == 0.0 || detect.reflection_share == -1.0)) {
     SpotDetectorOptions per_frame = detect;
     per_frame.beam_sigma_px = 0.0;
     std::vector<SpotDetection> sampled_spots;
@@ -465,10 +465,11 @@ FitRunSummary RunFit(const FitRunOptions& options) {
       detect.beam_sigma_px = SweepBeamSigma(sampled_spots);
       summary.beam_sigma_estimated = detect.beam_sigma_px > 0.0;
     }
-    if (detect.reflection_share == 0.0)
+    if (detect.reflection_share == -1.0)
       detect.reflection_share = SweepReflectionShare(sampled_spots);
   }
   summary.beam_sigma_px = is_mesh ? 0.0 : detect.beam_sigma_px;
+  if (detect.reflection_share < 0.0) detect.reflection_share = 0.0;  // a mesh: off
   summary.reflection_share = is_mesh ? 0.0 : detect.reflection_share;
 
   RunInfo info;

@@ -936,8 +936,8 @@ bool SpotDetectorOptions::Check(std::string* why) const {
     return fail("window_sigma_px must be in [0.5, 10]");
   if (!(beam_sigma_px == 0.0 || (beam_sigma_px >= 0.25 && beam_sigma_px <= 4.0)))
     return fail("beam_sigma_px must be 0 (fitted) or in [0.25, 4]");
-  if (!(reflection_share >= 0.0 && reflection_share <= 1.0))
-    return fail("reflection_share must be in [0, 1] (0: unknown)");
+  if (!(reflection_share == -1.0 || (reflection_share >= 0.0 && reflection_share <= 1.0)))
+    return fail("reflection_share must be -1 (estimated from the sweep), 0 (off) or in (0, 1]");
   if (max_iterations < 1) return fail("max_iterations must be at least 1");
   if (!(tolerance_px > 0.0)) return fail("tolerance_px must be > 0");
   return true;
@@ -1282,11 +1282,13 @@ SpotDetection DetectSpot(const Frame& frame, const SpotDetectorOptions& options)
     result.beam_sigma_px = fit.sigma_px;
     result.iterations += fit.iterations;
     result.reflection_share = fit.reflection_share;
-    // A spot by the edge whose reflection (of the known beam) is too faint for the brightest
-    // pixel, or for the sweep's spots, is the glow of a spot beyond the edge.
+    // Where the sweep's typical share is given: a spot by the edge whose reflection (of the known
+    // beam) is too faint for the brightest pixel, or for the sweep's spots, is the glow of a spot
+    // beyond the edge.
     const double min_share =
         std::max(kMinReflectionShare, kEdgeShareFraction * options.reflection_share);
-    if (known_beam && result.clipped_by_edge && fit.reflection_share < min_share) {
+    if (known_beam && options.reflection_share > 0.0 && result.clipped_by_edge &&
+        fit.reflection_share < min_share) {
       Located(x, y, image.size(), &result);
       result.status = SpotStatus::kOutside;
       return result;

@@ -64,10 +64,10 @@
 //      ends within 1 px of its start and explains the square better than the beam model (its
 //      sigma, too, held) and its reflection is at least 0.3 of the model at the brightest pixel;
 //      never on plateaus of more than 4 saturated pixels (the beam fit's rim places those).
-//   6. By the edge, with the beam known: a spot whose reflection (of the model kept) is less
-//      than 0.3 of the brightest pixel, or less than 0.75 of the sweep's typical share
-//      (SweepReflectionShare) where that is known, is the glow of a spot beyond the edge:
-//      `outside`.
+//   6. Only where the sweep's typical share is given (SpotDetectorOptions::reflection_share, off
+//      by default), with the beam known: a spot by the edge whose reflection (of the model kept)
+//      is less than 0.3 of the brightest pixel, or less than 0.75 of the sweep's typical share,
+//      is the glow of a spot beyond the edge: `outside`.
 //   Why a model: the centroid is unbiased only for a point-symmetric signal fully inside its
 //   window; at physical brightness (reflection peak 1-5x the glow beside it) the window that
 //   the edge cuts, or a plateau, leaves a bias of 0.1-0.5 px, which fitting both terms removes.
@@ -87,9 +87,10 @@
 // (the rim bell alone gave 0.001 / 0.0014 px there: the model's glow is not the frames'
 // direction-dependent one at the spot). Cost: 2.2-3x the centroid's (docs/performance.md,
 // "Spot detection accuracy"). On fifteen analytic sweeps (docs/analytic.md; 20-32 px, the beam
-// estimated): interior 0.011-0.038 px, edge 0.014-0.043 px, saturated 0.024-0.061 px RMS; none
-// of 58 spots 0.5-3 px beyond the edge located, 8 of ~8,000 spots in the field by the edge
-// skipped as `outside`.
+// estimated): interior 0.011-0.038 px, edge 0.014-0.043 px, saturated 0.024-0.061 px RMS; 13 of
+// 58 spots 0.5-3 px beyond the edge located, none in the field skipped (with step 6: none
+// located, 8 of ~8,000 in the field skipped; on Monte Carlo frames at physical brightness 45 of
+// 144, which is why it is off by default).
 // Positions are in SPEC.md §1 pixel units: the centre of pixel (c, r) is (c + 0.5, r + 0.5).
 
 #include "storage/frame.h"
@@ -138,9 +139,11 @@ struct SpotDetectorOptions {
   // unsaturated beam fit and the local refinement then hold the reflection to it, and a spot by
   // the edge without the beam's reflection is `outside` (steps 4-6). 0 = fitted in each frame.
   double beam_sigma_px = 0.0;
-  // The sweep's typical reflection share (SweepReflectionShare) where known: with the beam's
-  // sigma, a spot by the edge whose reflection is less than kEdgeShareFraction of it at the
-  // brightest pixel is `outside` (step 6). 0 = unknown (0.3 of the brightest pixel then).
+  // The sweep's typical reflection share (SweepReflectionShare), which turns on step 6: with the
+  // beam's sigma, a spot by the edge whose reflection is less than 0.3 of the brightest pixel or
+  // kEdgeShareFraction of this is `outside`. 0 = off (the default: on Monte Carlo frames at
+  // physical brightness the share by the edge is too noisy, docs/performance.md); -1 = `lucent
+  // fit` estimates it from the sweep (off when it cannot).
   double reflection_share = 0.0;
   // Most iterations of the refinement.
   int max_iterations = 100;

@@ -763,6 +763,8 @@ TEST(SpotDetector, BadOptionsAndMalformedFramesThrow) {
   options.beam_sigma_px = 0.7;
   options.reflection_share = 0.8;
   EXPECT_TRUE(options.Check(&why)) << why;
+  options.reflection_share = -1.0;  // estimated by `lucent fit`; off for DetectSpot itself
+  EXPECT_TRUE(options.Check(&why)) << why;
 
   Frame truncated = frame;
   truncated.pixels.resize(10);

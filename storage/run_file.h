@@ -163,7 +163,7 @@ struct FrameRecord {
   FrameStatus status = FrameStatus::kSpot;
   // Sub-pixel spot position in pixel units (SPEC.md §1); NaN without a spot; for kOutside the
   // fitted centre, beyond the frame, or by its edge where the spot there lacked the beam's
-  // reflection (nodes/spot_detector.h, step 6).
+  // reflection (nodes/spot_detector.h, step 6, when on).
   double spot_x_px = std::numeric_limits<double>::quiet_NaN();
   double spot_y_px = std::numeric_limits<double>::quiet_NaN();
   // Detection quality figure (larger is better); NaN without a spot (kept for kOutside).

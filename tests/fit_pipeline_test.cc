@@ -16,7 +16,6 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
-#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -146,51 +145,24 @@ TEST_F(FitPipelineTest, TheBinaryFitsEveryLitPointAndCountsTheFrames) {
   const int pixels = plan.width_px * plan.height_px;
   const int repeats = Repeats(plan);
   ASSERT_GT(repeats, 0);
+  const std::string counts = std::to_string(plan.frames.size()) + " frames (" +
+                             std::to_string(pixels) + " used, " + std::to_string(repeats) +
+                             " superseded, " + std::to_string(kBlankFrames) +
+                             " skipped: " + std::to_string(kBlankFrames) + " no spot,";
+  EXPECT_THAT(r.err, ::testing::HasSubstr(counts)) << r;
+  EXPECT_THAT(r.err,
+              ::testing::HasSubstr(std::to_string(pixels) + " of " + std::to_string(pixels) +
+                                   " pixels lit"));
 
   const RunFile run = RunFile::OpenReadOnly(Path("aniso.h5"));
   ASSERT_TRUE(run.HasSelection());
   ASSERT_TRUE(run.HasSummary());
   ASSERT_TRUE(run.HasTexture());
-  // The detector may skip a spot in the outermost pixels as outside the field where the glow
-  // stretched along the edge leaves its reflection under the sweep's typical share
-  // (nodes/spot_detector.h, step 6): at most 1 % of the spots, every one within 1 px of the edge.
-  int outside = 0;
-  for (const FrameRecord& f : run.ReadFrames()) {
-    if (f.status != FrameStatus::kOutside) continue;
-    ++outside;
-    const SweepFrame& truth = plan.frames[f.index];
-    ASSERT_TRUE(truth.has_spot) << f;
-    EXPECT_LT(
-        std::min({truth.x_px, truth.y_px, plan.width_px - truth.x_px, plan.height_px - truth.y_px}),
-        1.0)
-        << f;
-  }
-  EXPECT_LE(outside, (pixels + repeats) / 100);
   const std::vector<int32_t> selection = run.ReadSelection();
-  const int lit = static_cast<int>(std::count_if(
-      selection.begin(), selection.begin() + pixels, [](int32_t frame) { return frame >= 0; }));
-  EXPECT_GE(lit, pixels - outside);
-  const std::string counts = std::to_string(plan.frames.size()) + " frames (" +
-                             std::to_string(lit) + " used, " +
-                             std::to_string(pixels + repeats - outside - lit) + " superseded, " +
-                             std::to_string(kBlankFrames + outside) +
-                             " skipped: " + std::to_string(kBlankFrames) + " no spot,";
-  EXPECT_THAT(r.err, ::testing::HasSubstr(counts)) << r;
-  EXPECT_THAT(r.err, ::testing::HasSubstr(std::to_string(outside) + " outside)")) << r;
-  EXPECT_THAT(
-      r.err,
-      ::testing::HasSubstr(std::to_string(lit) + " of " + std::to_string(pixels) + " pixels lit"));
-
   const int variants = static_cast<int>(run.info().variants.size());
   ASSERT_EQ(variants, 4);
   for (int p = 0; p < pixels; ++p) {
-    if (selection[p] < 0) {
-      // Unlit only where its spots were skipped: by the edge.
-      const int x = p % plan.width_px, y = p / plan.width_px;
-      EXPECT_TRUE(x == 0 || y == 0 || x == plan.width_px - 1 || y == plan.height_px - 1)
-          << "pixel " << p;
-      continue;
-    }
+    EXPECT_GE(selection[p], 0) << "pixel " << p;
     EXPECT_TRUE(run.HasSamples(p)) << "pixel " << p;
     EXPECT_GT(run.GetSampleRange(p).count, 100) << "pixel " << p;
   }
@@ -208,7 +180,7 @@ TEST_F(FitPipelineTest, TheBinaryFitsEveryLitPointAndCountsTheFrames) {
           finite = finite && std::isfinite(prof.c[k]) && std::isfinite(prof.falloff_per_mm[k]);
       EXPECT_TRUE(finite) << run.info().variants[v].name << " pixel " << p << ": " << r;
     }
-    EXPECT_EQ(fitted, lit) << run.info().variants[v].name;
+    EXPECT_EQ(fitted, pixels) << run.info().variants[v].name;
   }
 }
 
@@ -418,7 +390,6 @@ TEST_F(FitPipelineTest, ExportListsEveryFrameAndTheSpotsMatchTheTruth) {
     }
     ASSERT_FALSE(rows[i][1].empty()) << f;
     ASSERT_EQ(truth.count(f.index), 1u) << f;
-    if (rows[i][3] == "outside") continue;  // placed beyond the edge: not a located spot
     const auto [x_px, y_px] = truth.at(f.index);
     const double dx = std::stod(rows[i][1]) - x_px, dy = std::stod(rows[i][2]) - y_px;
     sum_sq += dx * dx + dy * dy;
@@ -430,11 +401,8 @@ TEST_F(FitPipelineTest, ExportListsEveryFrameAndTheSpotsMatchTheTruth) {
     }
   }
   const int pixels = plan.width_px * plan.height_px;
-  // Spots by the edge may be skipped as outside (see TheBinaryFitsEveryLitPointAndCountsTheFrames).
-  EXPECT_LE(statuses["outside"], (pixels + Repeats(plan)) / 100);
-  EXPECT_GE(statuses["used"], pixels - statuses["outside"]);
-  EXPECT_EQ(statuses["used"] + statuses["superseded"] + statuses["outside"],
-            pixels + Repeats(plan));
+  EXPECT_EQ(statuses["used"], pixels);
+  EXPECT_EQ(statuses["superseded"], Repeats(plan));
   EXPECT_EQ(statuses["no_spot"], kBlankFrames);
   EXPECT_EQ(truth.size(), static_cast<size_t>(pixels + Repeats(plan)));
   const double rms = std::sqrt(sum_sq / n), rms_inner = std::sqrt(sum_sq_inner / n_inner);

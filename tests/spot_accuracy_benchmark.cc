@@ -9,7 +9,8 @@
 // a saturating variant of the marble sweep); with arguments it measures the sweeps named (e.g.
 // one from `lucent synth --out DIR`). Not a test: the timings vary with the machine's load.
 //
-//   build/tests/spot_accuracy_benchmark [--list-over PX] [SWEEP_DIR...]
+//   build/tests/spot_accuracy_benchmark [--list-over PX] [--fit-sigma] [--share-rule]
+//   [SWEEP_DIR...]
 
 #include "nodes/fit_config.h"
 #include "nodes/spot_accuracy.h"
@@ -42,8 +43,10 @@ double ThreadCpuSeconds() {
 
 // Frames whose error exceeds this are listed (--list-over PX); infinity = none.
 double list_over_px = INFINITY;
-// --fit-sigma: the beam's sigma fitted in every frame rather than estimated from the first ones.
+// --fit-sigma: the beam's sigma fitted in every frame rather than estimated from the sweep.
 bool fit_sigma = false;
+// --share-rule: the sweep's reflection share estimated too (detection.reflection_share: -1).
+bool share_rule = false;
 constexpr size_t kBeamSigmaFrames = 64;  // as graph/fit_run.cc
 
 void Measure(const std::string& name, const std::string& dir) {
@@ -77,7 +80,7 @@ void Measure(const std::string& name, const std::string& dir) {
           ReadExrFrame(manifest.frames[k * manifest.frames.size() / n], manifest.channels),
           options));
     options.beam_sigma_px = SweepBeamSigma(sampled_spots);
-    options.reflection_share = SweepReflectionShare(sampled_spots);
+    if (share_rule) options.reflection_share = SweepReflectionShare(sampled_spots);
   }
   SpotAccuracy accuracy;
   std::map<std::string, int> spotless;  // frames without a true spot, by status
@@ -135,6 +138,8 @@ int main(int argc, char** argv) {
       list_over_px = std::atof(argv[++i]);
     } else if (std::string(argv[i]) == "--fit-sigma") {
       fit_sigma = true;
+    } else if (std::string(argv[i]) == "--share-rule") {
+      share_rule = true;
     } else {
       dirs.push_back(argv[i]);
     }
