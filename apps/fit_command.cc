@@ -180,11 +180,15 @@ int RunFitCommand(const FitArgs& args) {
   char sigma_text[96];
   std::snprintf(sigma_text,
                 sizeof(sigma_text),
-                "%.3g px%s, reflection share %.2f",
+                "%.3g px%s",
                 summary.beam_sigma_px,
-                summary.beam_sigma_estimated ? " (estimated)" : "",
-                summary.reflection_share);
-  const std::string beam_sigma = summary.beam_sigma_px > 0.0 ? sigma_text : "fitted per frame";
+                summary.beam_sigma_estimated ? " (estimated)" : "");
+  char share_text[48] = "";
+  if (summary.reflection_share > 0.0)
+    std::snprintf(
+        share_text, sizeof(share_text), ", reflection share %.2f", summary.reflection_share);
+  const std::string beam_sigma =
+      (summary.beam_sigma_px > 0.0 ? sigma_text : "fitted per frame") + std::string(share_text);
   const int64_t skipped = summary.frames_no_spot + summary.frames_multiple_spots +
                           summary.frames_saturated_blob + summary.frames_unreadable +
                           summary.frames_bad_data + summary.frames_outside;
