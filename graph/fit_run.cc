@@ -34,10 +34,6 @@ namespace {
 namespace flow = tbb::flow;
 using Clock = std::chrono::steady_clock;
 
-// The laser beam's sigma is estimated from the spots of this many frames, evenly spaced over the
-// sweep (the first rows of a raster sweep all lie by the edge).
-constexpr int kBeamSigmaFrames = 64;
-
 // The fit stage's counters, kept in the run file's progress record so a resumed run reports the
 // whole run.
 const std::vector<std::string> kCounterNames = {"fit_points",
@@ -445,7 +441,7 @@ FitRunSummary RunFit(const FitRunOptions& options) {
 
   // The detector's options, with what the sweep says: saturation, noise floor and, unless the
   // config sets it, the laser beam's sigma, and where the config asks for it (-1) its
-  // reflection's typical share, from the spots of kBeamSigmaFrames frames spread over the sweep
+  // reflection's typical share, from the spots of the frames of BeamSampleFrames
   // (deterministic, so a resumed run finds the same values).
   SpotDetectorOptions detect = config.detection;
   detect.saturation = saturation;
@@ -454,11 +450,10 @@ FitRunSummary RunFit(const FitRunOptions& options) {
     SpotDetectorOptions per_frame = detect;
     per_frame.beam_sigma_px = 0.0;
     std::vector<SpotDetection> sampled_spots;
-    const size_t n = std::min(paths.size(), static_cast<size_t>(kBeamSigmaFrames));
-    for (size_t k = 0; k < n; ++k) {
+    for (const size_t i : BeamSampleFrames(paths.size())) {
       FrameStatus status;
       if (const std::optional<Frame> frame =
-              DecodeFrame(paths[k * paths.size() / n], manifest.channels, field, &status))
+              DecodeFrame(paths[i], manifest.channels, field, &status))
         sampled_spots.push_back(DetectSpot(*frame, per_frame));
     }
     if (detect.beam_sigma_px == 0.0) {

@@ -1321,6 +1321,13 @@ double SweepBeamSigma(std::span<const SpotDetection> detections) {
   return sigma > 0.0 ? std::clamp(sigma, 0.25, 4.0) : 0.0;
 }
 
+std::vector<size_t> BeamSampleFrames(size_t num_frames) {
+  const size_t n = std::min(num_frames, kBeamSampleFrames);
+  std::vector<size_t> frames(n);
+  for (size_t k = 0; k < n; ++k) frames[k] = k * num_frames / n;
+  return frames;
+}
+
 double SweepReflectionShare(std::span<const SpotDetection> detections) {
   return CleanSpotMedian(detections, [](const SpotDetection& d) { return d.reflection_share; });
 }

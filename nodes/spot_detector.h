@@ -100,6 +100,7 @@
 #include <span>
 #include <string>
 #include <string_view>
+#include <vector>
 
 namespace lucent {
 
@@ -225,6 +226,12 @@ SpotDetection DetectSpot(const Frame& frame, const SpotDetectorOptions& options)
 // window the edge does not cut; 0 (fitted per frame) when fewer than kMinBeamSigmaSpots are.
 inline constexpr int kMinBeamSigmaSpots = 5;
 double SweepBeamSigma(std::span<const SpotDetection> detections);
+
+// The frames of a sweep of `num_frames` whose spots SweepBeamSigma and SweepReflectionShare read:
+// kBeamSampleFrames of them (all when fewer), evenly spaced, so that a raster sweep's first rows,
+// which all lie by the edge, are not the only ones.
+inline constexpr size_t kBeamSampleFrames = 64;
+std::vector<size_t> BeamSampleFrames(size_t num_frames);
 
 // The sweep's typical reflection share (SpotDetectorOptions::reflection_share) from the same
 // spots: the median SpotDetection::reflection_share of the found, unsaturated spots whose window

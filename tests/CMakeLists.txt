@@ -3,6 +3,11 @@
 add_library(lucent_test_run STATIC run_lucent.cc)
 target_include_directories(lucent_test_run PUBLIC ${PROJECT_SOURCE_DIR})
 
+# Scenes of the source tree with another field size and seed (yaml-cpp).
+add_library(lucent_test_scenes STATIC scene_fixture.cc)
+target_include_directories(lucent_test_scenes PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(lucent_test_scenes PUBLIC yaml-cpp)
+
 lucent_add_test(cli SRCS cli_test.cc DEPS lucent_test_run)
 target_compile_definitions(tests_cli PRIVATE LUCENT_EXPECTED_VERSION="${PROJECT_VERSION}")
 add_dependencies(tests_cli lucent)
@@ -70,11 +75,12 @@ set_tests_properties(tests/mesh_pipeline PROPERTIES TIMEOUT 600)
 
 # Lucent against scripts/scipy_fit.py --sweep on held-out spots (needs python3 with numpy/scipy).
 lucent_add_test(spot_accuracy SRCS spot_accuracy_test.cc
-  DEPS lucent_test_sweeps lucent_test_run lucent_storage yaml-cpp)
+  DEPS lucent_test_sweeps lucent_test_run lucent_test_scenes lucent_storage)
 add_dependencies(tests_spot_accuracy lucent)
 set_tests_properties(tests/spot_accuracy PROPERTIES TIMEOUT 600)
 
 lucent_add_test(scipy_baseline SRCS scipy_baseline_test.cc
-  DEPS lucent_test_run lucent_storage nlohmann_json::nlohmann_json yaml-cpp OpenEXR::OpenEXR)
+  DEPS lucent_test_run lucent_test_scenes lucent_storage nlohmann_json::nlohmann_json
+  OpenEXR::OpenEXR)
 add_dependencies(tests_scipy_baseline lucent)
 set_tests_properties(tests/scipy_baseline PROPERTIES TIMEOUT 900)

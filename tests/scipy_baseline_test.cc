@@ -18,6 +18,7 @@
 #include "storage/exr_io.h"
 #include "storage/frame.h"
 #include "tests/run_lucent.h"
+#include "tests/scene_fixture.h"
 
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
@@ -73,18 +74,13 @@ constexpr double kTargetErrorRatio = 0.9;
 constexpr long kMaxPaths = 30000;
 constexpr long kMaxTruthPaths = 300000;
 
-std::string SourceDir() {
-  const char* dir = std::getenv("LUCENT_SOURCE_DIR");
-  return dir == nullptr ? std::string(".") : std::string(dir);
-}
-
 std::string Python() {
   if (const char* python = std::getenv("LUCENT_PYTHON")) return python;
   if (fs::exists("/usr/bin/python3")) return "/usr/bin/python3";
   return "python3";
 }
 
-std::string Script(const char* name) { return (fs::path(SourceDir()) / "scripts" / name).string(); }
+std::string Script(const char* name) { return testing::SourcePath(std::string("scripts/") + name); }
 
 std::string Slurp(const fs::path& path) {
   std::ifstream in(path);
@@ -95,18 +91,13 @@ std::string Slurp(const fs::path& path) {
 
 // The scene with its field set to field_px, its seed set, and its Monte Carlo path counts capped.
 std::string ShrunkScene(const BaselineScene& scene) {
-  YAML::Node root = YAML::LoadFile((fs::path(SourceDir()) / scene.path).string());
-  root["sweep"]["width_px"] = scene.field_px;
-  root["sweep"]["height_px"] = scene.field_px;
-  if (scene.seed != 0) root["seed"] = scene.seed;
+  YAML::Node root = testing::ShrunkScene(scene.path, scene.field_px, scene.seed);
   if (root["transport"] && root["transport"]["paths"])
     root["transport"]["paths"] = std::min(root["transport"]["paths"].as<long>(), kMaxPaths);
   if (root["truth"] && root["truth"]["paths"])
     root["truth"]["paths"] = std::min(root["truth"]["paths"].as<long>(), kMaxTruthPaths);
   if (root["truth"] && root["truth"]["diffuse"]) root["truth"]["diffuse"] = false;
-  YAML::Emitter out;
-  out << root;
-  return std::string(out.c_str()) + "\n";
+  return testing::YamlText(root);
 }
 
 class ScipyBaselineTest : public ::testing::TestWithParam<BaselineScene> {};

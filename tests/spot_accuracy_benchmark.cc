@@ -47,7 +47,6 @@ double list_over_px = INFINITY;
 bool fit_sigma = false;
 // --share-rule: the sweep's reflection share estimated too (detection.reflection_share: -1).
 bool share_rule = false;
-constexpr size_t kBeamSigmaFrames = 64;  // as graph/fit_run.cc
 
 void Measure(const std::string& name, const std::string& dir) {
   const SweepManifest manifest = LoadSweepManifest(dir);
@@ -70,15 +69,12 @@ void Measure(const std::string& name, const std::string& dir) {
   SpotDetectorOptions options = FitConfig{}.detection;
   if (manifest.saturation) options.saturation = *manifest.saturation;
   if (manifest.noise_floor) options.noise_floor = *manifest.noise_floor;
-  // The beam's sigma from 64 frames spread over the sweep, as `lucent fit` estimates it
-  // (--fit-sigma: per frame).
+  // The beam's sigma from the frames `lucent fit` estimates it from (--fit-sigma: per frame).
   if (!fit_sigma) {
     std::vector<SpotDetection> sampled_spots;
-    const size_t n = std::min<size_t>(manifest.frames.size(), kBeamSigmaFrames);
-    for (size_t k = 0; k < n; ++k)
-      sampled_spots.push_back(DetectSpot(
-          ReadExrFrame(manifest.frames[k * manifest.frames.size() / n], manifest.channels),
-          options));
+    for (const size_t i : BeamSampleFrames(manifest.frames.size()))
+      sampled_spots.push_back(
+          DetectSpot(ReadExrFrame(manifest.frames[i], manifest.channels), options));
     options.beam_sigma_px = SweepBeamSigma(sampled_spots);
     if (share_rule) options.reflection_share = SweepReflectionShare(sampled_spots);
   }

@@ -12,14 +12,13 @@
 #include "storage/exr_io.h"
 #include "storage/sweep_manifest.h"
 #include "tests/run_lucent.h"
+#include "tests/scene_fixture.h"
 #include "tests/sweep_fixture.h"
 
 #include <gtest/gtest.h>
-#include <yaml-cpp/yaml.h>
 
 #include <algorithm>
 #include <cmath>
-#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <iostream>
@@ -62,21 +61,6 @@ constexpr double kBorderPx = 2.0;
 // would leave the fit without lit points.
 constexpr double kMaxRefusedShare = 0.01;
 
-std::string SourceDir() {
-  const char* dir = std::getenv("LUCENT_SOURCE_DIR");
-  return dir == nullptr ? std::string(".") : std::string(dir);
-}
-
-std::string ShrunkScene(const AccuracyScene& scene) {
-  YAML::Node root = YAML::LoadFile((fs::path(SourceDir()) / scene.path).string());
-  root["sweep"]["width_px"] = scene.field_px;
-  root["sweep"]["height_px"] = scene.field_px;
-  root["seed"] = scene.seed;
-  YAML::Emitter out;
-  out << root;
-  return std::string(out.c_str()) + "\n";
-}
-
 // Squared errors of one group of spots.
 struct Errors {
   int count = 0;
@@ -102,7 +86,8 @@ TEST_P(SpotAccuracyTest, FitPlacesPhysicalSpotsWithinTargets) {
                            std::to_string(scene.field_px) + "px_seed" + std::to_string(scene.seed);
   const fs::path dir = testing::FreshTempDir("spot_accuracy_" + name);
   const fs::path scene_path = dir / "scene.yaml";
-  std::ofstream(scene_path) << ShrunkScene(scene);
+  std::ofstream(scene_path) << testing::YamlText(
+      testing::ShrunkScene(scene.path, scene.field_px, scene.seed));
   const std::string sweep = (dir / "sweep").string();
   const std::string spots = (dir / "spots.csv").string();
   RunResult r = testing::RunLucent({"synth", scene_path.string(), "--out", sweep});
