@@ -5,11 +5,13 @@
 #include "apps/commands.h"
 #include "graph/fit_run.h"
 #include "nodes/fit_config.h"
+#include "nodes/spot_detector.h"
 #include "storage/errors.h"
 #include "storage/sweep_manifest.h"
 
 #include <atomic>
 #include <chrono>
+#include <cmath>
 #include <csignal>
 #include <cstdio>
 #include <string>
@@ -183,12 +185,22 @@ int RunFitCommand(const FitArgs& args) {
                 "%.3g px%s",
                 summary.beam_sigma_px,
                 summary.beam_sigma_estimated ? " (estimated)" : "");
-  char share_text[48] = "";
-  if (summary.reflection_share > 0.0)
-    std::snprintf(
-        share_text, sizeof(share_text), ", reflection share %.2f", summary.reflection_share);
+  // The least reflection of a spot (nodes/spot_detector.h, step 6), or why there is none.
+  char flux_text[96] = "";
+  if (summary.min_reflection_flux > 0.0)
+    std::snprintf(flux_text,
+                  sizeof(flux_text),
+                  ", reflection >= %.3g%s",
+                  summary.min_reflection_flux,
+                  summary.min_reflection_flux_estimated ? " (estimated)" : "");
+  else if (std::isfinite(summary.reflection_spread))
+    std::snprintf(flux_text,
+                  sizeof(flux_text),
+                  ", reflection varies (spread %.2f > %.2f), not checked",
+                  summary.reflection_spread,
+                  kMaxReflectionSpread);
   const std::string beam_sigma =
-      (summary.beam_sigma_px > 0.0 ? sigma_text : "fitted per frame") + std::string(share_text);
+      (summary.beam_sigma_px > 0.0 ? sigma_text : "fitted per frame") + std::string(flux_text);
   const int64_t skipped = summary.frames_no_spot + summary.frames_multiple_spots +
                           summary.frames_saturated_blob + summary.frames_unreadable +
                           summary.frames_bad_data + summary.frames_outside;

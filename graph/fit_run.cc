@@ -352,7 +352,7 @@ std::ostream& operator<<(std::ostream& os, const FitRunSummary& s) {
      << ", samples=" << s.samples << ", " << s.fitting << ", noise_floor=" << s.noise_floor
      << (s.noise_floor_estimated ? " (estimated)" : "") << ", beam_sigma_px=" << s.beam_sigma_px
      << (s.beam_sigma_estimated ? " (estimated)" : "")
-     << ", reflection_share=" << s.reflection_share << ", seconds=" << s.seconds
+     << ", min_reflection_flux=" << s.min_reflection_flux << ", seconds=" << s.seconds
      << (s.stopped ? ", stopped" : "") << "}";
   return os;
 }
@@ -440,32 +440,29 @@ FitRunSummary RunFit(const FitRunOptions& options) {
   summary.noise_floor = noise_floor;
 
   // The detector's options, with what the sweep says: saturation, noise floor and, unless the
-  // config sets it, the laser beam's sigma, and where the config asks for it (-1) its
-  // reflection's typical share, from the spots of the frames of BeamSampleFrames
-  // (deterministic, so a resumed run finds the same values).
+  // config sets them, the laser beam's sigma and the least reflection of a spot
+  // (EstimateSweepBeam; deterministic, so a resumed run finds the same values).
   SpotDetectorOptions detect = config.detection;
   detect.saturation = saturation;
   detect.noise_floor = noise_floor;
-  if (!is_mesh && (detect.beam_sigma_px == 0.0 || detect.reflection_share == -1.0)) {
-    SpotDetectorOptions per_frame = detect;
-    per_frame.beam_sigma_px = 0.0;
-    std::vector<SpotDetection> sampled_spots;
+  if (is_mesh) {
+    // (A mesh's reflection changes with the surface's angle to the laser and the camera.)
+    detect.min_reflection_flux = -1.0;
+  } else if (detect.beam_sigma_px == 0.0 || detect.min_reflection_flux == 0.0) {
+    std::vector<Frame> sampled_frames;
     for (const size_t i : BeamSampleFrames(paths.size())) {
       FrameStatus status;
-      if (const std::optional<Frame> frame =
-              DecodeFrame(paths[i], manifest.channels, field, &status))
-        sampled_spots.push_back(DetectSpot(*frame, per_frame));
+      if (std::optional<Frame> frame = DecodeFrame(paths[i], manifest.channels, field, &status))
+        sampled_frames.push_back(std::move(*frame));
     }
-    if (detect.beam_sigma_px == 0.0) {
-      detect.beam_sigma_px = SweepBeamSigma(sampled_spots);
-      summary.beam_sigma_estimated = detect.beam_sigma_px > 0.0;
-    }
-    if (detect.reflection_share == -1.0)
-      detect.reflection_share = SweepReflectionShare(sampled_spots);
+    const SweepBeam beam = EstimateSweepBeam(detect, sampled_frames);
+    detect = beam.options;
+    summary.beam_sigma_estimated = beam.beam_sigma_estimated;
+    summary.min_reflection_flux_estimated = beam.min_reflection_flux_estimated;
+    summary.reflection_spread = beam.reflection_spread;
   }
   summary.beam_sigma_px = is_mesh ? 0.0 : detect.beam_sigma_px;
-  if (detect.reflection_share < 0.0) detect.reflection_share = 0.0;  // a mesh: off
-  summary.reflection_share = is_mesh ? 0.0 : detect.reflection_share;
+  summary.min_reflection_flux = std::max(detect.min_reflection_flux, 0.0);
 
   RunInfo info;
   info.sweep_fingerprint = SweepFingerprint(options.sweep_dir, manifest);

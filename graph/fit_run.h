@@ -5,8 +5,9 @@
 //
 //   0. set-up      the first frames give the field, channels and, when sweep.yaml has none,
 //                  the noise floor (nodes/noise_floor.h); when the config sets none, the laser
-//                  beam's sigma (SweepBeamSigma of nodes/spot_detector.h); the run file is
-//                  created or resumed.
+//                  beam's sigma and the least reflection of a spot
+//                  (SweepBeamSigma, SweepMinReflectionFlux of nodes/spot_detector.h); the run
+//                  file is created or resumed.
 //   1. detection   input (frame index) -> limiter -> decode + DetectSpot (parallel)
 //                  -> sequencer (frame order) -> writer (frames table, commits) -> decrement.
 //   2. selection   every frame with a spot is offered in index order (nodes/selection.h): the
@@ -31,6 +32,7 @@
 #include <atomic>
 #include <cstdint>
 #include <functional>
+#include <limits>
 #include <ostream>
 #include <string>
 #include <vector>
@@ -100,9 +102,13 @@ struct FitRunSummary {
   // from frames spread over the sweep; 0 when fitted per frame (too few clean spots; meshes).
   double beam_sigma_px = 0.0;
   bool beam_sigma_estimated = false;
-  // The typical share of the beam's reflection at a spot's brightest pixel the detector used
-  // (SweepReflectionShare of nodes/spot_detector.h); 0 when unknown.
-  double reflection_share = 0.0;
+  // The least reflection flux of a spot the detector used (SweepMinReflectionFlux of
+  // nodes/spot_detector.h, frame units), and whether it was estimated; 0 when off.
+  double min_reflection_flux = 0.0;
+  bool min_reflection_flux_estimated = false;
+  // The spread of the reflection over the sweep's clean spots, where it was estimated (NaN else):
+  // above kMaxReflectionSpread the detector used no least reflection.
+  double reflection_spread = std::numeric_limits<double>::quiet_NaN();
   // Per variant, in config order.
   std::vector<VariantSpec> variants;
   std::vector<VariantSummary> variant_summary;

@@ -38,7 +38,7 @@ std::vector<Section> Sections(FitConfig& c) {
         {"max_bad_pixel_fraction", &d.max_bad_pixel_fraction},
         {"window_sigma_px", &d.window_sigma_px},
         {"beam_sigma_px", &d.beam_sigma_px},
-        {"reflection_share", &d.reflection_share},
+        {"min_reflection_flux", &d.min_reflection_flux},
         {"max_iterations", &d.max_iterations},
         {"tolerance_px", &d.tolerance_px}}},
       {"noise",

@@ -31,12 +31,24 @@ TEST(FitConfig, DefaultsSpelledOutHaveTheDefaultFingerprint) {
             "x.yaml: mesh: max_falloff_edges must be > 0 and finite");
 }
 
-TEST(FitConfig, TheBeamSigmaIsAKeyOfDetection) {
+TEST(FitConfig, TheBeamSigmaAndTheLeastReflectionAreKeysOfDetection) {
   EXPECT_EQ(ParseFitConfig("detection: {beam_sigma_px: 0.7}\n", "x.yaml").detection.beam_sigma_px,
             0.7);
   EXPECT_EQ(FitConfig{}.detection.beam_sigma_px, 0.0);  // estimated from the sweep
   EXPECT_EQ(ErrorOf([] { ParseFitConfig("detection: {beam_sigma_px: 9}\n", "x.yaml"); }),
             "x.yaml: detection: beam_sigma_px must be 0 (fitted) or in [0.25, 4]");
+  // The least reflection of a spot (nodes/spot_detector.h, step 6): estimated by default.
+  EXPECT_EQ(FitConfig{}.detection.min_reflection_flux, 0.0);
+  EXPECT_EQ(ParseFitConfig("detection: {min_reflection_flux: -1}\n", "x.yaml")
+                .detection.min_reflection_flux,
+            -1.0);
+  EXPECT_EQ(ErrorOf([] { ParseFitConfig("detection: {min_reflection_flux: -2}\n", "x.yaml"); }),
+            "x.yaml: detection: min_reflection_flux must be 0 (estimated from the sweep), -1 "
+            "(off) or > 0");
+  // (The share rule it replaced is gone: its key is refused as unknown.)
+  EXPECT_NE(ErrorOf([] { ParseFitConfig("detection: {reflection_share: -1}\n", "x.yaml"); })
+                .find("reflection_share"),
+            std::string::npos);
 }
 
 TEST(FitConfig, EveryPresetLoadsAndDiffersFromTheDefault) {

@@ -437,6 +437,8 @@ struct BeamFit {
   // The reflection's share of the model at the brightest pixel (BeamCost::ReflectionShare, or
   // the local model's after RefineOnBeam).
   double reflection_share = 0.0;
+  // The reflection's flux A (frame units: the sum of the reflection over the pixels).
+  double reflection_flux = 0.0;
 };
 
 // Fits the beam model (BeamCost) to the pixels of `window` that are not bad, from each of
@@ -562,6 +564,7 @@ bool FitBeam(const cv::Mat& image,
   fit->y0 = y0;
   fit->cost = best_cost;
   fit->reflection_share = cost.ReflectionShare(best);
+  fit->reflection_flux = std::exp(best[2]) * height;
   return true;
 }
 
@@ -799,6 +802,7 @@ bool RefineOnBeam(const cv::Mat& image,
   fit->y_px = y0 + best[1];
   fit->sigma_px = fitted_sigma;
   fit->reflection_share = share;
+  fit->reflection_flux = std::exp(best[2]) * height;
   return true;
 }
 
@@ -936,8 +940,9 @@ bool SpotDetectorOptions::Check(std::string* why) const {
     return fail("window_sigma_px must be in [0.5, 10]");
   if (!(beam_sigma_px == 0.0 || (beam_sigma_px >= 0.25 && beam_sigma_px <= 4.0)))
     return fail("beam_sigma_px must be 0 (fitted) or in [0.25, 4]");
-  if (!(reflection_share == -1.0 || (reflection_share >= 0.0 && reflection_share <= 1.0)))
-    return fail("reflection_share must be -1 (estimated from the sweep), 0 (off) or in (0, 1]");
+  if (!(min_reflection_flux == -1.0 ||
+        (min_reflection_flux >= 0.0 && std::isfinite(min_reflection_flux))))
+    return fail("min_reflection_flux must be 0 (estimated from the sweep), -1 (off) or > 0");
   if (max_iterations < 1) return fail("max_iterations must be at least 1");
   if (!(tolerance_px > 0.0)) return fail("tolerance_px must be > 0");
   return true;
@@ -956,7 +961,7 @@ std::ostream& operator<<(std::ostream& os, const SpotDetectorOptions& o) {
             << ", rim_min_fraction=" << o.rim_min_fraction
             << ", max_bad_pixel_fraction=" << o.max_bad_pixel_fraction
             << ", window_sigma_px=" << o.window_sigma_px << ", beam_sigma_px=" << o.beam_sigma_px
-            << ", reflection_share=" << o.reflection_share << "}";
+            << ", min_reflection_flux=" << o.min_reflection_flux << "}";
 }
 
 std::string_view ToString(SpotStatus status) {
@@ -989,6 +994,7 @@ std::ostream& operator<<(std::ostream& os, const SpotDetection& d) {
   if (d.clipped_by_edge) os << ", clipped by the edge";
   if (std::isfinite(d.beam_sigma_px)) os << ", beam_sigma=" << d.beam_sigma_px << " px";
   if (std::isfinite(d.reflection_share)) os << ", reflection_share=" << d.reflection_share;
+  if (std::isfinite(d.reflection_flux)) os << ", reflection_flux=" << d.reflection_flux;
   if (d.hot_pixels > 0) os << ", hot_pixels=" << d.hot_pixels;
   if (d.saturated_line_px > 0) os << ", saturated_line_px=" << d.saturated_line_px;
   return os << ", non_finite=" << d.non_finite_values << ", iterations=" << d.iterations << "}";
@@ -1208,6 +1214,7 @@ SpotDetection DetectSpot(const Frame& frame, const SpotDetectorOptions& options)
       y = fit.y_px;
       result.beam_sigma_px = fit.sigma_px;
       result.reflection_share = fit.reflection_share;
+      result.reflection_flux = fit.reflection_flux;
       result.iterations = fit.iterations;
     }
     return Located(x, y, image.size(), &result);
@@ -1282,15 +1289,18 @@ SpotDetection DetectSpot(const Frame& frame, const SpotDetectorOptions& options)
     result.beam_sigma_px = fit.sigma_px;
     result.iterations += fit.iterations;
     result.reflection_share = fit.reflection_share;
-    // Where the sweep's typical share is given: a spot by the edge whose reflection (of the known
-    // beam) is too faint for the brightest pixel, or for the sweep's spots, is the glow of a spot
-    // beyond the edge.
-    const double min_share =
-        std::max(kMinReflectionShare, kEdgeShareFraction * options.reflection_share);
-    if (known_beam && options.reflection_share > 0.0 && result.clipped_by_edge &&
-        fit.reflection_share < min_share) {
-      Located(x, y, image.size(), &result);
-      result.status = SpotStatus::kOutside;
+    result.reflection_flux = fit.reflection_flux;
+    // Where the sweep's least reflection is given, a spot with a fainter one is not the laser's
+    // (step 6): where the light is brightest in the outermost pixels, the glow of a spot beyond
+    // the edge; elsewhere, light without the beam's reflection (a stray glint).
+    if (options.min_reflection_flux > 0.0 && fit.reflection_flux < options.min_reflection_flux) {
+      if (max_loc.x == 0 || max_loc.y == 0 || max_loc.x == image.cols - 1 ||
+          max_loc.y == image.rows - 1) {
+        Located(x, y, image.size(), &result);
+        result.status = SpotStatus::kOutside;
+      } else {
+        result.status = SpotStatus::kNoSpot;
+      }
       return result;
     }
   }
@@ -1299,15 +1309,12 @@ SpotDetection DetectSpot(const Frame& frame, const SpotDetectorOptions& options)
 
 namespace {
 
-// The median of `value` over the found, unsaturated detections whose window the edge does not cut
-// and whose value is finite; 0 when fewer than kMinBeamSigmaSpots are.
-double CleanSpotMedian(std::span<const SpotDetection> detections,
-                       double (*value)(const SpotDetection&)) {
-  std::vector<double> values;
-  for (const SpotDetection& d : detections)
-    if (d.found() && !d.saturated && !d.clipped_by_edge && std::isfinite(value(d)))
-      values.push_back(value(d));
-  if (static_cast<int>(values.size()) < kMinBeamSigmaSpots) return 0.0;
+// A found, unsaturated spot whose window the edge does not cut: what the sweep's beam is read from.
+bool IsCleanSpot(const SpotDetection& d) { return d.found() && !d.saturated && !d.clipped_by_edge; }
+
+// The median of `values` (reordered); 0 for none.
+double Median(std::vector<double>& values) {
+  if (values.empty()) return 0.0;
   const auto mid = values.begin() + static_cast<std::ptrdiff_t>(values.size() / 2);
   std::nth_element(values.begin(), mid, values.end());
   return *mid;
@@ -1316,8 +1323,11 @@ double CleanSpotMedian(std::span<const SpotDetection> detections,
 }  // namespace
 
 double SweepBeamSigma(std::span<const SpotDetection> detections) {
-  const double sigma =
-      CleanSpotMedian(detections, [](const SpotDetection& d) { return d.beam_sigma_px; });
+  std::vector<double> sigmas;
+  for (const SpotDetection& d : detections)
+    if (IsCleanSpot(d) && std::isfinite(d.beam_sigma_px)) sigmas.push_back(d.beam_sigma_px);
+  if (static_cast<int>(sigmas.size()) < kMinBeamSigmaSpots) return 0.0;
+  const double sigma = Median(sigmas);
   return sigma > 0.0 ? std::clamp(sigma, 0.25, 4.0) : 0.0;
 }
 
@@ -1328,8 +1338,42 @@ std::vector<size_t> BeamSampleFrames(size_t num_frames) {
   return frames;
 }
 
-double SweepReflectionShare(std::span<const SpotDetection> detections) {
-  return CleanSpotMedian(detections, [](const SpotDetection& d) { return d.reflection_share; });
+double SweepMinReflectionFlux(std::span<const SpotDetection> detections, double* spread) {
+  std::vector<double> logs;
+  for (const SpotDetection& d : detections)
+    if (IsCleanSpot(d) && d.reflection_flux > 0.0 && std::isfinite(d.reflection_flux))
+      logs.push_back(std::log(d.reflection_flux));
+  if (spread) *spread = std::numeric_limits<double>::quiet_NaN();
+  if (static_cast<int>(logs.size()) < kMinBeamSigmaSpots) return -1.0;
+  const double median = Median(logs);
+  for (double& v : logs) v = std::abs(v - median);
+  const double s = 1.4826 * Median(logs);
+  if (spread) *spread = s;
+  return s <= kMaxReflectionSpread ? kMinReflectionFraction * std::exp(median) : -1.0;
+}
+
+SweepBeam EstimateSweepBeam(const SpotDetectorOptions& options,
+                            std::span<const Frame> sample_frames) {
+  SweepBeam beam{options};
+  SpotDetectorOptions& o = beam.options;
+  auto detect_all = [sample_frames](SpotDetectorOptions each) {
+    each.min_reflection_flux = -1.0;
+    std::vector<SpotDetection> spots;
+    for (const Frame& frame : sample_frames) spots.push_back(DetectSpot(frame, each));
+    return spots;
+  };
+  if (o.beam_sigma_px == 0.0) {
+    o.beam_sigma_px = SweepBeamSigma(detect_all(o));
+    beam.beam_sigma_estimated = o.beam_sigma_px > 0.0;
+  }
+  if (o.min_reflection_flux == 0.0) {
+    // (Without the beam's sigma the fit's reflection is no flux of the beam: off.)
+    o.min_reflection_flux = o.beam_sigma_px > 0.0
+                                ? SweepMinReflectionFlux(detect_all(o), &beam.reflection_spread)
+                                : -1.0;
+    beam.min_reflection_flux_estimated = o.min_reflection_flux > 0.0;
+  }
+  return beam;
 }
 
 }  // namespace lucent

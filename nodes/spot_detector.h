@@ -64,10 +64,16 @@
 //      ends within 1 px of its start and explains the square better than the beam model (its
 //      sigma, too, held) and its reflection is at least 0.3 of the model at the brightest pixel;
 //      never on plateaus of more than 4 saturated pixels (the beam fit's rim places those).
-//   6. Only where the sweep's typical share is given (SpotDetectorOptions::reflection_share, off
-//      by default), with the beam known: a spot by the edge whose reflection (of the model kept)
-//      is less than 0.3 of the brightest pixel, or less than 0.75 of the sweep's typical share,
-//      is the glow of a spot beyond the edge: `outside`.
+//   6. Where the sweep's least reflection is given (SpotDetectorOptions::min_reflection_flux;
+//      `lucent fit` estimates it, SweepMinReflectionFlux), an unsaturated spot whose reflection
+//      (the flux A of the fit kept) is fainter is not the laser's: where its brightest pixel is an
+//      outermost one, the glow of a spot beyond the edge, `outside`; elsewhere light without the
+//      beam's reflection (a stray glint), `no_spot`. The first-surface reflection is the same in
+//      every frame of a planar sweep (the laser's power times the Fresnel reflectance of one eta),
+//      while the glow of a spot beyond the edge, fitted inside, lends the model's reflection only
+//      its steep rise, and a glint's blob is wider than the beam: on the analytic sweeps their
+//      fluxes are 0.15-0.41 and ~0 of the sweep's median, those of the spots in the field 0.26-1.2
+//      (all but 2 of ~4,300 above 0.83; docs/performance.md).
 //   Why a model: the centroid is unbiased only for a point-symmetric signal fully inside its
 //   window; at physical brightness (reflection peak 1-5x the glow beside it) the window that
 //   the edge cuts, or a plateau, leaves a bias of 0.1-0.5 px, which fitting both terms removes.
@@ -87,10 +93,9 @@
 // (the rim bell alone gave 0.001 / 0.0014 px there: the model's glow is not the frames'
 // direction-dependent one at the spot). Cost: 2.2-3x the centroid's (docs/performance.md,
 // "Spot detection accuracy"). On fifteen analytic sweeps (docs/analytic.md; 20-32 px, the beam
-// estimated): interior 0.011-0.038 px, edge 0.014-0.043 px, saturated 0.024-0.061 px RMS; 13 of
-// 58 spots 0.5-3 px beyond the edge located, none in the field skipped (with step 6: none
-// located, 8 of ~8,000 in the field skipped; on Monte Carlo frames at physical brightness 45 of
-// 144, which is why it is off by default).
+// estimated): interior 0.011-0.038 px, edge 0.014-0.043 px, saturated 0.024-0.061 px RMS; with
+// step 6 none of 56 spots 0.5-3 px beyond the edge located (12 without it), 29 of 30 glints
+// without the laser skipped (none without it), 3 of 13,164 spots in the field skipped.
 // Positions are in SPEC.md §1 pixel units: the centre of pixel (c, r) is (c + 0.5, r + 0.5).
 
 #include "storage/frame.h"
@@ -137,15 +142,15 @@ struct SpotDetectorOptions {
   // grows to the spot's own sigma (from its half-maximum area) for wider spots.
   double window_sigma_px = 1.0;
   // The laser beam's sigma in pixels where it is known (the same in every frame of a sweep): the
-  // unsaturated beam fit and the local refinement then hold the reflection to it, and a spot by
-  // the edge without the beam's reflection is `outside` (steps 4-6). 0 = fitted in each frame.
+  // unsaturated beam fit and the local refinement then hold the reflection to it (steps 4-5).
+  // 0 = fitted in each frame.
   double beam_sigma_px = 0.0;
-  // The sweep's typical reflection share (SweepReflectionShare), which turns on step 6: with the
-  // beam's sigma, a spot by the edge whose reflection is less than 0.3 of the brightest pixel or
-  // kEdgeShareFraction of this is `outside`. 0 = off (the default: on Monte Carlo frames at
-  // physical brightness the share by the edge is too noisy, docs/performance.md); -1 = `lucent
-  // fit` estimates it from the sweep (off when it cannot).
-  double reflection_share = 0.0;
+  // The least reflection flux (SpotDetection::reflection_flux) of an unsaturated spot, which turns
+  // on step 6: a spot with a fainter reflection is `outside` where its brightest pixel is an
+  // outermost one, `no_spot` elsewhere.
+  // 0 = `lucent fit` estimates it from the sweep (SweepMinReflectionFlux; DetectSpot alone: off),
+  // -1 = off.
+  double min_reflection_flux = 0.0;
   // Most iterations of the refinement.
   int max_iterations = 100;
   // The refinement stops when the centre moves less than this (pixels).
@@ -160,7 +165,8 @@ std::ostream& operator<<(std::ostream& os, const SpotDetectorOptions& options);
 // What became of a frame.
 enum class SpotStatus {
   kFound,                  // One spot, located.
-  kNoSpot,                 // Nothing stands min_snr above the noise (laser off, occluded).
+  kNoSpot,                 // Nothing stands min_snr above the noise (laser off, occluded), or
+                           // no beam's reflection (SpotDetectorOptions::min_reflection_flux).
   kTwoSpots,               // More than one blob: ambiguous, skipped.
   kSaturatedBlobTooLarge,  // The saturated blob exceeds max_saturated_area_px.
   kTooManyBadPixels,       // Over max_bad_pixel_fraction NaN/Inf values, or max_hot_pixels.
@@ -206,6 +212,9 @@ struct SpotDetection {
   // The reflection's share of the model at the brightest pixel of the fit kept (the beam fit's or
   // the refinement's; NaN when no beam was fitted).
   double reflection_share = std::numeric_limits<double>::quiet_NaN();
+  // The reflection's flux (its sum over the pixels, channel mean, frame units) in the fit kept;
+  // NaN when no beam was fitted.
+  double reflection_flux = std::numeric_limits<double>::quiet_NaN();
   // True when the spot's window reaches the frame's border: the centre is less accurate.
   bool clipped_by_edge = false;
   // Iterations the refinement took (0 for saturated spots, 1 when the rim fit was used).
@@ -227,21 +236,38 @@ SpotDetection DetectSpot(const Frame& frame, const SpotDetectorOptions& options)
 inline constexpr int kMinBeamSigmaSpots = 5;
 double SweepBeamSigma(std::span<const SpotDetection> detections);
 
-// The frames of a sweep of `num_frames` whose spots SweepBeamSigma and SweepReflectionShare read:
+// The frames of a sweep of `num_frames` whose spots SweepBeamSigma and SweepMinReflectionFlux read:
 // kBeamSampleFrames of them (all when fewer), evenly spaced, so that a raster sweep's first rows,
 // which all lie by the edge, are not the only ones.
 inline constexpr size_t kBeamSampleFrames = 64;
 std::vector<size_t> BeamSampleFrames(size_t num_frames);
 
-// The sweep's typical reflection share (SpotDetectorOptions::reflection_share) from the same
-// spots: the median SpotDetection::reflection_share of the found, unsaturated spots whose window
-// the edge does not cut; 0 (unknown) when fewer than kMinBeamSigmaSpots are. A spot by the edge
-// needs at least kEdgeShareFraction of it. The share s = R / (R + G) of a reflection R over a glow
-// G falls to 0.75 s only where the glow is (1 - 0.75 s) / (0.75 (1 - s)) times the typical one
-// beside the same reflection: 2.7x for s = 0.8 (on the analytic sweeps, 8 of 5,817 unsaturated
-// spots by the edge inside the field fall below it; none of the glows of spots beyond it rise
-// above: docs/performance.md).
-inline constexpr double kEdgeShareFraction = 0.75;
-double SweepReflectionShare(std::span<const SpotDetection> detections);
+// The sweep's least reflection flux of a spot (SpotDetectorOptions::min_reflection_flux) from
+// detections of the same frames made with the sweep's beam sigma held: over the found,
+// unsaturated spots whose window the edge does not cut, kMinReflectionFraction of the median flux
+// where the reflection is as constant as physics makes it, i.e. the robust spread of ln flux
+// (1.4826 x the median absolute deviation; in `spread` where given) is at most
+// kMaxReflectionSpread: 0.01-0.05 on the analytic sweeps. Otherwise -1 (off): where the fit's
+// reflection also takes up a glow's sharp peak, which varies with the medium (0.24-0.74 on the
+// Monte Carlo frames of the default scene at physical brightness), a faint reflection does not
+// tell a spot from a glow (docs/performance.md). -1 too when fewer than kMinBeamSigmaSpots are
+// clean.
+inline constexpr double kMinReflectionFraction = 0.5;
+inline constexpr double kMaxReflectionSpread = 0.15;
+double SweepMinReflectionFlux(std::span<const SpotDetection> detections, double* spread = nullptr);
+
+// What the sweep says of its beam, where `options` leaves it to the sweep: a beam_sigma_px of 0
+// becomes SweepBeamSigma of the spots of `sample_frames` (those of BeamSampleFrames) detected
+// with the sigma fitted per frame, then a min_reflection_flux of 0 becomes SweepMinReflectionFlux
+// of the same frames detected with that sigma held (-1, off, without a sigma). Deterministic.
+struct SweepBeam {
+  SpotDetectorOptions options;
+  bool beam_sigma_estimated = false;
+  bool min_reflection_flux_estimated = false;
+  // SweepMinReflectionFlux's spread of the reflection (NaN when not estimated).
+  double reflection_spread = std::numeric_limits<double>::quiet_NaN();
+};
+SweepBeam EstimateSweepBeam(const SpotDetectorOptions& options,
+                            std::span<const Frame> sample_frames);
 
 }  // namespace lucent

@@ -393,9 +393,16 @@ TEST(SpotDetector, SweepBeamSigmaIsTheMedianOfCleanSpots) {
     EXPECT_NEAR(spots.back().beam_sigma_px, scene.reflection_sigma_px, 0.1) << spots.back();
   }
   EXPECT_NEAR(SweepBeamSigma(spots), scene.reflection_sigma_px, 0.05);
-  const double share = SweepReflectionShare(spots);
-  EXPECT_GT(share, 0.3);
-  EXPECT_LT(share, 1.0);
+  // ... and, their reflection being the same in every frame, the least reflection of a spot is
+  // half of it ...
+  std::vector<double> fluxes;
+  for (const SpotDetection& d : spots) fluxes.push_back(d.reflection_flux);
+  std::sort(fluxes.begin(), fluxes.end());
+  double spread = 0.0;
+  const double min_flux = SweepMinReflectionFlux(spots, &spread);
+  EXPECT_DOUBLE_EQ(min_flux, kMinReflectionFraction * fluxes[fluxes.size() / 2]);
+  EXPECT_LT(spread, 0.05);
+  EXPECT_LT(fluxes.back() / fluxes.front(), 1.2) << "a reflection of one flux in every frame";
   // ... saturated ones, those the edge cuts and those not found do not count (so eight wild ones
   // leave the median where it was) ...
   SpotDetection saturated = spots[0], by_the_edge = spots[0], outside = spots[0];
@@ -404,17 +411,30 @@ TEST(SpotDetector, SweepBeamSigmaIsTheMedianOfCleanSpots) {
   outside.status = SpotStatus::kOutside;
   for (SpotDetection* d : {&saturated, &by_the_edge, &outside}) {
     d->beam_sigma_px = 3.5;
-    d->reflection_share = 0.01;
+    d->reflection_flux = 1e-6;
   }
   std::vector<SpotDetection> mixed = spots;
   for (int i = 0; i < 3; ++i) mixed.insert(mixed.end(), {saturated, by_the_edge, outside});
   EXPECT_DOUBLE_EQ(SweepBeamSigma(mixed), SweepBeamSigma(spots));
-  EXPECT_DOUBLE_EQ(SweepReflectionShare(mixed), share);
+  EXPECT_DOUBLE_EQ(SweepMinReflectionFlux(mixed), min_flux);
+  // ... a reflection that varies from frame to frame more than kMaxReflectionSpread gives none
+  // (fluxes 10 e^d for d = -x (4 spots), 0, +x (4): the median absolute deviation of ln flux x,
+  // the spread 1.4826 x) ...
+  std::vector<SpotDetection> varied = spots;
+  for (double x : {0.09, 0.11}) {
+    for (size_t i = 0; i < varied.size(); ++i)
+      varied[i].reflection_flux = 10.0 * std::exp(i < 4 ? -x : i == 4 ? 0.0 : x);
+    EXPECT_NEAR(SweepMinReflectionFlux(varied, &spread),
+                1.4826 * x <= kMaxReflectionSpread ? 5.0 : -1.0,
+                1e-12)
+        << x;
+    EXPECT_NEAR(spread, 1.4826 * x, 1e-12);
+  }
   // ... and fewer than kMinBeamSigmaSpots clean spots give none (fitted per frame).
   spots.resize(kMinBeamSigmaSpots - 1);
   EXPECT_EQ(SweepBeamSigma(spots), 0.0);
   EXPECT_EQ(SweepBeamSigma({}), 0.0);
-  EXPECT_EQ(SweepReflectionShare(spots), 0.0);
+  EXPECT_EQ(SweepMinReflectionFlux(spots), -1.0);
 }
 
 TEST(SpotDetector, PhysicalBrightnessGlowSaturatedInteriorWithinTargetRms) {
@@ -439,17 +459,16 @@ TEST(SpotDetector, SpotOutsideTheFieldIsOutside) {
   // reflection's tail) is in the frame. They used to be placed in the border pixel.
   for (double ratio : {1.0, 5.0}) {
     const SpotSceneOptions scene = PhysicalScene("marble", ratio);
-    // The options of a sweep whose beam is known, as `lucent fit` estimates it: the sigma and the
-    // typical reflection share of spots inside the frame.
-    SpotDetectorOptions known;
-    std::vector<SpotDetection> inside;
+    // The options of a sweep whose beam is known, as `lucent fit` estimates them: the sigma and
+    // the least reflection by the edge from spots inside the frame.
+    std::vector<Frame> inside;
     for (int i = 0; i < 9; ++i)
-      inside.push_back(DetectSpot(RenderSpotFrame(scene, 8.3 + 2 * i, 16.6 - i, 300 + i), {}));
-    known.beam_sigma_px = SweepBeamSigma(inside);
-    known.reflection_share = SweepReflectionShare(inside);
+      inside.push_back(RenderSpotFrame(scene, 8.3 + 2 * i, 16.6 - i, 300 + i));
+    const SweepBeam sweep = EstimateSweepBeam({}, inside);
+    const SpotDetectorOptions& known = sweep.options;
+    EXPECT_TRUE(sweep.beam_sigma_estimated && sweep.min_reflection_flux_estimated) << known;
     EXPECT_NEAR(known.beam_sigma_px, scene.reflection_sigma_px, 0.1);
-    EXPECT_GT(known.reflection_share, 0.3);
-    EXPECT_LT(known.reflection_share, 1.0);
+    EXPECT_GT(known.min_reflection_flux, 0.0);
     for (const SpotDetectorOptions& options : {SpotDetectorOptions{}, known}) {
       const bool beam = options.beam_sigma_px > 0.0;
       std::mt19937 rng(53);
@@ -753,17 +772,20 @@ TEST(SpotDetector, BadOptionsAndMalformedFramesThrow) {
     EXPECT_FALSE(options.Check(&why)) << sigma;
     EXPECT_NE(why.find("beam_sigma_px"), std::string::npos) << why;
   }
-  for (double share : {-0.1, 1.5, std::numeric_limits<double>::quiet_NaN()}) {
+  for (double flux : {-0.5,
+                      -2.0,
+                      std::numeric_limits<double>::infinity(),
+                      std::numeric_limits<double>::quiet_NaN()}) {
     options = {};
-    options.reflection_share = share;
-    EXPECT_FALSE(options.Check(&why)) << share;
-    EXPECT_NE(why.find("reflection_share"), std::string::npos) << why;
+    options.min_reflection_flux = flux;
+    EXPECT_FALSE(options.Check(&why)) << flux;
+    EXPECT_NE(why.find("min_reflection_flux"), std::string::npos) << why;
   }
   options = {};
   options.beam_sigma_px = 0.7;
-  options.reflection_share = 0.8;
+  options.min_reflection_flux = 0.8;
   EXPECT_TRUE(options.Check(&why)) << why;
-  options.reflection_share = -1.0;  // estimated by `lucent fit`; off for DetectSpot itself
+  options.min_reflection_flux = -1.0;  // off
   EXPECT_TRUE(options.Check(&why)) << why;
 
   Frame truncated = frame;

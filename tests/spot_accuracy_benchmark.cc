@@ -9,8 +9,8 @@
 // a saturating variant of the marble sweep); with arguments it measures the sweeps named (e.g.
 // one from `lucent synth --out DIR`). Not a test: the timings vary with the machine's load.
 //
-//   build/tests/spot_accuracy_benchmark [--list-over PX] [--fit-sigma] [--share-rule]
-//   [SWEEP_DIR...]
+//   build/tests/spot_accuracy_benchmark [--list-over PX] [--fit-sigma] [--no-flux-rule] [--dump
+//   CSV] [SWEEP_DIR...]
 
 #include "nodes/fit_config.h"
 #include "nodes/spot_accuracy.h"
@@ -25,6 +25,7 @@
 #include <cstdlib>
 #include <ctime>
 #include <filesystem>
+#include <fstream>
 #include <iostream>
 #include <map>
 #include <string>
@@ -45,8 +46,10 @@ double ThreadCpuSeconds() {
 double list_over_px = INFINITY;
 // --fit-sigma: the beam's sigma fitted in every frame rather than estimated from the sweep.
 bool fit_sigma = false;
-// --share-rule: the sweep's reflection share estimated too (detection.reflection_share: -1).
-bool share_rule = false;
+// --no-flux-rule: no least reflection (detection.min_reflection_flux: -1).
+bool flux_rule = true;
+// --dump FILE: one CSV row per frame (its truth and its detection) appended to FILE.
+std::string dump_path;
 
 void Measure(const std::string& name, const std::string& dir) {
   const SweepManifest manifest = LoadSweepManifest(dir);
@@ -70,13 +73,14 @@ void Measure(const std::string& name, const std::string& dir) {
   if (manifest.saturation) options.saturation = *manifest.saturation;
   if (manifest.noise_floor) options.noise_floor = *manifest.noise_floor;
   // The beam's sigma from the frames `lucent fit` estimates it from (--fit-sigma: per frame).
+  if (!flux_rule) options.min_reflection_flux = -1.0;
   if (!fit_sigma) {
-    std::vector<SpotDetection> sampled_spots;
+    std::vector<Frame> sampled_frames;
     for (const size_t i : BeamSampleFrames(manifest.frames.size()))
-      sampled_spots.push_back(
-          DetectSpot(ReadExrFrame(manifest.frames[i], manifest.channels), options));
-    options.beam_sigma_px = SweepBeamSigma(sampled_spots);
-    if (share_rule) options.reflection_share = SweepReflectionShare(sampled_spots);
+      sampled_frames.push_back(ReadExrFrame(manifest.frames[i], manifest.channels));
+    options = EstimateSweepBeam(options, sampled_frames).options;
+  } else {
+    options.min_reflection_flux = -1.0;  // (no flux without the beam's sigma)
   }
   SpotAccuracy accuracy;
   std::map<std::string, int> spotless;  // frames without a true spot, by status
@@ -84,6 +88,14 @@ void Measure(const std::string& name, const std::string& dir) {
   int frames = 0;
   long long iterations = 0;  // refinement and beam fit, summed over the frames
   Frame first;
+  std::ofstream dump;
+  if (!dump_path.empty()) {
+    const bool fresh = !std::filesystem::exists(dump_path);
+    dump.open(dump_path, std::ios::app);
+    if (fresh)
+      dump << "sweep,frame,truth,true_x,true_y,width,height,status,x_px,y_px,saturated,"
+              "clipped_by_edge,reflection_share,reflection_flux\n";
+  }
   for (size_t i = 0; i < manifest.frames.size(); ++i) {
     const Frame frame = ReadExrFrame(manifest.frames[i], manifest.channels);
     const double t = ThreadCpuSeconds();
@@ -93,6 +105,20 @@ void Measure(const std::string& name, const std::string& dir) {
     iterations += d.iterations;
     if (i == 0) first = frame;
     const auto it = truth.find(static_cast<int>(i));
+    if (dump.is_open()) {
+      const auto off = off_field.find(static_cast<int>(i));
+      const SpotRow* row = it != truth.end()        ? &it->second
+                           : off != off_field.end() ? &off->second
+                                                    : nullptr;
+      dump << dir << ',' << i << ','
+           << (it != truth.end()        ? "in_field"
+               : off != off_field.end() ? "off_field"
+                                        : "none")
+           << ',' << (row ? row->x_px : NAN) << ',' << (row ? row->y_px : NAN) << ',' << frame.width
+           << ',' << frame.height << ',' << ToString(d.status) << ',' << d.x_px << ',' << d.y_px
+           << ',' << d.saturated << ',' << d.clipped_by_edge << ',' << d.reflection_share << ','
+           << d.reflection_flux << '\n';
+    }
     if (it == truth.end()) {
       ++spotless[std::string(ToString(d.status))];
       if (const auto off = off_field.find(static_cast<int>(i));
@@ -115,7 +141,10 @@ void Measure(const std::string& name, const std::string& dir) {
             << static_cast<double>(iterations) / frames << " iterations per frame), beam sigma "
             << (options.beam_sigma_px > 0.0 ? std::to_string(options.beam_sigma_px) + " px"
                                             : std::string("fitted per frame"))
-            << ", reflection share " << options.reflection_share << "\n"
+            << ", least reflection "
+            << (options.min_reflection_flux > 0.0 ? std::to_string(options.min_reflection_flux)
+                                                  : std::string("off"))
+            << "\n"
             << accuracy << "\n";
   if (!off_field.empty())
     std::cout << "spots beyond the field located: " << off_field_located << " of "
@@ -134,8 +163,10 @@ int main(int argc, char** argv) {
       list_over_px = std::atof(argv[++i]);
     } else if (std::string(argv[i]) == "--fit-sigma") {
       fit_sigma = true;
-    } else if (std::string(argv[i]) == "--share-rule") {
-      share_rule = true;
+    } else if (std::string(argv[i]) == "--dump" && i + 1 < argc) {
+      dump_path = argv[++i];
+    } else if (std::string(argv[i]) == "--no-flux-rule") {
+      flux_rule = false;
     } else {
       dirs.push_back(argv[i]);
     }

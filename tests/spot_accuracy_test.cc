@@ -4,7 +4,8 @@
 // (docs/analytic.md: a Gaussian beam of sigma 0.6 px reflected at its physical strength, a few
 // times the glow around it, the brightest spots saturating) is shrunk to another field size and
 // simulated with a seed none of the detector's choices was measured on (`lucent synth`), fitted
-// with the default config (`lucent fit`, which estimates the beam's sigma from the first frames),
+// with the default config (`lucent fit`, which estimates the beam's sigma and its least
+// reflection by the edge from frames spread over the sweep),
 // and the spots the run file holds (`lucent export RUN spots`) are compared with truth/spots.csv.
 // A spot is "border" when its true centre lies within kBorderPx of an edge (as
 // nodes/spot_detector_test.cc splits them), "saturated" when its frame has a value at or above
@@ -92,19 +93,21 @@ TEST_P(SpotAccuracyTest, FitPlacesPhysicalSpotsWithinTargets) {
   const std::string spots = (dir / "spots.csv").string();
   RunResult r = testing::RunLucent({"synth", scene_path.string(), "--out", sweep});
   ASSERT_EQ(r.exit_code, 0) << r;
-  // The default fit, then the share rule (detection.reflection_share: -1, nodes/spot_detector.h
-  // step 6).
-  const std::string config = (dir / "share_rule.yaml").string();
-  std::ofstream(config) << "detection: {reflection_share: -1}\n";
-  for (const bool share_rule : {false, true}) {
-    const std::string label = name + (share_rule ? " (share rule)" : "");
-    const std::string run = (dir / (share_rule ? "share_rule.h5" : "run.h5")).string();
-    r = share_rule ? testing::RunLucent({"fit", sweep, "--out", run, "--config", config})
-                   : testing::RunLucent({"fit", sweep, "--out", run});
+  // The default fit.
+  {
+    const std::string& label = name;
+    const std::string run = (dir / "run.h5").string();
+    r = testing::RunLucent({"fit", sweep, "--out", run});
     ASSERT_EQ(r.exit_code, 0) << r;
-    // The sweep's beam sigma (0.6 px) was estimated, not left to each frame.
+    // The sweep's beam sigma (0.6 px) and its least reflection were estimated, not left to each
+    // frame: "beam sigma 0.6xx px (estimated), reflection >= F (estimated); ".
     EXPECT_NE(r.err.find("beam sigma 0.6"), std::string::npos) << r.err;
-    EXPECT_NE(r.err.find(" px (estimated)"), std::string::npos) << r.err;
+    const std::string flux = " px (estimated), reflection >= ";
+    const size_t at = r.err.find(flux);
+    ASSERT_NE(at, std::string::npos) << r.err;
+    EXPECT_EQ(r.err.find(" (estimated); ", at + flux.size()),
+              r.err.find_first_of(" ", at + flux.size()))
+        << r.err;
     r = testing::RunLucent({"export", run, "spots", "--out", spots});
     ASSERT_EQ(r.exit_code, 0) << r;
 
@@ -112,15 +115,24 @@ TEST_P(SpotAccuracyTest, FitPlacesPhysicalSpotsWithinTargets) {
     ASSERT_TRUE(manifest.saturation.has_value());
     // truth/spots.csv: frame,x_px,y_px (frames with one spot in the field); truth/bad_frames.csv:
     // frame,kind,object,x_px,y_px (kind off_field: one spot beyond the field).
-    std::map<int, std::pair<double, double>> truth, beyond;
+    // (kind decoy: a glint, and in every second such frame a laser spot, then in the same file.)
+    std::map<int, std::pair<double, double>> truth, beyond, glint;
+    std::map<int, int> laser_spots;  // per frame of bad_frames.csv, its laser spots
     for (const std::vector<std::string>& row : testing::ReadCsv(sweep + "/truth/spots.csv"))
       if (row.size() == 3 && row[0] != "frame")
         truth[std::stoi(row[0])] = {std::stod(row[1]), std::stod(row[2])};
-    for (const std::vector<std::string>& row : testing::ReadCsv(sweep + "/truth/bad_frames.csv"))
-      if (row.size() == 5 && row[1] == "off_field")
-        beyond[std::stoi(row[0])] = {std::stod(row[3]), std::stod(row[4])};
+    for (const std::vector<std::string>& row : testing::ReadCsv(sweep + "/truth/bad_frames.csv")) {
+      if (row.size() != 5 || row[0] == "frame") continue;
+      const int frame = std::stoi(row[0]);
+      laser_spots[frame] += row[2] == "spot";
+      if (row[1] == "off_field") beyond[frame] = {std::stod(row[3]), std::stod(row[4])};
+      if (row[1] == "decoy" && row[2] == "glint")
+        glint[frame] = {std::stod(row[3]), std::stod(row[4])};
+    }
+    std::erase_if(glint, [&](const auto& g) { return laser_spots[g.first] > 0; });
     ASSERT_FALSE(truth.empty());
     ASSERT_FALSE(beyond.empty());
+    ASSERT_FALSE(glint.empty());
     // The export: frame,x_px,y_px,status,name,reason.
     std::map<int, std::vector<std::string>> found;
     for (const std::vector<std::string>& row : testing::ReadCsv(spots))
@@ -172,9 +184,21 @@ TEST_P(SpotAccuracyTest, FitPlacesPhysicalSpotsWithinTargets) {
         EXPECT_EQ(row[3], "outside") << label << ": frame " << frame;
       }
     }
+    // A stray glint without the laser (no reflection of the beam, no glow) is no laser spot.
+    int glints_located = 0;
+    for (const auto& [frame, xy] : glint) {
+      ASSERT_TRUE(found.count(frame)) << frame;
+      const std::vector<std::string>& row = found[frame];
+      if (!located(row[3])) continue;
+      ++glints_located;
+      std::cout << label << ": frame " << frame << ", a glint at (" << xy.first << ", " << xy.second
+                << ") without the laser, was located at (" << row[1] << ", " << row[2] << ")\n";
+    }
     std::cout << label << ": interior " << interior << "; border " << border << "; saturated "
               << saturated << "; " << beyond_located << " of " << beyond.size()
-              << " spots beyond the field located\n";
+              << " spots beyond the field located, " << glints_located << " of " << glint.size()
+              << " glints\n";
+    EXPECT_EQ(glints_located, 0) << label;
     // Enough spots of each kind for the RMS to mean something.
     ASSERT_GT(interior.count, 100) << label;
     ASSERT_GT(border.count, 20) << label;
@@ -185,8 +209,7 @@ TEST_P(SpotAccuracyTest, FitPlacesPhysicalSpotsWithinTargets) {
     }
     EXPECT_LE(refused_total, kMaxRefusedShare * in_field)
         << label << ": " << refused_total << " of " << in_field;
-    // Only the share rule skips every spot beyond the field (by default some are located).
-    if (share_rule) EXPECT_EQ(beyond_located, 0) << label;
+    EXPECT_EQ(beyond_located, 0) << label;
   }
   fs::remove_all(dir);
 }

@@ -16,7 +16,7 @@ fitting:
   min_term_samples: 0         # keep a term visible at few samples (fast near-field terms)
 detection:
   beam_sigma_px: 0            # the laser beam's sigma in px where known; 0: estimated from the sweep
-  reflection_share: 0         # -1: spots by the edge without the beam's reflection are outside
+  min_reflection_flux: 0      # spots with less of the beam's reflection are not the laser's; 0: estimated, -1: off
 texture:
   min_noise_multiple: 10      # Eq. 6 uses medium intensities only
   max_saturation_fraction: 0.5
