@@ -891,17 +891,20 @@ FitRunSummary RunFit(const FitRunOptions& options) {
                      [&](const StoredPoint& p) {
     std::vector<TextureEstimator>& est = partial.local();
     const PointSamples& s = p.samples;
+    std::vector<double> rd(channels);
     for (int i = 0; i < s.size(); ++i) {
       if (s.r_mm[i] < min_radius_mm) continue;
       const int xo = p.exit[i];
       if (xo < 0) continue;
-      for (int v = 0; v < num_variants; ++v)
+      for (int v = 0; v < num_variants; ++v) {
+        EvalVariantChannels(
+            info.variants[v], p.results[v], channels, s.r_mm[i], s.theta[i], rd.data());
         for (int ch = 0; ch < channels; ++ch) {
           const double value = s.value[i * channels + ch];
           if (std::isnan(value)) continue;  // not a sample of this channel
-          const double rd = EvalVariant(info.variants[v], p.results[v], ch, s.r_mm[i], s.theta[i]);
-          if (std::isfinite(rd) && rd > 0.0) est[v].Add(xo, ch, value, rd);
+          if (std::isfinite(rd[ch]) && rd[ch] > 0.0) est[v].Add(xo, ch, value, rd[ch]);
         }
+      }
     }
   });
   if (stopped()) {
@@ -925,6 +928,7 @@ FitRunSummary RunFit(const FitRunOptions& options) {
                      [&](const StoredPoint& p) {
     const PointSamples& s = p.samples;
     std::vector<double> predicted(s.size()), measured(s.size());
+    std::vector<double> rd(static_cast<size_t>(s.size()) * channels);  // sample x channel
     const std::vector<int32_t>& pixel = p.exit;
     for (int v = 0; v < num_variants; ++v) {
       if (p.results[v].status != PointStatus::kFitted &&
@@ -935,12 +939,14 @@ FitRunSummary RunFit(const FitRunOptions& options) {
         for (const ExpProfile& prof : p.results[v].model.profiles) terms += prof.num_terms();
         mean_terms[v][p.point] = terms / std::max<size_t>(1, p.results[v].model.profiles.size());
       }
+      for (int i = 0; i < s.size(); ++i)
+        EvalVariantChannels(info.variants[v], p.results[v], channels, s.r_mm[i], s.theta[i],
+                            &rd[static_cast<size_t>(i) * channels]);
       for (int ch = 0; ch < channels; ++ch) {
         for (int i = 0; i < s.size(); ++i) {
           const int xo = pixel[i];
           const double rho = xo >= 0 ? textures[v].rho[xo * channels + ch] : 1.0;
-          predicted[i] =
-              rho * EvalVariant(info.variants[v], p.results[v], ch, s.r_mm[i], s.theta[i]);
+          predicted[i] = rho * rd[static_cast<size_t>(i) * channels + ch];
           measured[i] = s.value[i * channels + ch];
         }
         log_error[v * channels + ch][p.point] =

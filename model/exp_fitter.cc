@@ -860,6 +860,9 @@ std::vector<ExpProfile> FitSegments(const SolveData& data,
   }
   ExpFitOptions segment_options = options;
   segment_options.outlier_sigmas = 0.0;  // the isotropic fit has already rejected outliers
+  // log c of every segment, for the neighbours' offsets (renewed when a segment is refitted).
+  std::vector<std::vector<double>> log_c(num_segments);
+  for (int l = 0; l < num_segments; ++l) log_c[l] = segments[l].LogCoefficients();
   for (int sweep = 0; sweep < options.segment_sweeps; ++sweep) {
     for (int l = 0; l < num_segments; ++l) {
       FitReport& report = (*reports)[l];
@@ -876,8 +879,9 @@ std::vector<ExpProfile> FitSegments(const SolveData& data,
       for (int j = 0; j < sub.size(); ++j) {
         const double w = weight[l][j];
         sub.log_gain[j] = std::log(w);
+        const int o = other[l][j];
         sub.log_offset[j] =
-            w < 1.0 ? std::log1p(-w) + segments[other[l][j]].LogEval(sub.r[j]) : -kInf;
+            w < 1.0 ? std::log1p(-w) + segments[o].LogEval(sub.r[j], log_c[o]) : -kInf;
       }
       // The segment's support in samples (hat weights times row weights): a term needs
       // kMinSupportPerTerm of it, or a segment seen by a stray sample or two at a field's
@@ -910,6 +914,7 @@ std::vector<ExpProfile> FitSegments(const SolveData& data,
       report.iterations += its;
       if (out.converged) {
         segments[l] = ToProfile(p);
+        log_c[l] = segments[l].LogCoefficients();
         report.converged = true;
         report.failure = FitFailure::kNone;
         report.num_terms = p.n;

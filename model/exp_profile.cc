@@ -39,15 +39,23 @@ double ExpProfile::Eval(double r_mm) const {
   return EvalSumOfExponentials(c.data(), falloff_per_mm.data(), num_terms(), r_mm);
 }
 
-double ExpProfile::LogEval(double r_mm) const {
+double ExpProfile::LogEval(double r_mm) const { return LogEval(r_mm, LogCoefficients()); }
+
+double ExpProfile::LogEval(double r_mm, const std::vector<double>& log_c) const {
   if (c.empty()) return -std::numeric_limits<double>::infinity();
   double t_max = -std::numeric_limits<double>::infinity();
   for (int k = 0; k < num_terms(); ++k)
-    t_max = std::max(t_max, std::log(c[k]) - falloff_per_mm[k] * r_mm);
+    t_max = std::max(t_max, log_c[k] - falloff_per_mm[k] * r_mm);
   double sum = 0.0;
   for (int k = 0; k < num_terms(); ++k)
-    sum += std::exp(std::log(c[k]) - falloff_per_mm[k] * r_mm - t_max);
+    sum += std::exp(log_c[k] - falloff_per_mm[k] * r_mm - t_max);
   return t_max + std::log(sum);
+}
+
+std::vector<double> ExpProfile::LogCoefficients() const {
+  std::vector<double> log_c(c.size());
+  for (size_t k = 0; k < c.size(); ++k) log_c[k] = std::log(c[k]);
+  return log_c;
 }
 
 bool ExpProfile::IsValid() const {
@@ -75,6 +83,19 @@ double PointModel::Eval(int channel, double r_mm, double theta) const {
   for (int j = 0; j < 2; ++j)
     if (hat.weight[j] > 0.0) rd += hat.weight[j] * Profile(channel, hat.segment[j]).Eval(r_mm);
   return shared_falloff ? channel_scale[channel] * rd : rd;
+}
+
+void PointModel::EvalChannels(double r_mm, double theta, double* rd) const {
+  const HatWeights hat = ComputeHatWeights(theta, num_segments);
+  const int profile_sets = shared_falloff ? 1 : num_channels;
+  for (int set = 0; set < profile_sets; ++set) {
+    double sum = 0.0;
+    for (int j = 0; j < 2; ++j)
+      if (hat.weight[j] > 0.0) sum += hat.weight[j] * Profile(set, hat.segment[j]).Eval(r_mm);
+    rd[set] = sum;
+  }
+  if (shared_falloff)
+    for (int ch = num_channels - 1; ch >= 0; --ch) rd[ch] = channel_scale[ch] * rd[0];
 }
 
 std::ostream& operator<<(std::ostream& os, const PointModel& model) {

@@ -51,6 +51,10 @@ struct ExpProfile {
   double Eval(double r_mm) const;
   // log Rd(r), evaluated without underflow for large d r.
   double LogEval(double r_mm) const;
+  // The same from log_c = log c_k (LogCoefficients), for callers that evaluate one profile at
+  // many distances.
+  double LogEval(double r_mm, const std::vector<double>& log_c) const;
+  std::vector<double> LogCoefficients() const;
   // True when every c_k and d_k is finite and positive and the d_k are decreasing.
   bool IsValid() const;
 };
@@ -88,6 +92,9 @@ struct PointModel {
   }
   // Rd for one channel at distance r_mm in direction theta (Eq. 3 / Eq. 5).
   double Eval(int channel, double r_mm, double theta) const;
+  // Rd of every channel at (r_mm, theta) into rd[0..num_channels): the same values as Eval, each
+  // profile evaluated once (a shared fall-off serves every channel).
+  void EvalChannels(double r_mm, double theta, double* rd) const;
 };
 
 std::ostream& operator<<(std::ostream& os, const PointModel& model);

@@ -77,21 +77,21 @@ class ExpSumCost {
     for (int k = 0; k < n_; ++k) t_.col(k) = x[k] - d[k] * data_.r;
     if (data_.log_gain.size() > 0) t_.colwise() += data_.log_gain;
     // Column-wise so that Eigen's vectorised exp and log do the work (a row-wise reduction of
-    // exp() falls back to scalar libm calls, 10x slower). e_ keeps exp(t - max) for the
-    // Jacobian.
-    if (n_ == 1) {
+    // exp() falls back to scalar libm calls, 10x slower). One log-sum-exp over the terms and the
+    // offset: e_ keeps exp(t - max) and sum_ their sum with the offset's, so that the Jacobian's
+    // shares need no further exp.
+    const bool offset = data_.log_offset.size() > 0;
+    if (n_ == 1 && !offset) {
       log_m_ = t_.col(0);
     } else {
       tmp_ = t_.col(0);
       for (int k = 1; k < n_; ++k) tmp_ = tmp_.max(t_.col(k));
+      if (offset) tmp_ = tmp_.max(data_.log_offset);
       for (int k = 0; k < n_; ++k) e_.col(k) = (t_.col(k) - tmp_).exp();
       sum_ = e_.col(0);
       for (int k = 1; k < n_; ++k) sum_ += e_.col(k);
+      if (offset) sum_ += (data_.log_offset - tmp_).exp();
       log_m_ = tmp_ + sum_.log();
-    }
-    if (data_.log_offset.size() > 0) {
-      tmp_ = log_m_.max(data_.log_offset);
-      log_m_ = tmp_ + ((log_m_ - tmp_).exp() + (data_.log_offset - tmp_).exp()).log();
     }
     last_x_ = Eigen::Map<const Eigen::VectorXd>(x, NumParameters());
     evaluated_ = true;
@@ -121,14 +121,12 @@ class ExpSumCost {
     double d[kMaxTerms], eu[kMaxTerms];
     Falloffs(x, n_, d, eu);
     // q_ik = (gain * c_k e^{-d_k r_i}) / model_i, the share of term k in sample i: d log model /
-    // d a_k. Without an offset it is e_ik / sum_i, no further exp needed.
+    // d a_k, i.e. e_ik / sum_i (EvalLogModel), no further exp needed.
     if (n_ == 1 && data_.log_offset.size() == 0) {
       q_.col(0).setOnes();
-    } else if (data_.log_offset.size() == 0) {
+    } else {
       tmp_ = sum_.inverse();
       for (int k = 0; k < n_; ++k) q_.col(k) = e_.col(k) * tmp_;
-    } else {
-      for (int k = 0; k < n_; ++k) q_.col(k) = (t_.col(k) - log_m_).exp();
     }
     if (!log_objective) {  // d model / d a_k = model * q_ik
       tmp_ = log_m_.exp();

@@ -411,4 +411,18 @@ double EvalVariant(
   return result.model.Eval(channel, r_mm, theta);
 }
 
+void EvalVariantChannels(const VariantSpec& spec,
+                         const PointResult& result,
+                         int channels,
+                         double r_mm,
+                         double theta,
+                         double* rd) {
+  if (spec.kind == VariantKind::kDipole || result.model.num_channels != channels ||
+      (result.status != PointStatus::kFitted && result.status != PointStatus::kInterpolated)) {
+    for (int ch = 0; ch < channels; ++ch) rd[ch] = EvalVariant(spec, result, ch, r_mm, theta);
+    return;
+  }
+  result.model.EvalChannels(r_mm, theta, rd);
+}
+
 }  // namespace lucent

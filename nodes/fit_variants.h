@@ -126,6 +126,13 @@ std::vector<PointResult> FitVariants(const PointSamples& samples,
 // kInterpolated.
 double EvalVariant(
     const VariantSpec& spec, const PointResult& result, int channel, double r_mm, double theta);
+// EvalVariant of channels 0..channels-1 into rd (the same values), each profile evaluated once.
+void EvalVariantChannels(const VariantSpec& spec,
+                         const PointResult& result,
+                         int channels,
+                         double r_mm,
+                         double theta,
+                         double* rd);
 
 // The isotropy statistic of the header comment, (chi^2 - dof) / sqrt(2 dof), for the residuals
 // e (per sample; NaN entries are skipped) at distances r_mm and directions theta, with L
