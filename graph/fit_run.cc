@@ -891,18 +891,19 @@ FitRunSummary RunFit(const FitRunOptions& options) {
                      [&](const StoredPoint& p) {
     std::vector<TextureEstimator>& est = partial.local();
     const PointSamples& s = p.samples;
-    std::vector<double> rd(channels);
-    for (int i = 0; i < s.size(); ++i) {
-      if (s.r_mm[i] < min_radius_mm) continue;
-      const int xo = p.exit[i];
-      if (xo < 0) continue;
-      for (int v = 0; v < num_variants; ++v) {
-        EvalVariantChannels(
-            info.variants[v], p.results[v], channels, s.r_mm[i], s.theta[i], rd.data());
+    PointEvaluator evaluate(s, channels);
+    std::vector<double> rd(static_cast<size_t>(s.size()) * channels);  // sample x channel
+    for (int v = 0; v < num_variants; ++v) {
+      evaluate.Eval(info.variants[v], p.results[v], rd.data());
+      for (int i = 0; i < s.size(); ++i) {
+        if (s.r_mm[i] < min_radius_mm) continue;
+        const int xo = p.exit[i];
+        if (xo < 0) continue;
         for (int ch = 0; ch < channels; ++ch) {
           const double value = s.value[i * channels + ch];
+          const double model = rd[static_cast<size_t>(i) * channels + ch];
           if (std::isnan(value)) continue;  // not a sample of this channel
-          if (std::isfinite(rd[ch]) && rd[ch] > 0.0) est[v].Add(xo, ch, value, rd[ch]);
+          if (std::isfinite(model) && model > 0.0) est[v].Add(xo, ch, value, model);
         }
       }
     }
@@ -929,6 +930,7 @@ FitRunSummary RunFit(const FitRunOptions& options) {
     const PointSamples& s = p.samples;
     std::vector<double> predicted(s.size()), measured(s.size());
     std::vector<double> rd(static_cast<size_t>(s.size()) * channels);  // sample x channel
+    PointEvaluator evaluate(s, channels);
     const std::vector<int32_t>& pixel = p.exit;
     for (int v = 0; v < num_variants; ++v) {
       if (p.results[v].status != PointStatus::kFitted &&
@@ -939,9 +941,7 @@ FitRunSummary RunFit(const FitRunOptions& options) {
         for (const ExpProfile& prof : p.results[v].model.profiles) terms += prof.num_terms();
         mean_terms[v][p.point] = terms / std::max<size_t>(1, p.results[v].model.profiles.size());
       }
-      for (int i = 0; i < s.size(); ++i)
-        EvalVariantChannels(info.variants[v], p.results[v], channels, s.r_mm[i], s.theta[i],
-                            &rd[static_cast<size_t>(i) * channels]);
+      evaluate.Eval(info.variants[v], p.results[v], rd.data());
       for (int ch = 0; ch < channels; ++ch) {
         for (int i = 0; i < s.size(); ++i) {
           const int xo = pixel[i];

@@ -5,6 +5,7 @@ lucent_add_library(lucent_model
     dipole.cc
     dipole_fitter.cc
     error_metric.cc
+    exp_batch.cc
     exp_fitter.cc
     exp_profile.cc
     exp_solve.cc

@@ -1,5 +1,6 @@
 #include "model/exp_fitter.h"
 
+#include "model/exp_batch.h"
 #include "model/exp_solve.h"
 #include "model/radial_bins.h"
 
@@ -731,16 +732,11 @@ FitReport FailedReport(FitFailure failure, const ExpFitOptions& options, int inv
 Eigen::ArrayXd AnisotropicLogModel(const SolveData& data,
                                    const std::vector<double>& theta,
                                    const std::vector<ExpProfile>& segments) {
-  const int num_segments = static_cast<int>(segments.size());
-  Eigen::ArrayXd log_m(data.size());
-  for (int i = 0; i < data.size(); ++i) {
-    const HatWeights hat = ComputeHatWeights(theta[i], num_segments);
-    double m = 0.0;
-    for (int j = 0; j < 2; ++j)
-      if (hat.weight[j] > 0.0) m += hat.weight[j] * segments[hat.segment[j]].Eval(data.r[i]);
-    log_m[i] = std::log(m);
-  }
-  return log_m;
+  const SegmentRows rows(
+      data.r.data(), theta.data(), data.size(), static_cast<int>(segments.size()));
+  Eigen::ArrayXd m;
+  EvalProfileSet(segments, rows, &m);
+  return m.log();
 }
 
 // Half the sum of squared log residuals of Eq. 3 / Eq. 5 over every channel of data.

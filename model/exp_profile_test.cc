@@ -1,6 +1,11 @@
 #include "model/exp_profile.h"
 
+#include "model/exp_batch.h"
+
 #include <gtest/gtest.h>
+
+#include <random>
+#include <stdexcept>
 
 namespace lucent {
 namespace {
@@ -11,6 +16,12 @@ TEST(ExpProfile, WorkedExample) {
   EXPECT_NEAR(p.Eval(1.0), 0.7061, 1e-4);
   EXPECT_NEAR(p.LogEval(1.0), std::log(p.Eval(1.0)), 1e-14);
   EXPECT_TRUE(p.IsValid());
+}
+
+TEST(ExpProfile, LogEvalWithCachedLogCoefficientsIsLogEval) {
+  const ExpProfile p{{2.0, 0.3, 1e-4}, {9.0, 2.5, 0.4}};
+  const std::vector<double> log_c = p.LogCoefficients();
+  for (double r : {0.0, 0.3, 2.0, 40.0}) EXPECT_EQ(p.LogEval(r, log_c), p.LogEval(r)) << r;
 }
 
 TEST(ExpProfile, LogEvalDoesNotUnderflow) {
@@ -74,6 +85,53 @@ TEST(PointModel, SharedFalloffScalesChannelsAndBlendsSegments) {
   EXPECT_NEAR(m.Eval(0, r, theta), expected, 1e-14);
   EXPECT_NEAR(m.Eval(1, r, theta), 0.5 * expected, 1e-14);
   EXPECT_NEAR(m.Eval(2, r, theta), 0.25 * expected, 1e-14);
+}
+
+TEST(ExpBatch, EqualsThePerSampleModelToRounding) {
+  // Random per-channel and shared-fall-off models of 1, 8 and 12 segments with 1-4 terms, at
+  // random samples (directions beyond [0, 2 pi) and on segment centres included).
+  std::mt19937 rng(17);
+  std::uniform_real_distribution<double> unit(0.0, 1.0);
+  for (int L : {1, 8, 12}) {
+    for (bool shared : {false, true}) {
+      PointModel model;
+      model.num_segments = L;
+      model.num_channels = 3;
+      model.shared_falloff = shared;
+      model.channel_scale =
+          shared ? std::vector<double>{0.7, 1.0, 1.9} : std::vector<double>{1, 1, 1};
+      for (int k = 0; k < (shared ? L : 3 * L); ++k) {
+        ExpProfile p;
+        const int terms = 1 + k % kMaxTerms;
+        double d = 20.0;
+        for (int t = 0; t < terms; ++t) {
+          p.c.push_back(std::exp(8.0 * unit(rng) - 4.0));
+          p.falloff_per_mm.push_back(d *= 0.2 + 0.7 * unit(rng));
+        }
+        model.profiles.push_back(p);
+      }
+      std::vector<double> r, theta;
+      for (int i = 0; i < 500; ++i) {
+        r.push_back(i == 0 ? 0.0 : 6.0 * unit(rng));
+        theta.push_back(i % 7 == 0 ? kTwoPi * (i % L) / L : 15.0 * unit(rng) - 5.0);
+      }
+      const SegmentRows rows(r.data(), theta.data(), static_cast<int>(r.size()), L);
+      std::vector<double> rd(r.size() * 3);
+      EvalPointModel(model, rows, rd.data());
+      for (size_t i = 0; i < r.size(); ++i)
+        for (int ch = 0; ch < 3; ++ch) {
+          const double expected = model.Eval(ch, r[i], theta[i]);
+          EXPECT_NEAR(rd[i * 3 + ch], expected, 1e-14 * std::abs(expected))
+              << "L " << L << ", shared " << shared << ", sample " << i << ", channel " << ch;
+        }
+    }
+  }
+  // Profiles of another L than the rows' are refused.
+  const std::vector<double> r{1.0}, theta{0.5};
+  const SegmentRows rows(r.data(), theta.data(), 1, 8);
+  Eigen::ArrayXd out;
+  const std::vector<ExpProfile> one{ExpProfile{{1.0}, {1.0}}};
+  EXPECT_THROW(EvalProfileSet(one, rows, &out), std::invalid_argument);
 }
 
 }  // namespace

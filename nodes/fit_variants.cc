@@ -1,5 +1,6 @@
 #include "nodes/fit_variants.h"
 
+#include "model/exp_batch.h"
 #include "model/exp_profile.h"
 #include "storage/errors.h"
 
@@ -409,6 +410,36 @@ double EvalVariant(
     return fit.Eval(r_mm);
   }
   return result.model.Eval(channel, r_mm, theta);
+}
+
+PointEvaluator::PointEvaluator(const PointSamples& samples, int channels)
+    : samples_(samples), channels_(channels) {}
+
+PointEvaluator::~PointEvaluator() = default;
+
+void PointEvaluator::Eval(const VariantSpec& spec, const PointResult& result, double* rd) {
+  const int n = samples_.size();
+  const bool fitted =
+      result.status == PointStatus::kFitted || result.status == PointStatus::kInterpolated;
+  if (spec.kind == VariantKind::kDipole || !fitted || result.model.num_channels != channels_ ||
+      static_cast<int>(samples_.theta.size()) != n) {
+    for (int i = 0; i < n; ++i)
+      EvalVariantChannels(spec,
+                          result,
+                          channels_,
+                          samples_.r_mm[i],
+                          samples_.theta.empty() ? 0.0 : samples_.theta[i],
+                          rd + static_cast<size_t>(i) * channels_);
+    return;
+  }
+  const int L = result.model.num_segments;
+  auto it = std::find_if(rows_.begin(), rows_.end(), [L](const auto& e) { return e.first == L; });
+  if (it == rows_.end()) {
+    rows_.emplace_back(
+        L, std::make_unique<SegmentRows>(samples_.r_mm.data(), samples_.theta.data(), n, L));
+    it = rows_.end() - 1;
+  }
+  EvalPointModel(result.model, *it->second, rd);
 }
 
 void EvalVariantChannels(const VariantSpec& spec,

@@ -31,11 +31,15 @@
 #include "storage/run_file.h"
 
 #include <cstdint>
+#include <memory>
 #include <ostream>
 #include <string>
+#include <utility>
 #include <vector>
 
 namespace lucent {
+
+class SegmentRows;  // model/exp_batch.h
 
 // The most direction segments a variant may have (the run file's limit).
 inline constexpr int kMaxVariantSegments = 64;
@@ -133,6 +137,23 @@ void EvalVariantChannels(const VariantSpec& spec,
                          double r_mm,
                          double theta,
                          double* rd);
+
+// EvalVariantChannels at every sample of one lit point, for variant after variant: the
+// exponential variants' at once (model/exp_batch.h, vectorised; the samples' segment rows built
+// once per L and shared by the variants that have it), the dipole's sample by sample. The
+// values equal EvalVariantChannels' to rounding.
+class PointEvaluator {
+ public:
+  PointEvaluator(const PointSamples& samples, int channels);
+  ~PointEvaluator();
+  // rd[i * channels + ch] for every sample i and channel ch.
+  void Eval(const VariantSpec& spec, const PointResult& result, double* rd);
+
+ private:
+  const PointSamples& samples_;
+  int channels_;
+  std::vector<std::pair<int, std::unique_ptr<SegmentRows>>> rows_;  // by L
+};
 
 // The isotropy statistic of the header comment, (chi^2 - dof) / sqrt(2 dof), for the residuals
 // e (per sample; NaN entries are skipped) at distances r_mm and directions theta, with L
