@@ -143,17 +143,19 @@ class JensenDipole {
     return exp(LogRd(r));
   }
 
-  // log Rd(r), finite wherever Rd > 0 even when Rd itself underflows.
-  T LogRd(const T& r) const {
+  // log Rd(r), finite wherever Rd > 0 even when Rd itself underflows. R = T, or (T = double)
+  // an Eigen array of distances, evaluated element-wise and vectorised.
+  template <typename R = T>
+  R LogRd(const R& r) const {
     using std::exp;
     using std::log;
     using std::sqrt;
-    const T d_r = sqrt(r * r + z_r_ * z_r_);
-    const T d_v = sqrt(r * r + z_v_ * z_v_);
+    const R d_r = sqrt(r * r + z_r_ * z_r_);
+    const R d_v = sqrt(r * r + z_v_ * z_v_);
     // d_v - d_r written without cancellation; e^(-sigma_tr d_r) is factored out of both terms.
-    const T gap = (z_v_ * z_v_ - z_r_ * z_r_) / (d_v + d_r);
-    const T real = z_r_ * (sigma_tr_ * d_r + 1.0) / (d_r * d_r * d_r);
-    const T virt = z_v_ * (sigma_tr_ * d_v + 1.0) / (d_v * d_v * d_v) * exp(-sigma_tr_ * gap);
+    const R gap = (z_v_ * z_v_ - z_r_ * z_r_) / (d_v + d_r);
+    const R real = z_r_ * (sigma_tr_ * d_r + 1.0) / (d_r * d_r * d_r);
+    const R virt = z_v_ * (sigma_tr_ * d_v + 1.0) / (d_v * d_v * d_v) * exp(-sigma_tr_ * gap);
     return log_prefactor_ + log(real + virt) - sigma_tr_ * d_r;
   }
 
@@ -193,21 +195,23 @@ class BetterDipole {
     return exp(LogRd(r));
   }
 
-  // log Rd(r), finite wherever Rd > 0 even when Rd itself underflows.
-  T LogRd(const T& r) const {
+  // log Rd(r), finite wherever Rd > 0 even when Rd itself underflows. R = T, or (T = double)
+  // an Eigen array of distances, evaluated element-wise and vectorised.
+  template <typename R = T>
+  R LogRd(const R& r) const {
     using std::exp;
     using std::expm1;
     using std::log;
     using std::sqrt;
-    const T d_r = sqrt(r * r + z_r_ * z_r_);
-    const T d_v = sqrt(r * r + z_v_ * z_v_);
-    const T gap = (z_v_ * z_v_ - z_r_ * z_r_) / (d_v + d_r);
-    const T decay = exp(-sigma_tr_ * gap);
-    const T flux = z_r_ * (1.0 + sigma_tr_ * d_r) / (d_r * d_r * d_r) +
+    const R d_r = sqrt(r * r + z_r_ * z_r_);
+    const R d_v = sqrt(r * r + z_v_ * z_v_);
+    const R gap = (z_v_ * z_v_ - z_r_ * z_r_) / (d_v + d_r);
+    const R decay = exp(-sigma_tr_ * gap);
+    const R flux = z_r_ * (1.0 + sigma_tr_ * d_r) / (d_r * d_r * d_r) +
                    z_v_ * (1.0 + sigma_tr_ * d_v) / (d_v * d_v * d_v) * decay;
     // 1/d_r - decay/d_v = (gap - d_r expm1(-sigma_tr gap)) / (d_r d_v): two positive terms, no
     // cancellation far from the source.
-    const T fluence = (gap - d_r * expm1(-sigma_tr_ * gap)) / (d_r * d_v * diffusion_);
+    const R fluence = (gap - d_r * expm1(-sigma_tr_ * gap)) / (d_r * d_v * diffusion_);
     return log_prefactor_ + log(c_phi_ * fluence + c_e_ * flux) - sigma_tr_ * d_r;
   }
 

@@ -1,6 +1,9 @@
 #include "model/dipole_fitter.h"
+
+#include "model/exp_batch.h"
 #include "model/radial_bins.h"
 
+#include <Eigen/Core>
 #include <ceres/tiny_solver.h>
 #include <ceres/tiny_solver_autodiff_function.h>
 
@@ -37,6 +40,15 @@ void DipoleLogRds(DipoleModel model,
     const BetterDipole<T> dipole(sigma_s_prime, sigma_a, eta);
     for (int i = 0, j = 0; i < n; i += stride, ++j) log_rd[j] = dipole.LogRd(T(r_mm[i]));
   }
+}
+
+// log Rd at every distance of r, for the dipole of the given model, vectorised (Eigen's sqrt,
+// exp and log over the array).
+Eigen::ArrayXd DipoleLogRdArray(
+    DipoleModel model, double sigma_s_prime, double sigma_a, double eta, const Eigen::ArrayXd& r) {
+  if (model == DipoleModel::kJensen)
+    return JensenDipole<double>(sigma_s_prime, sigma_a, eta).LogRd(r);
+  return BetterDipole<double>(sigma_s_prime, sigma_a, eta).LogRd(r);
 }
 
 // Eq. 4 with the dipole: residual_i = log Rd(r_i) + k - log s_i.
@@ -192,6 +204,18 @@ double DipoleFit::Eval(double r_mm) const {
   return std::exp(log_scale + log_rd);
 }
 
+void DipoleFit::Eval(const double* r_mm, int n, double* rd) const {
+  const double sp = medium.sigma_s_prime_per_mm(), sa = medium.sigma_a_per_mm;
+  // Into an aligned array first: Eigen takes the unaligned head of a destination with the scalar
+  // exp, whose last bits differ, and which samples those are would depend on the address.
+  Eigen::ArrayXd values =
+      (log_scale +
+       DipoleLogRdArray(model, sp, sa, medium.eta, Eigen::Map<const Eigen::ArrayXd>(r_mm, n)))
+          .exp();
+  FlushUnderflow(1.0, &values);
+  std::copy(values.data(), values.data() + n, rd);
+}
+
 std::ostream& operator<<(std::ostream& os, const DipoleFit& fit) {
   return os << "DipoleFit{" << fit.model << ", " << fit.medium << ", log_scale=" << fit.log_scale
             << ", " << fit.report << "}";
@@ -263,26 +287,21 @@ DipoleFit FitDipole(const double* r_mm,
   // mean of log s_i - log Rd(r_i)).
   const int stride = (num_valid + options.init_max_samples - 1) / options.init_max_samples;
   const int num_scored = (num_valid + stride - 1) / stride;
-  std::vector<double> log_rd(num_scored);
+  Eigen::ArrayXd r_scored(num_scored), log_value_scored(num_scored);
+  for (int j = 0; j < num_scored; ++j) {
+    r_scored[j] = r[j * stride];
+    log_value_scored[j] = log_value[j * stride];
+  }
   // Cost of (log sigma_t', q); its optimal k goes to *k.
   const auto score = [&](double log_sigma_t, double ratio, double* k) {
     const double sigma_t_prime = std::exp(log_sigma_t);
-    DipoleLogRds(options.model,
-                 (1.0 - ratio) * sigma_t_prime,
-                 ratio * sigma_t_prime,
-                 options.eta,
-                 r.data(),
-                 num_valid,
-                 stride,
-                 log_rd.data());
-    double mean = 0.0;
-    for (int j = 0; j < num_scored; ++j) mean += log_value[j * stride] - log_rd[j];
-    mean /= num_scored;
-    double cost = 0.0;
-    for (int j = 0; j < num_scored; ++j) {
-      const double e = log_value[j * stride] - log_rd[j] - mean;
-      cost += e * e;
-    }
+    const Eigen::ArrayXd e = log_value_scored - DipoleLogRdArray(options.model,
+                                                                 (1.0 - ratio) * sigma_t_prime,
+                                                                 ratio * sigma_t_prime,
+                                                                 options.eta,
+                                                                 r_scored);
+    const double mean = e.mean();
+    const double cost = (e - mean).square().sum();
     if (k) *k = mean;
     return std::isfinite(cost) ? cost : std::numeric_limits<double>::infinity();
   };

@@ -101,6 +101,9 @@ struct DipoleFit {
 
   // The model value exp(k) Rd(r) at r_mm, in the units of the samples.
   double Eval(double r_mm) const;
+  // Eval at r_mm[0..n) into rd (the same values to rounding: vectorised, the dipole's constants
+  // computed once).
+  void Eval(const double* r_mm, int n, double* rd) const;
 };
 
 std::ostream& operator<<(std::ostream& os, const DipoleFit& fit);

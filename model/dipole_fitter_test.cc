@@ -2,6 +2,8 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <cmath>
 #include <random>
 #include <sstream>
 #include <vector>
@@ -186,6 +188,37 @@ TEST(FitDipole, RecoversNoiseFreePixelGridProfiles) {
     ExpectRecovered(FitDipole(p.r_mm, p.value, DipoleFitOptions{}),
                     truth,
                     /*max_rel_error=*/1e-6);
+  }
+}
+
+TEST(DipoleFit, EvalOfManyDistancesIsEvalOfEach) {
+  // Both models, a near and a far medium; distances from 0 to 2 m (Rd down to underflow), the
+  // output unaligned.
+  for (const DipoleModel model : {DipoleModel::kJensen, DipoleModel::kBetter}) {
+    for (const Medium& medium : {Medium{1.2, 0.02, 0.0, 1.3}, Medium{0.3, 0.9, 0.0, 1.5}}) {
+      DipoleFit fit;
+      fit.model = model;
+      fit.medium = medium;
+      fit.log_scale = 2.5;
+      std::vector<double> r;
+      for (int i = 0; i < 203; ++i) r.push_back(0.05 * i * i);
+      std::vector<double> rd(r.size() + 1);
+      fit.Eval(r.data(), static_cast<int>(r.size()), rd.data() + 1);
+      // (In logs: an exponent of -280, whose value is 1e-122, carries 1e-12 of rounding. Values
+      // below 1e-306 are 0, FlushUnderflow of model/exp_batch.h.)
+      for (size_t i = 0; i < r.size(); ++i) {
+        const double expected = fit.Eval(r[i]);
+        if (expected < 1e-300) {
+          EXPECT_LE(rd[i + 1], 1e-300) << model << " r " << r[i];
+          if (expected < 1e-307) EXPECT_EQ(rd[i + 1], 0.0) << model << " r " << r[i];
+          continue;
+        }
+        EXPECT_NEAR(std::log(rd[i + 1]),
+                    std::log(expected),
+                    1e-14 * std::max(1.0, std::abs(std::log(expected))))
+            << model << " r " << r[i];
+      }
+    }
   }
 }
 

@@ -42,8 +42,12 @@ void EvalProfileSet(std::span<const ExpProfile> segments,
     const Eigen::ArrayXd& r = rows.r_[l];
     const ExpProfile& profile = segments[l];
     sum.setZero(r.size());
-    for (int k = 0; k < profile.num_terms(); ++k)
+    double scale = 0.0;  // sum of c_k: the floor of underflowed terms
+    for (int k = 0; k < profile.num_terms(); ++k) {
       sum += profile.c[k] * (-profile.falloff_per_mm[k] * r).exp();
+      scale += profile.c[k];
+    }
+    FlushUnderflow(scale, &sum);
     const Eigen::ArrayXd& w = rows.weight_[l];
     for (size_t j = 0; j < idx.size(); ++j) (*out)[idx[j]] += w[j] * sum[j];
   }

@@ -4,7 +4,7 @@
 // sum of exponentials over the samples it serves, with Eigen's vectorised exp, instead of one
 // sample at a time with libm's scalar exp (the fit's texture, error and anisotropic cost
 // evaluate every variant at every sample). Equal to ExpProfile::Eval / PointModel::Eval to
-// rounding (Eigen's exp and libm's differ in the last bits).
+// rounding (Eigen's exp and libm's differ in the last bits; FlushUnderflow below).
 
 #include "model/exp_profile.h"
 
@@ -14,6 +14,17 @@
 #include <vector>
 
 namespace lucent {
+
+// Eigen's vectorised exp does not underflow to 0: below e^-708 it stays at the smallest normal
+// double (~2e-308), where libm's goes subnormal and then 0. A prediction of 0 is a sample the
+// error metric skips, so values below kUnderflowFloor (times the scale of what was summed) are
+// set to 0: FlushUnderflow.
+inline constexpr double kUnderflowFloor = 1e-306;
+inline void FlushUnderflow(double scale, Eigen::ArrayXd* values) {
+  const double floor = kUnderflowFloor * scale;
+  for (double& v : *values)
+    if (v < floor) v = 0.0;
+}
 
 // The samples each of L direction segments serves (hat weight > 0, ComputeHatWeights), with their
 // distances and hat weights: the layout the batch evaluation gathers. One per sample set and L.

@@ -126,6 +126,17 @@ TEST(ExpBatch, EqualsThePerSampleModelToRounding) {
         }
     }
   }
+  // A profile that underflows at a sample is 0 there (a prediction the error metric skips), not
+  // Eigen's smallest normal double: c = 1e17, d = 300 / mm at 3 mm is e^-900 c.
+  const ExpProfile fast{{1e17}, {300.0}};
+  const std::vector<double> far_r{0.1, 2.3, 3.0}, far_theta{0.0, 0.0, 0.0};
+  const SegmentRows far_rows(far_r.data(), far_theta.data(), 3, 1);
+  Eigen::ArrayXd far_rd;
+  EvalProfileSet(std::span<const ExpProfile>(&fast, 1), far_rows, &far_rd);
+  EXPECT_NEAR(far_rd[0], fast.Eval(0.1), 1e-14 * fast.Eval(0.1));
+  EXPECT_NEAR(far_rd[1], fast.Eval(2.3), 1e-14 * fast.Eval(2.3));  // 1e17 e^-690 = 5e-283
+  EXPECT_EQ(far_rd[2], 0.0);
+  EXPECT_EQ(fast.Eval(3.0), 0.0);
   // Profiles of another L than the rows' are refused.
   const std::vector<double> r{1.0}, theta{0.5};
   const SegmentRows rows(r.data(), theta.data(), 1, 8);

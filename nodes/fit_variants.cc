@@ -421,6 +421,20 @@ void PointEvaluator::Eval(const VariantSpec& spec, const PointResult& result, do
   const int n = samples_.size();
   const bool fitted =
       result.status == PointStatus::kFitted || result.status == PointStatus::kInterpolated;
+  if (spec.kind == VariantKind::kDipole && fitted &&
+      static_cast<int>(result.dipole.size()) == channels_) {
+    // Each channel's dipole over every sample, its constants computed once.
+    std::vector<double> channel_rd(n);
+    for (int ch = 0; ch < channels_; ++ch) {
+      DipoleFit fit;
+      fit.model = DipoleModelOf(spec);
+      fit.medium = result.dipole[ch].medium;
+      fit.log_scale = result.dipole[ch].log_scale;
+      fit.Eval(samples_.r_mm.data(), n, channel_rd.data());
+      for (int i = 0; i < n; ++i) rd[static_cast<size_t>(i) * channels_ + ch] = channel_rd[i];
+    }
+    return;
+  }
   if (spec.kind == VariantKind::kDipole || !fitted || result.model.num_channels != channels_ ||
       static_cast<int>(samples_.theta.size()) != n) {
     for (int i = 0; i < n; ++i)
