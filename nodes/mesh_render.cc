@@ -66,27 +66,6 @@ double Theta(const FittedField& field, const TangentFrame& frame, const Vec3& d)
   return field.variant.num_segments > 1 ? TangentAngle(frame, d) : 0.0;
 }
 
-// Rd of every channel of a point with a model at (r, theta): EvalVariant per channel, but a
-// shared fall-off (Eq. 5 / 9) evaluates its profiles once for all channels (the same arithmetic
-// as PointModel::Eval, so the same numbers).
-void Response(const FittedField& field,
-              const PointResult& point,
-              double r_mm,
-              double theta,
-              int channels,
-              double* rd) {
-  const PointModel& m = point.model;
-  if (field.variant.kind == VariantKind::kExponential && m.shared_falloff) {
-    const HatWeights hat = ComputeHatWeights(theta, m.num_segments);
-    double base = 0.0;
-    for (int j = 0; j < 2; ++j)
-      if (hat.weight[j] > 0.0) base += hat.weight[j] * m.Profile(0, hat.segment[j]).Eval(r_mm);
-    for (int ch = 0; ch < channels; ++ch) rd[ch] = m.channel_scale[ch] * base;
-    return;
-  }
-  for (int ch = 0; ch < channels; ++ch) rd[ch] = EvalVariant(field.variant, point, ch, r_mm, theta);
-}
-
 }  // namespace
 
 bool MeshRenderOptions::Check(std::string* why) const {
@@ -228,7 +207,8 @@ Frame RelightMesh(const TriangleMesh& mesh,
         const double r = Norm(d);
         if (r > src.radius_mm) continue;
         double rd[3];
-        Response(field, field.points[i], r, Theta(field, frames[i], d), channels, rd);
+        EvalVariantChannels(
+            field.variant, field.points[i], channels, r, Theta(field, frames[i], d), rd);
         for (int ch = 0; ch < channels; ++ch) sum[ch] += src.power * rd[ch];
         ++evaluated[o];
       }
@@ -295,7 +275,7 @@ Frame PredictMeshHeldOut(const TriangleMesh& mesh,
       for (int ch = 0; ch < channels; ++ch)
         rd[ch] = MeshSelfResponse(field, m, ch, areas[vertex], r_min, options.self_term);
     } else {
-      Response(field, field.points[m], r, Theta(field, frame, d), channels, rd);
+      EvalVariantChannels(field.variant, field.points[m], channels, r, Theta(field, frame, d), rd);
     }
     for (int ch = 0; ch < channels; ++ch)
       out.at(o, 0, ch) = static_cast<float>(Rho(field, o, ch) * rd[ch]);
