@@ -210,7 +210,9 @@ TEST(DipoleFit, EvalOfManyDistancesIsEvalOfEach) {
         const double expected = fit.Eval(r[i]);
         if (expected < 1e-300) {
           EXPECT_LE(rd[i + 1], 1e-300) << model << " r " << r[i];
-          if (expected < 1e-307) EXPECT_EQ(rd[i + 1], 0.0) << model << " r " << r[i];
+          if (expected < 1e-307) {
+            EXPECT_EQ(rd[i + 1], 0.0) << model << " r " << r[i];
+          }
           continue;
         }
         EXPECT_NEAR(std::log(rd[i + 1]),
