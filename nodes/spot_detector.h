@@ -71,9 +71,9 @@
 //      beam's reflection (a stray glint), `no_spot`. The first-surface reflection is the same in
 //      every frame of a planar sweep (the laser's power times the Fresnel reflectance of one eta),
 //      while the glow of a spot beyond the edge, fitted inside, lends the model's reflection only
-//      its steep rise, and a glint's blob is wider than the beam: on the analytic sweeps their
-//      fluxes are 0.15-0.41 and ~0 of the sweep's median, those of the spots in the field 0.26-1.2
-//      (all but 2 of ~4,300 above 0.83; docs/performance.md).
+//      its steep rise, and a glint's blob is wider than the beam: on seven analytic sweeps their
+//      fluxes are 0.15-0.41 and ~0 of the sweep's median, those of the spots in the field by the
+//      edge 0.26-1.1 (all but 2 of ~2,600 above 0.72; docs/performance.md).
 //   Why a model: the centroid is unbiased only for a point-symmetric signal fully inside its
 //   window; at physical brightness (reflection peak 1-5x the glow beside it) the window that
 //   the edge cuts, or a plateau, leaves a bias of 0.1-0.5 px, which fitting both terms removes.
@@ -248,7 +248,7 @@ std::vector<size_t> BeamSampleFrames(size_t num_frames);
 // where the reflection is as constant as physics makes it, i.e. the robust spread of ln flux
 // (1.4826 x the median absolute deviation; in `spread` where given) is at most
 // kMaxReflectionSpread: 0.01-0.05 on the analytic sweeps. Otherwise -1 (off): where the fit's
-// reflection also takes up a glow's sharp peak, which varies with the medium (0.24-0.74 on the
+// reflection also takes up a glow's sharp peak, which varies with the medium (0.22-0.80 on the
 // Monte Carlo frames of the default scene at physical brightness), a faint reflection does not
 // tell a spot from a glow (docs/performance.md). -1 too when fewer than kMinBeamSigmaSpots are
 // clean.
