@@ -220,6 +220,9 @@ std::string DetectionReason(const SpotDetection& spot) {
     case SpotStatus::kTwoSpots:
       return "more than one spot";
     case SpotStatus::kSaturatedBlobTooLarge:
+      if (spot.clipped_by_edge)
+        return "saturated blob of " + std::to_string(spot.saturated_area_px) +
+               " px cut by the field's edge, too little of its rim to place the spot";
       return "saturated blob of " + std::to_string(spot.saturated_area_px) +
              " px, too large for a spot";
     case SpotStatus::kTooManyBadPixels:

@@ -1216,6 +1216,12 @@ SpotDetection DetectSpot(const Frame& frame, const SpotDetectorOptions& options)
       result.reflection_share = fit.reflection_share;
       result.reflection_flux = fit.reflection_flux;
       result.iterations = fit.iterations;
+    } else if (result.clipped_by_edge) {
+      // No beam fit, and the edge cuts the plateau: its centroid (or the rim's bell) is pulled
+      // inwards by what the edge hides, by up to several pixels in a corner (a glow saturated
+      // at a quarter of the peak, spot_detector_test.cc: 4.7 px). Skipped, not misplaced.
+      result.status = SpotStatus::kSaturatedBlobTooLarge;
+      return result;
     }
     return Located(x, y, image.size(), &result);
   }

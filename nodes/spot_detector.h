@@ -47,7 +47,9 @@
 //      1.5 px of the edge or moves 0.5 px or more (and every saturated one) is also started from
 //      the peak pixel's centre (the plateau's centroid), and the lower cost wins. A fit that
 //      moves more than its window's half-width, or has fewer than 10 unsaturated pixels, keeps
-//      the start. The centre may leave the frame: a spot whose centre lies outside it (only its
+//      the start (a saturated spot whose plateau the edge cuts is then refused as
+//      `saturated_blob_too_large`: the start, the cut plateau's centroid, can lie pixels off).
+//      The centre may leave the frame: a spot whose centre lies outside it (only its
 //      glow in the frame) is `outside`; a centre less than 0.2 px beyond the edge is put on the
 //      edge and found (by the edge, and most in a corner, the fit errs by up to ~0.2 px).
 //      Where the sweep's beam sigma is known (SpotDetectorOptions::beam_sigma_px; `lucent fit`
@@ -86,8 +88,9 @@
 // interior, 0.054-0.074 px border (pixel-averaged glow); saturated at half the peak value (a
 // quarter for ratio 5) 0.008-0.016 px interior, 0.025-0.069 px border (centroid and rim bell:
 // 0.11-0.25 / 0.44-0.69 px). Where the glow itself saturates (peak 4x saturation at ratio 1-2,
-// plateaus of 20-170 px) the interior is 0.02-0.06 px but the border 0.06-1.0 px: the glow's
-// shoulder alone, cut by the edge, does not fix the centre. Spots 0.3-2 px beyond an edge come
+// plateaus of 20-170 px) the interior is 0.02-0.06 px but the border 0.06-0.19 px (a corner spot
+// whose beam fit fails refused): the glow's shoulder alone, cut by the edge, does not fix the
+// centre. Spots 0.3-2 px beyond an edge come
 // out `outside`. Rig-bright reflections (peak 0.2 on marble glow, 48 x 48): 0.006 px RMS at read
 // noise 1e-3 (0.004 with the centroid), 0.03 px at 1e-2; saturated 4x / 40x: 0.011 / 0.04 px
 // (the rim bell alone gave 0.001 / 0.0014 px there: the model's glow is not the frames'
@@ -168,7 +171,8 @@ enum class SpotStatus {
   kNoSpot,                 // Nothing stands min_snr above the noise (laser off, occluded), or
                            // no beam's reflection (SpotDetectorOptions::min_reflection_flux).
   kTwoSpots,               // More than one blob: ambiguous, skipped.
-  kSaturatedBlobTooLarge,  // The saturated blob exceeds max_saturated_area_px.
+  kSaturatedBlobTooLarge,  // The saturated blob exceeds max_saturated_area_px, or the frame's
+                           // edge cuts it and the beam fit fails (its rim does not place it).
   kTooManyBadPixels,       // Over max_bad_pixel_fraction NaN/Inf values, or max_hot_pixels.
   kOutside,                // The spot's centre lies outside the frame (only its glow is in it).
 };

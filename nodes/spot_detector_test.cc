@@ -441,7 +441,7 @@ TEST(SpotDetector, PhysicalBrightnessGlowSaturatedInteriorWithinTargetRms) {
   // Saturation at the peak value over 4 with a reflection 1-2x the glow: the glow beside the spot
   // saturates too (plateaus of 20-170 px), the reflection is hidden, and the glow's shoulder alone
   // places the centre. Inside the frame that still meets the target; by the edge it does not
-  // (0.12-1.0 px RMS, docs/performance.md): printed, not a target.
+  // (0.06-0.19 px RMS, docs/performance.md): printed, not a target.
   for (const std::string medium : {"marble", "skin1"}) {
     for (double ratio : {1.0, 2.0}) {
       const SpotSceneOptions scene = PhysicalScene(medium, ratio, 4.0);
@@ -451,6 +451,44 @@ TEST(SpotDetector, PhysicalBrightnessGlowSaturatedInteriorWithinTargetRms) {
       EXPECT_LT(e.interior.rms_px, kPhysicalSaturatedRmsPx) << medium << " " << ratio << ": " << e;
       EXPECT_EQ(e.interior.not_found, 0) << medium << " " << ratio << ": " << e;
     }
+  }
+}
+
+TEST(SpotDetector, GlowSaturatedSpotsInACornerAreSkippedNotMisplaced) {
+  // A glow saturated at a quarter of the peak (plateaus of 60-130 px) within 1.5 px of a corner:
+  // two edges cut the plateau, and where the beam fit fails its centroid lies pixels inwards
+  // (4.7 px was seen). Such a spot is refused as saturated_blob_too_large, not misplaced.
+  for (const std::string medium : {"skin1", "marble"}) {
+    const SpotSceneOptions scene = PhysicalScene(medium, 1.0, 4.0);
+    SpotDetectorOptions options;
+    options.saturation = scene.saturation;
+    options.beam_sigma_px = scene.reflection_sigma_px;
+    std::mt19937 rng(83);
+    std::uniform_real_distribution<double> near(0.05, 1.5);
+    int located = 0, refused = 0;
+    double max_error = 0.0;
+    for (int i = 0; i < 40; ++i) {
+      const double dx = near(rng), dy = near(rng);
+      const double x = i % 2 ? dx : scene.width - dx, y = (i / 2) % 2 ? dy : scene.height - dy;
+      const SpotDetection d = DetectSpot(RenderSpotFrame(scene, x, y, 900 + i), options);
+      ASSERT_TRUE(d.saturated) << d;
+      // (A fit that ends more than 0.2 px beyond an edge says outside: skipped too.)
+      if (d.status == SpotStatus::kSaturatedBlobTooLarge || d.status == SpotStatus::kOutside) {
+        ++refused;
+        continue;
+      }
+      ASSERT_TRUE(d.found()) << medium << " (" << x << ", " << y << "): " << d;
+      ++located;
+      max_error = std::max(max_error, std::hypot(d.x_px - x, d.y_px - y));
+      // Every spot located comes from a beam fit (the fallback is what misplaced them).
+      EXPECT_TRUE(std::isfinite(d.beam_sigma_px)) << medium << " (" << x << ", " << y << "): " << d;
+    }
+    // Placed from the shoulder that the edges leave, a corner spot still errs by up to ~1 px
+    // (docs/performance.md): printed, the bound only against the fallback's pixels.
+    std::cout << medium << ": " << located << " corner spots located (max error " << max_error
+              << " px), " << refused << " refused\n";
+    EXPECT_LT(max_error, 2.0) << medium;
+    EXPECT_GT(located, refused) << medium;
   }
 }
 
