@@ -48,7 +48,7 @@
 //      the peak pixel's centre (the plateau's centroid), and the lower cost wins. A fit that
 //      moves more than its window's half-width, or has fewer than 10 unsaturated pixels, keeps
 //      the start (a saturated spot whose plateau the edge cuts is then refused as
-//      `saturated_blob_too_large`: the start, the cut plateau's centroid, can lie pixels off).
+//      kSaturatedBlobTooLarge: the start, the cut plateau's centroid, can lie pixels off).
 //      The centre may leave the frame: a spot whose centre lies outside it (only its
 //      glow in the frame) is `outside`; a centre less than 0.2 px beyond the edge is put on the
 //      edge and found (by the edge, and most in a corner, the fit errs by up to ~0.2 px).

@@ -143,7 +143,8 @@ enum class FrameStatus : int8_t {
   kSpot = 0,           // a spot was found.
   kNoSpot = 1,         // no spot (laser off, occluded).
   kMultipleSpots = 2,  // more than one spot.
-  kSaturatedBlob = 3,  // a saturated blob too large to locate.
+  // A saturated blob too large to locate, or one that the edge cuts and its rim does not place.
+  kSaturatedBlob = 3,
   kUnreadable = 4,     // the EXR could not be decoded.
   kBadData = 5,        // wrong channels, data window, or non-finite pixels.
   kOutside = 6,        // the spot's centre lies outside the field (only its glow is in it).
