@@ -31,14 +31,13 @@ void DipoleLogRds(DipoleModel model,
                   double eta,
                   const double* r_mm,
                   int n,
-                  int stride,
                   T* log_rd) {
   if (model == DipoleModel::kJensen) {
     const JensenDipole<T> dipole(sigma_s_prime, sigma_a, eta);
-    for (int i = 0, j = 0; i < n; i += stride, ++j) log_rd[j] = dipole.LogRd(T(r_mm[i]));
+    for (int i = 0; i < n; ++i) log_rd[i] = dipole.LogRd(T(r_mm[i]));
   } else {
     const BetterDipole<T> dipole(sigma_s_prime, sigma_a, eta);
-    for (int i = 0, j = 0; i < n; i += stride, ++j) log_rd[j] = dipole.LogRd(T(r_mm[i]));
+    for (int i = 0; i < n; ++i) log_rd[i] = dipole.LogRd(T(r_mm[i]));
   }
 }
 
@@ -66,7 +65,7 @@ struct LogResidual {
   bool operator()(const T* x, T* residuals) const {
     using std::exp;
     const int n = NumResiduals();
-    DipoleLogRds(model, exp(x[1]), exp(x[0]), eta, r_mm->data(), n, 1, residuals);
+    DipoleLogRds(model, exp(x[1]), exp(x[0]), eta, r_mm->data(), n, residuals);
     for (int i = 0; i < n; ++i) residuals[i] += x[2] - (*log_value)[i];
     if (sqrt_weight != nullptr && !sqrt_weight->empty())
       for (int i = 0; i < n; ++i) residuals[i] *= (*sqrt_weight)[i];
@@ -200,7 +199,7 @@ std::ostream& operator<<(std::ostream& os, const DipoleFitOptions& o) {
 double DipoleFit::Eval(double r_mm) const {
   const double sp = medium.sigma_s_prime_per_mm(), sa = medium.sigma_a_per_mm;
   double log_rd = 0.0;
-  DipoleLogRds(model, sp, sa, medium.eta, &r_mm, 1, 1, &log_rd);
+  DipoleLogRds(model, sp, sa, medium.eta, &r_mm, 1, &log_rd);
   return std::exp(log_scale + log_rd);
 }
 

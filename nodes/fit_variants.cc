@@ -398,16 +398,25 @@ std::vector<PointResult> FitVariants(const PointSamples& samples,
   return results;
 }
 
+namespace {
+
+// The fitted dipole of one channel of a dipole variant's result.
+DipoleFit ChannelDipole(const VariantSpec& spec, const PointResult& result, int channel) {
+  DipoleFit fit;
+  fit.model = DipoleModelOf(spec);
+  fit.medium = result.dipole[channel].medium;
+  fit.log_scale = result.dipole[channel].log_scale;
+  return fit;
+}
+
+}  // namespace
+
 double EvalVariant(
     const VariantSpec& spec, const PointResult& result, int channel, double r_mm, double theta) {
   if (result.status != PointStatus::kFitted && result.status != PointStatus::kInterpolated)
     return kNaN;
   if (spec.kind == VariantKind::kDipole) {
-    DipoleFit fit;
-    fit.model = DipoleModelOf(spec);
-    fit.medium = result.dipole[channel].medium;
-    fit.log_scale = result.dipole[channel].log_scale;
-    return fit.Eval(r_mm);
+    return ChannelDipole(spec, result, channel).Eval(r_mm);
   }
   return result.model.Eval(channel, r_mm, theta);
 }
@@ -426,11 +435,7 @@ void PointEvaluator::Eval(const VariantSpec& spec, const PointResult& result, do
     // Each channel's dipole over every sample, its constants computed once.
     std::vector<double> channel_rd(n);
     for (int ch = 0; ch < channels_; ++ch) {
-      DipoleFit fit;
-      fit.model = DipoleModelOf(spec);
-      fit.medium = result.dipole[ch].medium;
-      fit.log_scale = result.dipole[ch].log_scale;
-      fit.Eval(samples_.r_mm.data(), n, channel_rd.data());
+      ChannelDipole(spec, result, ch).Eval(samples_.r_mm.data(), n, channel_rd.data());
       for (int i = 0; i < n; ++i) rd[static_cast<size_t>(i) * channels_ + ch] = channel_rd[i];
     }
     return;
