@@ -31,9 +31,16 @@ std::ostream& operator<<(std::ostream& os, const DenseGrid& grid) {
 }
 
 void WriteVdbGrids(const std::string& path, const std::vector<DenseGrid>& grids) {
+  WriteVdbGrids(path, static_cast<int>(grids.size()), [&](int i) { return grids[i]; });
+}
+
+void WriteVdbGrids(const std::string& path,
+                   int count,
+                   const std::function<DenseGrid(int)>& make_grid) {
   InitializeOpenVdb();
   openvdb::GridPtrVec out;
-  for (const DenseGrid& g : grids) {
+  for (int i = 0; i < count; ++i) {
+    const DenseGrid g = make_grid(i);
     if (g.values.size() != static_cast<size_t>(g.nx) * g.ny * g.nz) {
       throw DataError(path + ": grid '" + g.name + "' has " + std::to_string(g.values.size()) +
                       " values for " + std::to_string(g.nx) + "x" + std::to_string(g.ny) + "x" +

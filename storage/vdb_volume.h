@@ -12,6 +12,7 @@
 
 #include <array>
 #include <cstddef>
+#include <functional>
 #include <ostream>
 #include <string>
 #include <vector>
@@ -44,6 +45,12 @@ std::ostream& operator<<(std::ostream& os, const DenseGrid& grid);
 
 // Writes the grids into one .vdb file (replacing it); throws DataError "PATH: WHAT" on failure.
 void WriteVdbGrids(const std::string& path, const std::vector<DenseGrid>& grids);
+
+// The same for the grids make_grid(0) .. make_grid(count - 1), each made, turned into a sparse
+// grid and dropped before the next is made (one dense grid in memory at a time).
+void WriteVdbGrids(const std::string& path,
+                   int count,
+                   const std::function<DenseGrid(int)>& make_grid);
 
 // Reads every float grid of a .vdb file; throws DataError "PATH: WHAT" when it cannot be read,
 // is not a .vdb or holds a grid that is not a float grid.

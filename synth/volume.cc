@@ -7,6 +7,8 @@
 #include "synth/scene_volumes.h"
 
 #include <algorithm>
+#include <array>
+#include <cstdint>
 #include <cmath>
 #include <filesystem>
 #include <limits>
@@ -445,41 +447,79 @@ std::vector<std::string> ChannelNames(int channels) {
   return channels == 1 ? std::vector<std::string>{"Y"} : std::vector<std::string>{"R", "G", "B"};
 }
 
-// Per channel, nx * ny * nz voxels: what the builders produce before Compress.
+// Per channel, nx * ny * nz voxels: what the file builder produces before Compress.
 using DenseVoxels = std::vector<std::vector<Voxel>>;
 
-// Turns dense per-channel voxels into the palette and index of the Impl, and fills the derived
-// per-channel figures (majorant, sigma_tr bound, homogeneity). Throws DataError (naming `where`)
-// when there are more than 65536 distinct voxels.
-void Compress(const DenseVoxels& dense, const std::string& where, Volume::Impl* impl) {
-  const int channels = impl->channels;
-  const size_t n = dense[0].size();
-  std::map<std::vector<float>, uint16_t> entries;
+// The palette of distinct voxels as it is built: a voxel's key (sigma_t, albedo, g per channel)
+// to its entry. Throws DataError (naming `where`) at more than 65536 entries.
+class PaletteBuilder {
+ public:
+  PaletteBuilder(const std::string& where, Volume::Impl* impl) : where_(where), impl_(impl) {
+    impl_->palette.clear();
+  }
+  // The entry of the voxel whose channel c is voxel(c), added when new.
+  template <class VoxelOf>
+  uint16_t Entry(VoxelOf voxel) {
+    const int channels = impl_->channels;
+    key_.resize(3 * channels);
+    for (int c = 0; c < channels; ++c) {
+      const Voxel v = voxel(c);
+      key_[3 * c] = v.sigma_t;
+      key_[3 * c + 1] = v.albedo;
+      key_[3 * c + 2] = v.g;
+    }
+    auto it = entries_.find(key_);
+    if (it == entries_.end()) {
+      if (entries_.size() >= 65536) {
+        throw DataError(where_ + ": more than 65536 distinct voxel values; quantize the grids");
+      }
+      it = entries_.emplace(key_, static_cast<uint16_t>(entries_.size())).first;
+      for (int c = 0; c < channels; ++c) impl_->palette.push_back(voxel(c));
+    }
+    return it->second;
+  }
+  size_t size() const { return entries_.size(); }
+
+ private:
+  std::string where_;
+  Volume::Impl* impl_;
+  std::map<std::vector<float>, uint16_t> entries_;
+  std::vector<float> key_;
+};
+
+void FinishIndex(size_t num_entries, const std::string& where, Volume::Impl* impl);
+
+// Fills the palette and bricked index of the Impl from entry_of(i, palette), the palette entry
+// of voxel i (x fastest) that PaletteBuilder `palette` gives, and the derived per-channel figures
+// (majorant, sigma_tr bound, homogeneity). Throws DataError (naming `where`) when there are more
+// than 65536 distinct voxels.
+template <class EntryOf>
+void Compress(size_t n, EntryOf entry_of, const std::string& where, Volume::Impl* impl) {
+  PaletteBuilder palette(where, impl);
   impl->bricks_x = (impl->nx + 3) / 4;
   impl->bricks_y = (impl->ny + 3) / 4;
   impl->index.assign(impl->IndexSize(), 0);
-  impl->palette.clear();
-  std::vector<float> key(3 * channels);
-  for (size_t i = 0; i < n; ++i) {
-    for (int c = 0; c < channels; ++c) {
-      key[3 * c] = dense[c][i].sigma_t;
-      key[3 * c + 1] = dense[c][i].albedo;
-      key[3 * c + 2] = dense[c][i].g;
-    }
-    auto it = entries.find(key);
-    if (it == entries.end()) {
-      if (entries.size() >= 65536) {
-        throw DataError(where + ": more than 65536 distinct voxel values; quantize the grids");
-      }
-      it = entries.emplace(key, static_cast<uint16_t>(entries.size())).first;
-      for (int c = 0; c < channels; ++c) impl->palette.push_back(dense[c][i]);
-    }
-    const int x = static_cast<int>(i % impl->nx);
-    const int y = static_cast<int>((i / impl->nx) % impl->ny);
-    const int z = static_cast<int>(i / (static_cast<size_t>(impl->nx) * impl->ny));
-    impl->index[impl->Offset(x, y, z)] = it->second;
-  }
-  impl->homogeneous = entries.size() == 1;
+  size_t i = 0;
+  for (int z = 0; z < impl->nz; ++z)
+    for (int y = 0; y < impl->ny; ++y)
+      for (int x = 0; x < impl->nx; ++x, ++i) impl->index[impl->Offset(x, y, z)] = entry_of(i, palette);
+  FinishIndex(palette.size(), where, impl);
+}
+
+// Compress for dense per-channel voxels.
+void Compress(const DenseVoxels& dense, const std::string& where, Volume::Impl* impl) {
+  Compress(
+      dense[0].size(),
+      [&](size_t i, PaletteBuilder& palette) {
+        return palette.Entry([&](int c) { return dense[c][i]; });
+      },
+      where, impl);
+}
+
+// The rest of Compress, once the index holds num_entries distinct entries.
+void FinishIndex(size_t num_entries, const std::string& where, Volume::Impl* impl) {
+  const int channels = impl->channels;
+  impl->homogeneous = num_entries == 1;
   if (impl->homogeneous) {
     // One voxel: the walk uses closed-form free flights and no grid.
     impl->nx = impl->ny = impl->nz = 1;
@@ -505,10 +545,10 @@ void Compress(const DenseVoxels& dense, const std::string& where, Volume::Impl* 
     if (uniform) impl->brick_entry[b] = first;
   }
   impl->index8.clear();
-  if (entries.size() <= 256) impl->index8.assign(impl->index.begin(), impl->index.end());
+  if (num_entries <= 256) impl->index8.assign(impl->index.begin(), impl->index.end());
   impl->max_sigma_t.assign(channels, 0.0);
   impl->min_sigma_tr.assign(channels, std::numeric_limits<double>::infinity());
-  for (size_t p = 0; p < entries.size(); ++p) {
+  for (size_t p = 0; p < num_entries; ++p) {
     for (int c = 0; c < channels; ++c) {
       const Voxel& v = impl->palette[p * channels + c];
       const double st = v.sigma_t, sa = st * (1.0 - v.albedo), ss = st - sa;
@@ -550,7 +590,10 @@ void BuildProcedural(const VolumeOptions& o, Volume::Impl* impl) {
     impl->nz = std::max(1, static_cast<int>(std::ceil(o.extent_mm[2] / o.voxel_mm - 1e-9)));
   }
   const size_t n = static_cast<size_t>(impl->nx) * impl->ny * impl->nz;
-  std::vector<float> mix(n, 0.0f);
+  // The mixing share of the second medium per voxel in 256 levels (a byte a voxel: a grid of
+  // 3 diffusion lengths around the field holds tens of millions): only the edges of the veins,
+  // layers and inclusions are mixed at all, so the palette stays small.
+  std::vector<uint8_t> level(n, 0);
   if (two) {
     const MixField field(o);
     for (int k = 0; k < impl->nz; ++k) {
@@ -559,26 +602,33 @@ void BuildProcedural(const VolumeOptions& o, Volume::Impl* impl) {
         const double y = impl->origin_mm[1] + (j + 0.5) * o.voxel_mm;
         for (int i = 0; i < impl->nx; ++i) {
           const double x = impl->origin_mm[0] + (i + 0.5) * o.voxel_mm;
-          mix[(static_cast<size_t>(k) * impl->ny + j) * impl->nx + i] =
-              static_cast<float>(field(x, y, z));
+          level[(static_cast<size_t>(k) * impl->ny + j) * impl->nx + i] =
+              static_cast<uint8_t>(std::lround(
+                  std::clamp(static_cast<double>(static_cast<float>(field(x, y, z))), 0.0, 1.0) * 255.0));
         }
       }
     }
   }
-  DenseVoxels dense(impl->channels, std::vector<Voxel>(n));
-  for (int c = 0; c < impl->channels; ++c) {
+  auto voxel = [&](int level_value, int c) {
+    const double f = level_value / 255.0;
     const double sa0 = ChannelValue(a.sigma_a_per_mm, c), ss0 = ChannelValue(a.sigma_s_per_mm, c);
     const double sa1 = two ? ChannelValue(b.sigma_a_per_mm, c) : sa0;
     const double ss1 = two ? ChannelValue(b.sigma_s_per_mm, c) : ss0;
-    for (size_t i = 0; i < n; ++i) {
-      // 256 levels of mixing keep the palette small; only the edges of the veins, layers and
-      // inclusions are mixed at all.
-      const double f = std::round(mix[i] * 255.0) / 255.0;
-      dense[c][i] = MakeVoxel(
-          ss0 + f * (ss1 - ss0), sa0 + f * (sa1 - sa0), a.g + f * ((two ? b.g : a.g) - a.g));
-    }
-  }
-  Compress(dense, "volume", impl);
+    return MakeVoxel(
+        ss0 + f * (ss1 - ss0), sa0 + f * (sa1 - sa0), a.g + f * ((two ? b.g : a.g) - a.g));
+  };
+  // The palette entry of each level, found when first met (so entries are numbered in the
+  // order of the voxels, as for dense voxels).
+  std::array<int, 256> entry_of_level;
+  entry_of_level.fill(-1);
+  Compress(
+      n,
+      [&](size_t i, PaletteBuilder& palette) {
+        int& entry = entry_of_level[level[i]];
+        if (entry < 0) entry = palette.Entry([&](int c) { return voxel(level[i], c); });
+        return static_cast<uint16_t>(entry);
+      },
+      "volume", impl);
 }
 
 void BuildFromFile(const VolumeOptions& o, Volume::Impl* impl) {
@@ -669,7 +719,6 @@ std::string Volume::Save(const std::string& dir) const {
   std::error_code ec;
   std::filesystem::create_directories(dir, ec);
   const std::string path = (std::filesystem::path(dir) / "volume.vdb").string();
-  std::vector<DenseGrid> grids;
   const size_t n = static_cast<size_t>(m.nx) * m.ny * m.nz;
   auto make = [&](const std::string& name, auto get) {
     DenseGrid d;
@@ -689,16 +738,19 @@ std::string Volume::Save(const std::string& dir) const {
         for (int y = 0; y < m.ny; ++y)
           for (int x = 0; x < m.nx; ++x) d.values[i++] = get(m.Offset(x, y, z));
     }
-    grids.push_back(std::move(d));
+    return d;
   };
   const std::vector<std::string> names = channel_names();
-  for (int c = 0; c < m.channels; ++c) {
-    make("sigma_s_" + names[c], [&](size_t i) { return m.At(i, c).sigma_t * m.At(i, c).albedo; });
-    make("sigma_a_" + names[c],
-         [&](size_t i) { return m.At(i, c).sigma_t * (1.0f - m.At(i, c).albedo); });
-  }
-  make("g", [&](size_t i) { return m.At(i, 0).g; });
-  WriteVdbGrids(path, grids);
+  // sigma_s and sigma_a per channel, then g; one dense grid at a time.
+  WriteVdbGrids(path, 2 * m.channels + 1, [&](int k) {
+    const int c = k / 2;
+    if (k == 2 * m.channels) return make("g", [&](size_t i) { return m.At(i, 0).g; });
+    if (k % 2 == 0)
+      return make("sigma_s_" + names[c],
+                  [&](size_t i) { return m.At(i, c).sigma_t * m.At(i, c).albedo; });
+    return make("sigma_a_" + names[c],
+                [&](size_t i) { return m.At(i, c).sigma_t * (1.0f - m.At(i, c).albedo); });
+  });
   return path;
 }
 
