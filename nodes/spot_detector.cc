@@ -1346,8 +1346,10 @@ std::vector<size_t> BeamSampleFrames(size_t num_frames) {
 
 double SweepMinReflectionFlux(std::span<const SpotDetection> detections, double* spread) {
   std::vector<double> logs;
+  // Every unsaturated spot, those by the edge too: the rule judges them, and a sweep's few
+  // interior spots may all happen to lie on one medium.
   for (const SpotDetection& d : detections)
-    if (IsCleanSpot(d) && d.reflection_flux > 0.0 && std::isfinite(d.reflection_flux))
+    if (d.found() && !d.saturated && d.reflection_flux > 0.0 && std::isfinite(d.reflection_flux))
       logs.push_back(std::log(d.reflection_flux));
   if (spread) *spread = std::numeric_limits<double>::quiet_NaN();
   if (static_cast<int>(logs.size()) < kMinBeamSigmaSpots) return -1.0;

@@ -248,14 +248,15 @@ std::vector<size_t> BeamSampleFrames(size_t num_frames);
 
 // The sweep's least reflection flux of a spot (SpotDetectorOptions::min_reflection_flux) from
 // detections of the same frames made with the sweep's beam sigma held: over the found,
-// unsaturated spots whose window the edge does not cut, kMinReflectionFraction of the median flux
+// unsaturated spots (by the edge too: a small sweep's few interior ones may all lie on one
+// medium; the edge cuts the window, not the fitted flux), kMinReflectionFraction of the median flux
 // where the reflection is as constant as physics makes it, i.e. the robust spread of ln flux
 // (1.4826 x the median absolute deviation; in `spread` where given) is at most
 // kMaxReflectionSpread: 0.01-0.05 on the analytic sweeps. Otherwise -1 (off): where the fit's
 // reflection also takes up a glow's sharp peak, which varies with the medium (0.22-0.80 on the
 // Monte Carlo frames of the default scene at physical brightness), a faint reflection does not
 // tell a spot from a glow (docs/performance.md). -1 too when fewer than kMinBeamSigmaSpots are
-// clean.
+// found.
 inline constexpr double kMinReflectionFraction = 0.5;
 inline constexpr double kMaxReflectionSpread = 0.15;
 double SweepMinReflectionFlux(std::span<const SpotDetection> detections, double* spread = nullptr);

@@ -403,8 +403,10 @@ TEST(SpotDetector, SweepBeamSigmaIsTheMedianOfCleanSpots) {
   EXPECT_DOUBLE_EQ(min_flux, kMinReflectionFraction * fluxes[fluxes.size() / 2]);
   EXPECT_LT(spread, 0.05);
   EXPECT_LT(fluxes.back() / fluxes.front(), 1.2) << "a reflection of one flux in every frame";
-  // ... saturated ones, those the edge cuts and those not found do not count (so eight wild ones
-  // leave the median where it was) ...
+  // ... saturated ones, those the edge cuts and those not found do not count for the sigma (so
+  // nine wild ones leave the median where it was); for the reflection, spots the edge cuts do
+  // (their fitted flux is the reflection's whole flux; a small sweep's interior spots may all
+  // lie on one medium), saturated and missing ones not ...
   SpotDetection saturated = spots[0], by_the_edge = spots[0], outside = spots[0];
   saturated.saturated = true;
   by_the_edge.clipped_by_edge = true;
@@ -416,7 +418,12 @@ TEST(SpotDetector, SweepBeamSigmaIsTheMedianOfCleanSpots) {
   std::vector<SpotDetection> mixed = spots;
   for (int i = 0; i < 3; ++i) mixed.insert(mixed.end(), {saturated, by_the_edge, outside});
   EXPECT_DOUBLE_EQ(SweepBeamSigma(mixed), SweepBeamSigma(spots));
-  EXPECT_DOUBLE_EQ(SweepMinReflectionFlux(mixed), min_flux);
+  std::vector<SpotDetection> not_counted = spots;
+  for (int i = 0; i < 3; ++i) not_counted.insert(not_counted.end(), {saturated, outside});
+  EXPECT_DOUBLE_EQ(SweepMinReflectionFlux(not_counted), min_flux);
+  std::vector<SpotDetection> with_edge = spots;
+  for (int i = 0; i < 9; ++i) with_edge.push_back(by_the_edge);
+  EXPECT_EQ(SweepMinReflectionFlux(with_edge), -1.0) << "half the spots' flux 1e-6: no constant reflection";
   // ... a reflection that varies from frame to frame more than kMaxReflectionSpread gives none
   // (fluxes 10 e^d for d = -x (4 spots), 0, +x (4): the median absolute deviation of ln flux x,
   // the spread 1.4826 x) ...
