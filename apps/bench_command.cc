@@ -98,15 +98,18 @@ struct BenchScene {
 };
 
 BenchScene MakeScene(const std::string& generator, int size_px, int paths, int heldout) {
-  const double extent_mm = 0.25 * size_px + 0.5;
+  const double extent_mm = 0.25 * size_px + 6.0;
   std::string volume = "  generator: " + generator + "\n";
   volume +=
       "  medium: {sigma_s: [2.2, 2.6, 3.0], sigma_a: [0.15, 0.2, 0.3], g: 0.0}\n"
       "  second_medium: {sigma_s: [0.8, 0.9, 1.0], sigma_a: [0.5, 0.6, 0.7], g: 0.0}\n"
       "  eta: 1.3\n"
       "  voxel_mm: 0.05\n";
-  char extent[96];
-  std::snprintf(extent, sizeof extent, "  extent_mm: [%.2f, %.2f, 2.0]\n", extent_mm, extent_mm);
+  // The grid reaches 3 diffusion lengths of the media's red (0.97 mm) beyond the field
+  // (synth/scene.h VolumeCoversItsLight).
+  char extent[128];
+  std::snprintf(extent, sizeof extent,
+                "  origin_mm: [-3.0, -3.0]\n  extent_mm: [%.2f, %.2f, 3.0]\n", extent_mm, extent_mm);
   volume += extent;
   if (generator == "veins")
     volume +=
@@ -114,7 +117,9 @@ BenchScene MakeScene(const std::string& generator, int size_px, int paths, int h
         "1.0, stretch: 4}\n";
   if (generator == "layered") volume += "  layered: {layer_thickness_mm: 0.2}\n";
   if (generator == "inclusions")
-    volume += "  inclusions: {count: " + std::to_string(std::max(4, size_px * size_px / 8)) +
+    // About 0.8 spheres per mm^3 of grid.
+    volume += "  inclusions: {count: " +
+              std::to_string(std::max(4, static_cast<int>(0.8 * extent_mm * extent_mm * 3.0))) +
               ", min_radius_mm: 0.15, max_radius_mm: 0.35}\n";
   const int seed = generator == "homogeneous" ? 1
                    : generator == "veins"     ? 2
@@ -127,7 +132,7 @@ BenchScene MakeScene(const std::string& generator, int size_px, int paths, int h
       "transport: {estimator: next_event, paths: " +
       std::to_string(paths) +
       "}\n"
-      "camera: {reflection_gain: 50, exposure: 1.0, photons_per_unit: 1.0e6, read_noise: 2.0e-4, "
+      "camera: {exposure: 1.0, photons_per_unit: 1.0e6, read_noise: 2.0e-4, "
       "saturation: 60000, output: half}\n"
       "sweep: {width_px: " +
       std::to_string(size_px) + ", height_px: " + std::to_string(size_px) +

@@ -2,10 +2,13 @@
 
 #include "storage/errors.h"
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <limits>
 #include <numbers>
+#include <sstream>
 
 namespace lucent {
 
@@ -95,7 +98,84 @@ SceneOptions ParseScene(const YamlMap& scene) {
   scene.CheckAllUsed();
   std::string why;
   if (!s.Check(&why)) throw ConfigError(scene.where() + ": " + why);
+  if (!VolumeCoversItsLight(s, &why)) {
+    throw ConfigError(scene.where() + ": key 'volume.extent_mm': " + why);
+  }
   return s;
+}
+
+double DiffusionLengthMm(const MediumOptions& medium, int channel, std::string* which) {
+  const int n = static_cast<int>(medium.sigma_s_per_mm.size());
+  const int c = n == 1 ? 0 : channel;
+  const double sa = medium.sigma_a_per_mm[c];
+  const double reduced = medium.sigma_s_per_mm[c] * (1.0 - medium.g);
+  const double sigma_tr = std::sqrt(3.0 * sa * (sa + reduced));
+  if (which) {
+    const char* names[] = {"R", "G", "B"};
+    *which = (medium.name.empty() ? std::string("the medium") : medium.name) +
+             (n == 1 ? std::string() : std::string("'s ") + names[c]);
+  }
+  return sigma_tr > 0.0 ? 1.0 / sigma_tr : std::numeric_limits<double>::infinity();
+}
+
+bool VolumeCoversItsLight(const SceneOptions& scene, std::string* why) {
+  const VolumeOptions& v = scene.volume;
+  // A homogeneous volume is the same everywhere, a layered one the same along the surface and,
+  // below its layer, in depth: the outermost voxels that continue them are the material itself.
+  if (v.generator == VolumeGenerator::kLayered) {
+    if (v.extent_mm[2] + 1e-9 < v.layered.layer_thickness_mm) {
+      std::ostringstream os;
+      os << "the grid (" << v.extent_mm[2] << " mm deep) must hold the whole top layer ("
+         << v.layered.layer_thickness_mm << " mm)";
+      *why = os.str();
+      return false;
+    }
+    return true;
+  }
+  if (v.generator != VolumeGenerator::kVeins && v.generator != VolumeGenerator::kInclusions)
+    return true;
+  // The longest-reaching channel of the media: the largest diffusion length 1 / sigma_tr.
+  double length = 0.0;
+  std::string longest;
+  const int channels = static_cast<int>(
+      std::max(v.medium.sigma_s_per_mm.size(), v.second_medium.sigma_s_per_mm.size()));
+  for (const MediumOptions* m : {&v.medium, &v.second_medium}) {
+    for (int c = 0; c < channels; ++c) {
+      std::string which;
+      const double l = DiffusionLengthMm(*m, c, &which);
+      if (l > length) {
+        length = l;
+        longest = which;
+      }
+    }
+  }
+  const double reach = kCoveredDiffusionLengths * length;
+  const double field_x = scene.sweep.width_px * scene.sweep.pixel_pitch_mm;
+  const double field_y = scene.sweep.height_px * scene.sweep.pixel_pitch_mm;
+  const double depth = v.thickness_mm > 0.0 ? std::min(reach, v.thickness_mm) : reach;
+  constexpr double kSlackMm = 1e-6;
+  const bool covered = v.origin_mm[0] <= -reach + kSlackMm && v.origin_mm[1] <= -reach + kSlackMm &&
+                       v.origin_mm[0] + v.extent_mm[0] >= field_x + reach - kSlackMm &&
+                       v.origin_mm[1] + v.extent_mm[1] >= field_y + reach - kSlackMm &&
+                       v.extent_mm[2] >= depth - kSlackMm;
+  if (covered) return true;
+  std::ostringstream os;
+  os.precision(3);
+  if (!std::isfinite(reach)) {
+    os << longest << " does not absorb: its light reaches beyond any grid (use the homogeneous "
+       << "generator or a finite slab, volume.thickness_mm)";
+  } else {
+    os << "the grid must reach " << kCoveredDiffusionLengths << " diffusion lengths ("
+       << kCoveredDiffusionLengths << " x " << length << " mm, " << longest
+       << ") beyond the " << field_x << " x " << field_y << " mm field on every side and "
+       << depth << " mm deep, as origin_mm: [" << -reach << ", " << -reach << "], extent_mm: ["
+       << field_x + 2.0 * reach << ", " << field_y + 2.0 * reach << ", " << depth
+       << "] do; it has origin_mm [" << v.origin_mm[0] << ", " << v.origin_mm[1]
+       << "], extent_mm [" << v.extent_mm[0] << ", " << v.extent_mm[1] << ", " << v.extent_mm[2]
+       << "] (beyond the grid the outermost voxels repeat)";
+  }
+  *why = os.str();
+  return false;
 }
 
 SceneOptions LoadScene(const std::string& path) { return ParseScene(YamlMap::LoadFile(path)); }

@@ -79,6 +79,21 @@ SweepOptions ParseSweepOptions(const YamlMap& section);
 // Reads a whole scene from its top-level mapping; ConfigError naming the key when bad.
 SceneOptions ParseScene(const YamlMap& scene);
 
+// A volume sized to its light (checked by ParseScene): the diffuse light of a spot decays over
+// the diffusion length 1 / sigma_tr, sigma_tr = sqrt(3 sigma_a (sigma_a + sigma_s (1 - g))), of
+// its medium; beyond the grid the outermost voxels repeat, so a generator whose material varies
+// along the surface (veins, inclusions) needs a grid that reaches kCoveredDiffusionLengths of the
+// longest-reaching channel of its two media beyond the field (x in [0, width_px * pitch], y
+// likewise) on every side and as deep (or the whole finite slab). Homogeneous volumes need no
+// grid, a layered one only its top layer; a file's grid is what it is. False with the reason,
+// naming the grid that would do, otherwise.
+inline constexpr double kCoveredDiffusionLengths = 3.0;
+bool VolumeCoversItsLight(const SceneOptions& scene, std::string* why);
+
+// The diffusion length 1 / sigma_tr of channel `channel` of a medium in mm (infinity without
+// absorption); with `which`, names it ("skin1's R").
+double DiffusionLengthMm(const MediumOptions& medium, int channel, std::string* which = nullptr);
+
 // Reads a scene file; ConfigError when it cannot be read or is bad.
 SceneOptions LoadScene(const std::string& path);
 

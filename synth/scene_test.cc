@@ -11,6 +11,8 @@
 #include <fstream>
 #include <functional>
 #include <numbers>
+#include <sstream>
+#include <string>
 #include <unistd.h>
 
 namespace lucent {
@@ -124,6 +126,69 @@ TEST(Scene, BadScenesNameTheFileAndKey) {
   EXPECT_EQ(ConfigErrorOf("laser:\n  sigma_mm: -1\n"),
             "scene.yaml: key 'laser.sigma_mm': must be >= 0");
   EXPECT_NE(ConfigErrorOf("volume:\n  generator: marble-ish\n"), "no ConfigError");
+}
+
+// A veined scene of skin1 and ketchup over a 12 x 12 px field of 0.25 mm (3 mm), its grid given.
+std::string VeinsScene(const std::string& grid) {
+  return "volume:\n  generator: veins\n  medium: skin1\n  second_medium: ketchup\n"
+         "  voxel_mm: 0.5\n" +
+         grid + "sweep: {width_px: 12, height_px: 12, pixel_pitch_mm: 0.25}\n";
+}
+
+TEST(Scene, AVolumeReachesThreeDiffusionLengthsBeyondTheField) {
+  // The longest reach of the two media is ketchup's red: sigma_tr = sqrt(3 sa (sa + ss)) with
+  // sa 0.061, ss 0.18 (g 0), 1 / sigma_tr = 4.757 mm, so the grid needs 14.27 mm around the
+  // 3 mm field and as much depth.
+  const MediumOptions ketchup = NamedMedium("ketchup");
+  const double length = 1.0 / std::sqrt(3.0 * 0.061 * (0.061 + 0.18));
+  std::string which;
+  EXPECT_NEAR(DiffusionLengthMm(ketchup, 0, &which), length, 1e-3);
+  EXPECT_EQ(which, "ketchup's R");
+  EXPECT_GT(DiffusionLengthMm(NamedMedium("skin1"), 0), 3.6);
+  EXPECT_LT(DiffusionLengthMm(NamedMedium("skin1"), 0), length);
+  const double reach = 3.0 * length;
+  auto grid = [](double x0, double y0, double ex, double ey, double depth) {
+    std::ostringstream os;
+    os << "  origin_mm: [" << x0 << ", " << y0 << "]\n  extent_mm: [" << ex << ", " << ey << ", "
+       << depth << "]\n";
+    return os.str();
+  };
+  const double d = 0.01;  // a hundredth of a mm more or less than needed
+  EXPECT_NO_THROW(Parse(VeinsScene(grid(-reach - d, -reach - d, 3 + 2 * reach + 2 * d,
+                                        3 + 2 * reach + 2 * d, reach + d))));
+  // Short on any side, or in depth, by a hundredth of a mm: refused, naming the key and the reach.
+  for (const std::string& short_grid :
+       {grid(-reach + d, -reach - d, 3 + 2 * reach + 2 * d, 3 + 2 * reach + 2 * d, reach + d),
+        grid(-reach - d, -reach + d, 3 + 2 * reach + 2 * d, 3 + 2 * reach + 2 * d, reach + d),
+        grid(-reach - d, -reach - d, 3 + 2 * reach, 3 + 2 * reach + 2 * d, reach + d),
+        grid(-reach - d, -reach - d, 3 + 2 * reach + 2 * d, 3 + 2 * reach, reach + d),
+        grid(-reach - d, -reach - d, 3 + 2 * reach + 2 * d, 3 + 2 * reach + 2 * d, reach - d),
+        grid(0, 0, 3, 3, 2)}) {
+    const std::string e = ConfigErrorOf(VeinsScene(short_grid));
+    EXPECT_EQ(e.rfind("scene.yaml: key 'volume.extent_mm': the grid must reach 3 diffusion lengths", 0), 0u) << e;
+    EXPECT_NE(e.find("ketchup's R"), std::string::npos) << e;
+    EXPECT_NE(e.find("14.3 mm deep"), std::string::npos) << e;
+  }
+  // A finite slab needs its own depth only.
+  EXPECT_NO_THROW(Parse(VeinsScene("  thickness_mm: 2.0\n" +
+                                   grid(-reach - d, -reach - d, 3 + 2 * reach + 2 * d,
+                                        3 + 2 * reach + 2 * d, 2.0))));
+  // Inclusions like veins; a homogeneous volume needs no grid, a layered one only its layer.
+  EXPECT_NE(ConfigErrorOf("volume: {generator: inclusions, medium: skin1, second_medium: ketchup}\n")
+                .find("key 'volume.extent_mm'"),
+            std::string::npos);
+  EXPECT_NO_THROW(Parse("volume: {generator: homogeneous, medium: marble, extent_mm: [1, 1, 1]}\n"));
+  EXPECT_NO_THROW(Parse("volume: {generator: layered, medium: marble, second_medium: ketchup,\n"
+                        "  layered: {layer_thickness_mm: 0.2}, extent_mm: [1, 1, 0.2]}\n"));
+  EXPECT_EQ(ConfigErrorOf("volume: {generator: layered, medium: marble, second_medium: ketchup,\n"
+                          "  layered: {layer_thickness_mm: 0.5}, extent_mm: [1, 1, 0.4]}\n"),
+            "scene.yaml: key 'volume.extent_mm': the grid (0.4 mm deep) must hold the whole top "
+            "layer (0.5 mm)");
+  // A medium that does not absorb reaches beyond any grid.
+  EXPECT_NE(ConfigErrorOf("volume: {generator: veins, medium: {sigma_s: [1], sigma_a: [0]},\n"
+                          "  second_medium: skin1}\n")
+                .find("does not absorb"),
+            std::string::npos);
 }
 
 TEST(Scene, WriterOptionsCarryTheFresnelReflectionOfTheBeam) {

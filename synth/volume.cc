@@ -399,6 +399,24 @@ class MixField {
               next() * (o.inclusions.max_radius_mm - o.inclusions.min_radius_mm);
         spheres_.push_back(s);
       }
+      // A grid of cells of at least the largest diameter, each listing the spheres that overlap
+      // it: a voxel tests only its own cell's (a grid sized to the light holds thousands).
+      cell_mm_ = std::max(2.0 * o.inclusions.max_radius_mm, 1e-3);
+      for (int a = 0; a < 3; ++a)
+        cells_[a] = std::max(1, static_cast<int>(std::ceil(o.extent_mm[a] / cell_mm_)));
+      buckets_.resize(static_cast<size_t>(cells_[0]) * cells_[1] * cells_[2]);
+      for (size_t i = 0; i < spheres_.size(); ++i) {
+        const Sphere& s = spheres_[i];
+        const std::array<double, 3> c{s.x - o.origin_mm[0], s.y - o.origin_mm[1], -s.z};
+        std::array<int, 3> lo, hi;
+        for (int a = 0; a < 3; ++a) {
+          lo[a] = std::clamp(static_cast<int>(std::floor((c[a] - s.r) / cell_mm_)), 0, cells_[a] - 1);
+          hi[a] = std::clamp(static_cast<int>(std::floor((c[a] + s.r) / cell_mm_)), 0, cells_[a] - 1);
+        }
+        for (int k = lo[2]; k <= hi[2]; ++k)
+          for (int j = lo[1]; j <= hi[1]; ++j)
+            for (int l = lo[0]; l <= hi[0]; ++l) buckets_[Bucket(l, j, k)].push_back(i);
+      }
     }
   }
 
@@ -423,12 +441,19 @@ class MixField {
       }
       case VolumeGenerator::kLayered:
         return z > -o_.layered.layer_thickness_mm ? 1.0 : 0.0;
-      case VolumeGenerator::kInclusions:
-        for (const Sphere& s : spheres_) {
+      case VolumeGenerator::kInclusions: {
+        auto cell = [&](double v, int a) {
+          return std::clamp(static_cast<int>(std::floor(v / cell_mm_)), 0, cells_[a] - 1);
+        };
+        const size_t b =
+            Bucket(cell(x - o_.origin_mm[0], 0), cell(y - o_.origin_mm[1], 1), cell(-z, 2));
+        for (size_t i : buckets_[b]) {
+          const Sphere& s = spheres_[i];
           const double dx = x - s.x, dy = y - s.y, dz = z - s.z;
           if (dx * dx + dy * dy + dz * dz < s.r * s.r) return 1.0;
         }
         return 0.0;
+      }
       default:
         return 0.0;
     }
@@ -438,9 +463,17 @@ class MixField {
   struct Sphere {
     double x, y, z, r;
   };
+  size_t Bucket(int i, int j, int k) const {
+    return (static_cast<size_t>(k) * cells_[1] + j) * cells_[0] + i;
+  }
+
   const VolumeOptions& o_;
   double along_x_ = 1.0, along_y_ = 0.0;
   std::vector<Sphere> spheres_;
+  // The inclusions' cells: their edge, count per axis (x, y, depth) and spheres.
+  double cell_mm_ = 1.0;
+  std::array<int, 3> cells_{1, 1, 1};
+  std::vector<std::vector<size_t>> buckets_;
 };
 
 std::vector<std::string> ChannelNames(int channels) {

@@ -8,7 +8,9 @@
 // Coordinates are millimetres on the sample: x to the right and y down as the image axes of
 // SPEC.md §1 (x_mm = x_px * pixel_pitch_mm), z up. The grid covers
 // [origin_x, origin_x + extent_x) x [origin_y, origin_y + extent_y) x [-extent_z, 0); outside it
-// the material continues with the value of the nearest voxel (the slab is laterally unbounded).
+// the material continues with the value of the nearest voxel (the slab is laterally unbounded), so
+// a scene's grid must reach as far as its light does (synth/scene.h VolumeCoversItsLight: three
+// diffusion lengths beyond the field, checked when the scene is read).
 //
 // Generators (all seeded and deterministic: same options, same volume):
 //   homogeneous  one medium everywhere;

@@ -31,8 +31,9 @@ std::filesystem::path WriteTinyScene(const std::filesystem::path& dir) {
   std::filesystem::create_directories(dir);
   const auto path = dir / "tiny.yaml";
   std::ofstream(path) << "seed: 3\n"
-                         "volume: {generator: veins, medium: marble, second_medium: ketchup,\n"
-                         "         voxel_mm: 0.1, extent_mm: [1.6, 1.6, 1.0]}\n"
+                         "volume: {generator: veins, medium: skin1, second_medium: ketchup,\n"
+                         "         voxel_mm: 0.2, origin_mm: [-14.5, -14.5],\n"
+                         "         extent_mm: [30, 30, 14.5]}\n"
                          "transport: {paths: 4000}\n"
                          "camera: {read_noise: 1.0e-4}\n"
                          "sweep: {width_px: 10, height_px: 10, pixel_pitch_mm: 0.1, heldout: 3}\n";

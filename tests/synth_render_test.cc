@@ -47,12 +47,13 @@ std::string SceneText(uint64_t seed) {
          "  second_medium: {sigma_s: [0.8, 0.9, 1.0], sigma_a: [0.5, 0.6, 0.7], g: 0.0}\n"
          "  eta: 1.3\n"
          "  voxel_mm: 0.1\n"
-         "  extent_mm: [2.5, 2.5, 2.0]\n"
+         "  origin_mm: [-3.0, -3.0]\n"  // 3 diffusion lengths of red (0.97 mm) around the field
+         "  extent_mm: [8.5, 8.5, 3.0]\n"
          "  veins: {angle_deg: 30, period_mm: 1.2, width: 0.3, turbulence: 0.5,\n"
          "          noise_scale_mm: 1.0, stretch: 4}\n"
          "laser: {incidence_deg: 0, sigma_mm: 0.2, power: 1.0}\n"
          "transport: {paths: 20000}\n"
-         "camera: {reflection_gain: 50, read_noise: 2.0e-4, photons_per_unit: 1.0e6,\n"
+         "camera: {read_noise: 2.0e-4, photons_per_unit: 1.0e6,\n"
          "         saturation: 60000, output: half}\n"
          "sweep: {width_px: 10, height_px: 10, pixel_pitch_mm: 0.25, jitter_px: 0.05, heldout: 1}\n"
          "truth: {diffuse: true, patterns: [edge], paths: 300000}\n";

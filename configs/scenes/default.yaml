@@ -12,7 +12,10 @@
 #     over the pixels above 3 noise floors (transport_benchmark scene_noise);
 #   - the camera's read noise (2e-4, the noise floor in sweep.yaml) and shot noise (1e6 photons
 #     per unit: 1-3 % where the glow is measured) are those of an HDR rig with a dynamic range
-#     of ~100 above 3 floors around the spot.
+#     of ~100 above 3 floors around the spot;
+#   - the first-surface reflection is the physical one (Fresnel at eta 1.3, camera.reflection_gain
+#     1), fainter than the glow's peak, so spots locate to ~0.16 px here;
+#   - the grid reaches 3 diffusion lengths beyond the field (synth/scene.h VolumeCoversItsLight).
 seed: 1
 volume:
   generator: veins
@@ -20,7 +23,8 @@ volume:
   second_medium: {sigma_s: [0.8, 0.9, 1.0], sigma_a: [0.5, 0.6, 0.7], g: 0.0}
   eta: 1.3
   voxel_mm: 0.05
-  extent_mm: [3.0, 3.0, 2.0]
+  origin_mm: [-3.0, -3.0]   # 3 diffusion lengths (red: 0.97 mm) around the field, as deep
+  extent_mm: [9.0, 9.0, 3.0]
   veins: {angle_deg: 30, period_mm: 1.2, width: 0.3, turbulence: 0.5, noise_scale_mm: 1.0, stretch: 4}
 laser:
   incidence_deg: 0
@@ -30,7 +34,6 @@ transport:
   estimator: next_event
   paths: 120000
 camera:
-  reflection_gain: 50  # the lit pixel ~10x the glow next to it, as on a rig (synth/camera.h)
   exposure: 1.0
   photons_per_unit: 1.0e6
   read_noise: 2.0e-4

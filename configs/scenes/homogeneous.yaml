@@ -11,7 +11,6 @@ transport:
 laser:
   sigma_mm: 0.16      # 0.8 px: the reflection covers a few pixels
 camera:
-  reflection_gain: 50  # the lit pixel rig-bright (synth/camera.h), so spots locate to ~0.02 px
   photons_per_unit: 2.0e5
   read_noise: 5.0e-5
   saturation: 60000

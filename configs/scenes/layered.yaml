@@ -17,7 +17,6 @@ laser:
 transport:
   paths: 30000
 camera:
-  reflection_gain: 50  # the lit pixel rig-bright (synth/camera.h), so spots locate to ~0.02 px
   photons_per_unit: 2.0e5
   read_noise: 5.0e-5
   saturation: 60000

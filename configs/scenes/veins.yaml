@@ -1,15 +1,19 @@
-# Marble with veins of skin1 (both of Jensen et al. 2001's measured media, model/dipole.h) along
-# 30 degrees: the subsurface highlight is elongated along the veins. Every fourth pixel is lit (a sparse sweep of
-# 8 x 8 spots over 32 x 32 px of 0.1 mm, which the fit interpolates), two thirds repeated
-# slightly off-centre, and a few frames without a spot.
+# Skin1 with veins of ketchup (both of Jensen et al. 2001's measured media, model/dipole.h) along
+# 30 degrees: the veins absorb green and blue, so the subsurface highlight is elongated along them.
+# Every fourth pixel is lit (a sparse sweep of 8 x 8 spots over 32 x 32 px of 0.1 mm, which the fit
+# interpolates), two thirds repeated slightly off-centre, and a few frames without a spot. The grid
+# reaches 3 diffusion lengths of ketchup's red (4.76 mm; skin1's red 3.68 mm) beyond the 3.2 mm
+# field on every side and as deep (synth/scene.h VolumeCoversItsLight: beyond the grid its
+# outermost voxels would repeat); marble, whose red reaches 8.5 mm, would need 54 mm of grid.
 seed: 2
 volume:
   generator: veins
-  medium: marble
-  second_medium: skin1
+  medium: skin1
+  second_medium: ketchup
   eta: 1.3
-  voxel_mm: 0.05
-  extent_mm: [3.2, 3.2, 2.0]
+  voxel_mm: 0.1
+  origin_mm: [-14.5, -14.5]
+  extent_mm: [32.2, 32.2, 14.5]
   veins: {angle_deg: 30, period_mm: 1.0, width: 0.35, turbulence: 0.5, noise_scale_mm: 1.0, stretch: 4}
 laser:
   incidence_deg: 0
@@ -17,7 +21,6 @@ laser:
 transport:
   paths: 40000
 camera:
-  reflection_gain: 50  # the lit pixel rig-bright (synth/camera.h), so spots locate to ~0.02 px
   photons_per_unit: 2.0e5
   read_noise: 5.0e-5
   saturation: 60000
