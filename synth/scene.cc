@@ -160,19 +160,22 @@ bool VolumeCoversItsLight(const SceneOptions& scene, std::string* why) {
                        v.extent_mm[2] >= depth - kSlackMm;
   if (covered) return true;
   std::ostringstream os;
-  os.precision(3);
   if (!std::isfinite(reach)) {
-    os << longest << " does not absorb: its light reaches beyond any grid (use the homogeneous "
-       << "generator or a finite slab, volume.thickness_mm)";
+    os << longest << " does not absorb, so its light reaches beyond any grid (give it some "
+       << "absorption, or use the homogeneous generator)";
   } else {
+    // The grid that would do, rounded outwards to 0.1 mm.
+    auto up = [](double mm) { return std::ceil(mm * 10.0 - 1e-9) / 10.0; };
+    const double margin = up(reach);
+    os.precision(3);
     os << "the grid must reach " << kCoveredDiffusionLengths << " diffusion lengths ("
-       << kCoveredDiffusionLengths << " x " << length << " mm, " << longest
-       << ") beyond the " << field_x << " x " << field_y << " mm field on every side and "
-       << depth << " mm deep, as origin_mm: [" << -reach << ", " << -reach << "], extent_mm: ["
-       << field_x + 2.0 * reach << ", " << field_y + 2.0 * reach << ", " << depth
-       << "] do; it has origin_mm [" << v.origin_mm[0] << ", " << v.origin_mm[1]
+       << kCoveredDiffusionLengths << " x " << length << " mm, " << longest << ") beyond the "
+       << field_x << " x " << field_y << " mm field on every side and " << depth
+       << " mm deep; it has origin_mm [" << v.origin_mm[0] << ", " << v.origin_mm[1]
        << "], extent_mm [" << v.extent_mm[0] << ", " << v.extent_mm[1] << ", " << v.extent_mm[2]
-       << "] (beyond the grid the outermost voxels repeat)";
+       << "] (beyond the grid the outermost voxels repeat); origin_mm: [" << -margin << ", "
+       << -margin << "], extent_mm: [" << field_x + 2.0 * margin << ", "
+       << field_y + 2.0 * margin << ", " << up(depth) << "] would do";
   }
   *why = os.str();
   return false;

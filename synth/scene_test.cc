@@ -168,7 +168,12 @@ TEST(Scene, AVolumeReachesThreeDiffusionLengthsBeyondTheField) {
     EXPECT_EQ(e.rfind("scene.yaml: key 'volume.extent_mm': the grid must reach 3 diffusion lengths", 0), 0u) << e;
     EXPECT_NE(e.find("ketchup's R"), std::string::npos) << e;
     EXPECT_NE(e.find("14.3 mm deep"), std::string::npos) << e;
+    // The grid it suggests does.
+    EXPECT_NE(e.find("origin_mm: [-14.3, -14.3], extent_mm: [31.6, 31.6, 14.3] would do"),
+              std::string::npos)
+        << e;
   }
+  EXPECT_NO_THROW(Parse(VeinsScene(grid(-14.3, -14.3, 31.6, 31.6, 14.3))));
   // A finite slab needs its own depth only.
   EXPECT_NO_THROW(Parse(VeinsScene("  thickness_mm: 2.0\n" +
                                    grid(-reach - d, -reach - d, 3 + 2 * reach + 2 * d,
