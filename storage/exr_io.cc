@@ -49,6 +49,19 @@ ExrHeaderInfo InfoOf(const std::string& path, const Imf::Header& header) {
   return info;
 }
 
+// OpenEXR's message for a file, on one line and without the file's path, which the DataError
+// already leads with (some of its messages quote it: 'Error reading pixel data from image file
+// "PATH". ...').
+std::string LibraryMessage(const std::string& path, std::string message) {
+  for (const std::string& quoted : {" \"" + path + "\"", "\"" + path + "\"", path}) {
+    for (size_t at = message.find(quoted); !quoted.empty() && at != std::string::npos;
+         at = message.find(quoted, at))
+      message.erase(at, quoted.size());
+  }
+  std::replace_if(message.begin(), message.end(), [](char c) { return c == '\n' || c == '\r'; }, ' ');
+  return message;
+}
+
 // Runs f, turning OpenEXR's and the standard library's exceptions into DataError.
 template <typename F>
 auto Guarded(const std::string& path, F&& f) -> decltype(f()) {
@@ -59,11 +72,11 @@ auto Guarded(const std::string& path, F&& f) -> decltype(f()) {
   } catch (const std::invalid_argument&) {
     throw;
   } catch (const Iex::BaseExc& e) {
-    throw DataError(path + ": truncated or corrupt EXR (" + e.what() + ")");
+    throw DataError(path + ": truncated or corrupt EXR (" + LibraryMessage(path, e.what()) + ")");
   } catch (const std::bad_alloc&) {
     throw DataError(path + ": truncated or corrupt EXR (out of memory reading it)");
   } catch (const std::exception& e) {
-    throw DataError(path + ": truncated or corrupt EXR (" + e.what() + ")");
+    throw DataError(path + ": truncated or corrupt EXR (" + LibraryMessage(path, e.what()) + ")");
   }
 }
 

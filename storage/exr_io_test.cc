@@ -175,6 +175,10 @@ TEST_F(ExrIoTest, TruncatedFilesAreDataErrors) {
     const std::string message = DataErrorOf([&] { ReadExrFrame(cut, {"R"}); });
     EXPECT_EQ(message.rfind(cut + ": truncated or corrupt EXR (", 0), 0u)
         << "kept " << keep << " bytes: " << message;
+    // One line, the path once (OpenEXR quotes it in some of its messages; a skipped frame's
+    // reason, which is this message without its leading path, must not repeat it).
+    EXPECT_EQ(message.find(cut, cut.size()), std::string::npos) << message;
+    EXPECT_EQ(message.find('\n'), std::string::npos) << message;
   }
 }
 
@@ -197,6 +201,8 @@ TEST_F(ExrIoTest, CorruptBytesAreDataErrors) {
   for (const char* name : {"bad_y.exr", "bad_header.exr", "not.exr"}) {
     const std::string message = DataErrorOf([&] { ReadExrFrame(Path(name), {"R"}); });
     EXPECT_EQ(message.rfind(Path(name) + ": truncated or corrupt EXR (", 0), 0u) << message;
+    EXPECT_EQ(message.find(Path(name), Path(name).size()), std::string::npos) << message;
+    EXPECT_EQ(message.find('\n'), std::string::npos) << message;
   }
   // Garbage inside ZIP-compressed pixel data either fails to decompress (a DataError) or reads
   // as other values; it never escapes as another exception type or crashes.
