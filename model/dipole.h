@@ -112,6 +112,13 @@ double JensenFdr(double eta);
 // A = (1 + F_dr) / (1 - F_dr) of Jensen 2001.
 double JensenBoundaryA(double eta);
 
+// The effective transport coefficient sigma_tr = sqrt(3 sigma_a sigma_t') of diffusion theory,
+// sigma_t' = sigma_a + sigma_s (1 - g), in 1/mm: diffuse light decays as e^(-sigma_tr r), over
+// the diffusion length 1 / sigma_tr.
+inline double SigmaTr(double sigma_s, double sigma_a, double g = 0.0) {
+  return std::sqrt(3.0 * sigma_a * (sigma_a + sigma_s * (1.0 - g)));
+}
+
 // C_1 = int_0^1 F(mu) mu dmu for light leaving a medium of relative index eta (pbrt-v4 fit).
 double FresnelMoment1(double eta);
 

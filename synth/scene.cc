@@ -1,5 +1,6 @@
 #include "synth/scene.h"
 
+#include "model/dipole.h"
 #include "storage/errors.h"
 
 #include <algorithm>
@@ -107,9 +108,8 @@ SceneOptions ParseScene(const YamlMap& scene) {
 double DiffusionLengthMm(const MediumOptions& medium, int channel, std::string* which) {
   const int n = static_cast<int>(medium.sigma_s_per_mm.size());
   const int c = n == 1 ? 0 : channel;
-  const double sa = medium.sigma_a_per_mm[c];
-  const double reduced = medium.sigma_s_per_mm[c] * (1.0 - medium.g);
-  const double sigma_tr = std::sqrt(3.0 * sa * (sa + reduced));
+  const double sigma_tr =
+      SigmaTr(medium.sigma_s_per_mm[c], medium.sigma_a_per_mm[c], medium.g);
   if (which) {
     const char* names[] = {"R", "G", "B"};
     *which = (medium.name.empty() ? std::string("the medium") : medium.name) +

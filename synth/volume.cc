@@ -587,7 +587,7 @@ void FinishIndex(size_t num_entries, const std::string& where, Volume::Impl* imp
       const double st = v.sigma_t, sa = st * (1.0 - v.albedo), ss = st - sa;
       impl->max_sigma_t[c] = std::max(impl->max_sigma_t[c], st);
       impl->min_sigma_tr[c] =
-          std::min(impl->min_sigma_tr[c], std::sqrt(3.0 * sa * (sa + ss * (1.0 - v.g))));
+          std::min(impl->min_sigma_tr[c], SigmaTr(ss, sa, v.g));
     }
   }
   for (int c = 0; c < channels; ++c) {
