@@ -206,7 +206,9 @@ void ExpectResumeIsExact(const std::string& name,
     const RunFile partial = RunFile::OpenReadOnly(opt.run_path);
     int not_done = 0;
     for (PointStatus s : partial.ReadPointStatuses(0)) not_done += s == PointStatus::kNotDone;
-    if (expected_not_done >= 0) EXPECT_EQ(not_done, expected_not_done);
+    if (expected_not_done >= 0) {
+      EXPECT_EQ(not_done, expected_not_done);
+    }
     EXPECT_FALSE(partial.HasSummary());
   }
   opt.stop = nullptr;

@@ -115,7 +115,9 @@ TEST(Mesh, PointLightLightsTheNearHalfWithInverseSquareFallOff) {
   double total = 0.0;
   for (int i = 0; i < m.num_vertices(); ++i) {
     total += power[i];
-    if (m.positions[i][2] < -0.05) EXPECT_EQ(power[i], 0.0) << "vertex " << i;
+    if (m.positions[i][2] < -0.05) {
+      EXPECT_EQ(power[i], 0.0) << "vertex " << i;
+    }
   }
   // A unit sphere seen from 10 mm intercepts P * (1 - cos(asin(1/10))) / 2 of the light.
   const double expected = 2.0 * (1.0 - std::cos(std::asin(0.1))) / 2.0;

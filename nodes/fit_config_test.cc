@@ -58,8 +58,9 @@ TEST(FitConfig, EveryPresetLoadsAndDiffersFromTheDefault) {
     SCOPED_TRACE(entry.path().string());
     const FitConfig config = LoadFitConfig(entry.path().string());
     EXPECT_FALSE(config.VariantSpecs().empty());
-    if (entry.path().filename() != "default.yaml")
+    if (entry.path().filename() != "default.yaml") {
       EXPECT_NE(config.CanonicalText(), FitConfig{}.CanonicalText());
+    }
     ++presets;
   }
   EXPECT_GE(presets, 3);

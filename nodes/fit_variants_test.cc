@@ -65,8 +65,9 @@ TEST(FitVariants, IsotropicPointSkipsAnisotropicFitsAndFitsEveryVariant) {
   ASSERT_EQ(results.size(), variants.size());
   for (size_t v = 0; v < variants.size(); ++v) {
     ASSERT_EQ(results[v].status, PointStatus::kFitted) << variants[v].name;
-    if (variants[v].kind == VariantKind::kExponential)
+    if (variants[v].kind == VariantKind::kExponential) {
       EXPECT_LE(LogE(variants[v], results[v], s), /*max_log_error=*/0.025) << variants[v].name;
+    }
   }
   // seg4/8/12/16 x channel/shared: eight anisotropic fits not needed.
   EXPECT_EQ(counters.anisotropic_fits_skipped, 8) << counters;

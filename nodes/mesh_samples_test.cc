@@ -22,7 +22,9 @@ TEST(MeshSamples, SelectionTakesTheClosestUsableLight) {
     const double d0 = Norm(s.mesh.positions[v] - spots[0]);
     const double d1 = Norm(s.mesh.positions[v] - spots[1]);
     // Equidistant vertices of the symmetric sphere may go either way by rounding.
-    if (std::abs(d0 - d1) > 1e-12) EXPECT_EQ(sel[v], d0 < d1 ? 0 : 1) << v;
+    if (std::abs(d0 - d1) > 1e-12) {
+      EXPECT_EQ(sel[v], d0 < d1 ? 0 : 1) << v;
+    }
   }
   sel = SelectClosestLights(s, {false, false, true}, spots);
   for (int32_t f : sel) EXPECT_EQ(f, 2);
@@ -100,7 +102,9 @@ TEST(MeshSamples, BinsChordDistancesTangentAnglesAndSkipsTheLitVertex) {
     } else {
       EXPECT_TRUE(std::isnan(out.samples.value[i * 3 + 1])) << "vertex " << v;
     }
-    if (i > 0) EXPECT_GE(out.segment[i], out.segment[i - 1]);
+    if (i > 0) {
+      EXPECT_GE(out.segment[i], out.segment[i - 1]);
+    }
   }
   Frame wrong = Frame::Zeros(s.num_vertices() + 1, 1, o.channels);
   EXPECT_THROW(BinMeshSamples(wrong, s, lit, s.mesh.positions[lit], b), DataError);

@@ -117,7 +117,8 @@ void RunWorkload(const std::string& path) {
                      spot ? FrameStatus::kSpot : FrameStatus::kNoSpot,
                      spot ? (f % kWidth) + 0.25 : NAN,
                      spot ? (f / kWidth % kHeight) + 0.75 : NAN,
-                     spot ? 1.0 / (1 + f) : NAN});
+                     spot ? 1.0 / (1 + f) : NAN,
+                     ""});
     run.SetCounter("frames_read", f + 1);
     dirty = true;
     if ((f + 1) % kFramesPerCommit == 0) commit_if_dirty();

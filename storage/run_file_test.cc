@@ -114,9 +114,9 @@ TextureMap MakeTexture(int variant = 0) {
 // Writes frames, a selection, samples, one result of each kind, the texture, counters and the
 // summary, and commits.
 void WriteEverything(RunFile& run) {
-  run.AppendFrame({0, "frames/000000.exr", FrameStatus::kSpot, 1.25, 2.5, 0.9});
-  run.AppendFrame({1, "frames/000001.exr", FrameStatus::kNoSpot, kNaN, kNaN, kNaN});
-  run.AppendFrame({2, "frames/000002.exr", FrameStatus::kMultipleSpots, kNaN, kNaN, 0.1});
+  run.AppendFrame({0, "frames/000000.exr", FrameStatus::kSpot, 1.25, 2.5, 0.9, ""});
+  run.AppendFrame({1, "frames/000001.exr", FrameStatus::kNoSpot, kNaN, kNaN, kNaN, ""});
+  run.AppendFrame({2, "frames/000002.exr", FrameStatus::kMultipleSpots, kNaN, kNaN, 0.1, ""});
   std::vector<int32_t> selection(20, -1);
   selection[7] = 0;
   selection[3] = 2;
@@ -166,9 +166,10 @@ TEST(RunFile, RoundTripsEverything) {
 
   const std::vector<FrameRecord> frames = run.ReadFrames();
   ASSERT_EQ(frames.size(), 3u);
-  EXPECT_EQ(frames[0], (FrameRecord{0, "frames/000000.exr", FrameStatus::kSpot, 1.25, 2.5, 0.9}));
+  EXPECT_EQ(frames[0],
+            (FrameRecord{0, "frames/000000.exr", FrameStatus::kSpot, 1.25, 2.5, 0.9, ""}));
   EXPECT_EQ(frames[1],
-            (FrameRecord{1, "frames/000001.exr", FrameStatus::kNoSpot, kNaN, kNaN, kNaN}));
+            (FrameRecord{1, "frames/000001.exr", FrameStatus::kNoSpot, kNaN, kNaN, kNaN, ""}));
   EXPECT_EQ(frames[2].status, FrameStatus::kMultipleSpots);
   EXPECT_EQ(run.NumFramesDone(), 3);
 
@@ -232,15 +233,15 @@ TEST(RunFile, FramesOutsideTheFieldKeepTheirStatusAndPosition) {
   const std::string path = TempPath("outside");
   {
     RunFile run = RunFile::Create(path, SmallInfo());
-    run.AppendFrame({0, "frames/000000.exr", FrameStatus::kOutside, -1.25, 2.5, 40.0});
-    run.AppendFrame({1, "frames/000001.exr", FrameStatus::kBadData, kNaN, kNaN, kNaN});
+    run.AppendFrame({0, "frames/000000.exr", FrameStatus::kOutside, -1.25, 2.5, 40.0, ""});
+    run.AppendFrame({1, "frames/000001.exr", FrameStatus::kBadData, kNaN, kNaN, kNaN, ""});
     run.Commit();
   }
   const RunFile run = RunFile::OpenReadOnly(path);
   const std::vector<FrameRecord> frames = run.ReadFrames();
   ASSERT_EQ(frames.size(), 2u);
   EXPECT_EQ(frames[0],
-            (FrameRecord{0, "frames/000000.exr", FrameStatus::kOutside, -1.25, 2.5, 40.0}));
+            (FrameRecord{0, "frames/000000.exr", FrameStatus::kOutside, -1.25, 2.5, 40.0, ""}));
   EXPECT_EQ(frames[1].status, FrameStatus::kBadData);
   EXPECT_STREQ(ToString(FrameStatus::kOutside), "outside");
 }
@@ -300,17 +301,17 @@ TEST(RunFile, ResumeKeepsCommittedWorkAndDropsTheRest) {
     RunFile run = RunFile::Create(path, info, options);
     for (int f = 0; f < 5; ++f)
       run.AppendFrame(
-          {f, "frames/" + std::to_string(f) + ".exr", FrameStatus::kSpot, f + 0.5, 1.5, 1.0});
+          {f, "frames/" + std::to_string(f) + ".exr", FrameStatus::kSpot, f + 0.5, 1.5, 1.0, ""});
     run.SetCounter("frames_read", 5);
     run.Commit();
-    run.AppendFrame({5, "frames/5.exr", FrameStatus::kNoSpot, kNaN, kNaN, kNaN});
+    run.AppendFrame({5, "frames/5.exr", FrameStatus::kNoSpot, kNaN, kNaN, kNaN, ""});
     run.WritePointSamples(2, MakeSamples(2, 100));
     run.WritePointResult(0, 2, MakeIsoResult(2));
     run.SetCounter("frames_read", 6);
     run.Commit();
     // Everything below is never committed: the destructor closes the file as a crash would
     // leave it, except that HDF5 gets to flush.
-    run.AppendFrame({6, "frames/6.exr", FrameStatus::kSpot, 3.0, 3.0, 1.0});
+    run.AppendFrame({6, "frames/6.exr", FrameStatus::kSpot, 3.0, 3.0, 1.0, ""});
     run.WritePointSamples(4, MakeSamples(4, 70));
     uncommitted_range = run.GetSampleRange(4);
     run.WritePointResult(0, 4, MakeIsoResult(4));
@@ -338,7 +339,7 @@ TEST(RunFile, ResumeKeepsCommittedWorkAndDropsTheRest) {
   EXPECT_EQ(run.ReadPointResult(0, 2), MakeIsoResult(2));
 
   // Redoing the dropped work lands exactly where it was.
-  run.AppendFrame({6, "frames/6.exr", FrameStatus::kSpot, 3.0, 3.0, 1.0});
+  run.AppendFrame({6, "frames/6.exr", FrameStatus::kSpot, 3.0, 3.0, 1.0, ""});
   run.WritePointSamples(4, MakeSamples(4, 70));
   EXPECT_EQ(run.GetSampleRange(4).first_row, uncommitted_range.first_row);
   EXPECT_EQ(run.GetSampleRange(4).count, 70);
@@ -538,10 +539,10 @@ TEST(RunFile, ChecksItsInputs) {
   EXPECT_THROW(RunFile::Create(path, SmallInfo(), bad_options), ConfigError);
 
   RunFile run = RunFile::Create(path, SmallInfo());
-  EXPECT_THROW(run.AppendFrame({1, "f", FrameStatus::kSpot, 0, 0, 0}), std::invalid_argument);
-  EXPECT_THROW(
-      run.AppendFrame({0, std::string(kMaxFrameNameBytes + 1, 'x'), FrameStatus::kSpot, 0, 0, 0}),
-      DataError);
+  EXPECT_THROW(run.AppendFrame({1, "f", FrameStatus::kSpot, 0, 0, 0, ""}), std::invalid_argument);
+  EXPECT_THROW(run.AppendFrame(
+                   {0, std::string(kMaxFrameNameBytes + 1, 'x'), FrameStatus::kSpot, 0, 0, 0, ""}),
+               DataError);
   run.WritePointSamples(1, MakeSamples(1, 10));
   EXPECT_THROW(run.WritePointSamples(1, MakeSamples(1, 10)), std::logic_error);
   EXPECT_THROW(run.WritePointSamples(20, MakeSamples(1, 10)), std::invalid_argument);

@@ -127,7 +127,9 @@ TEST(AnalyticMaterial, ElongationKeepsTheEnergyAndStretchesAlongU) {
     for (int ch = 0; ch < 3; ++ch) {
       EXPECT_NEAR(along[ch] / iso_along[ch], 1.0, 1e-12);
       EXPECT_NEAR(across[ch] / iso_across[ch], 1.0, 1e-12);
-      if (a > 1.0) EXPECT_GT(along[ch], across[ch]);
+      if (a > 1.0) {
+        EXPECT_GT(along[ch], across[ch]);
+      }
     }
   }
 }

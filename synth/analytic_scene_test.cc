@@ -400,7 +400,9 @@ TEST_F(AnalyticSceneTest, BadFramesOfEachKindAreInTheFramesAndListed) {
                            static_cast<int>(gy));
       // The glint is there (alone, or over a spot's glow).
       EXPECT_GE(value(gx, gy), 0.999 * expected);
-      if (rows.size() == 1) EXPECT_NEAR(value(gx, gy) / expected, 1.0, 1e-4);
+      if (rows.size() == 1) {
+        EXPECT_NEAR(value(gx, gy) / expected, 1.0, 1e-4);
+      }
     } else {
       ADD_FAILURE() << "unknown kind";
     }

@@ -144,7 +144,9 @@ TEST_F(SceneConfigs, EverySceneSimulatesIntoAValidSweep) {
     EXPECT_EQ(ReadText(out / "truth" / "scene.yaml"), ReadText(path));
     // The truth images the scene asks for (synth/truth.h; default.yaml: the diffuse one).
     EXPECT_EQ(fs::exists(out / "truth" / "diffuse.exr"), scene.truth.diffuse) << path;
-    if (path.stem() == "default") EXPECT_TRUE(scene.truth.diffuse);
+    if (path.stem() == "default") {
+      EXPECT_TRUE(scene.truth.diffuse);
+    }
     if (scene.truth.diffuse) {
       const Frame f = ReadExrFrame((out / "truth" / "diffuse.exr").string(), manifest.channels);
       EXPECT_EQ(f.width, kFieldPx);

@@ -162,7 +162,9 @@ TEST(Bench, SmokeSetWritesFiniteRowsForEverySetting) {
     presets_seen += cells[6] == "preset";
     (cells[6] == "preset" ? preset_sets : grid_sets).insert({cells[1], VariantSet(cells[7])});
     // The front over every setting is a subset of the union of the variant sets' fronts.
-    if (cells[36] == "1") EXPECT_EQ(cells[35], "1") << lines[i];
+    if (cells[36] == "1") {
+      EXPECT_EQ(cells[35], "1") << lines[i];
+    }
     // Memory and time were measured, and the held-out error scored some pixels.
     EXPECT_GT(std::strtod(cells[16].c_str(), nullptr), 1.0) << lines[i];
     EXPECT_GT(std::strtod(cells[17].c_str(), nullptr), 0.0) << lines[i];
