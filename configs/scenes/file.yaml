@@ -1,6 +1,8 @@
 # A volume read from a .vdb (the `file` generator): data/small_marble.vdb, a coarse (0.2 mm
 # voxels, 16 x 16 x 8) marble with veins of skin1 written by Volume::Save (what `lucent synth`
-# leaves in truth/volume.vdb). The path is relative to this file. 16 x 16 px of 0.2 mm.
+# leaves in truth/volume.vdb). The path is relative to this file. 16 x 16 px of 0.2 mm. Its grid
+# covers only the field (marble's light reaches 8.5 mm), so beyond it the outermost voxels
+# repeat: a .vdb is taken as it is, not held to synth/scene.h's VolumeCoversItsLight.
 seed: 5
 volume:
   generator: file
