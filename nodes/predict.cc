@@ -94,14 +94,24 @@ std::vector<SpotNeighbour> SpotNeighbours(const FittedField& field, double x_px,
     total += w;
   }
   if (used.empty()) {
-    // No fitted neighbour: the nearest fitted point within one pixel, if any.
+    // No fitted neighbour (between the lit pixels of a sparse sweep, or where fits failed): the
+    // fitted point nearest to the spot (ties to the lower index) within kMaxNeighbourRing pixels
+    // of its pixel, with weight 1.
     const int cx = static_cast<int>(std::floor(x_px)), cy = static_cast<int>(std::floor(y_px));
-    for (int dy = -1; dy <= 1 && used.empty(); ++dy)
-      for (int dx = -1; dx <= 1 && used.empty(); ++dx) {
-        const int x = cx + dx, y = cy + dy;
-        if (x < 0 || y < 0 || x >= field.width || y >= field.height) continue;
-        if (HasModel(field.points[y * field.width + x])) used.push_back({y * field.width + x, 1.0});
+    int best = -1;
+    double best_d2 = std::numeric_limits<double>::infinity();
+    for (int y = std::max(0, cy - kMaxNeighbourRing);
+         y <= std::min(field.height - 1, cy + kMaxNeighbourRing); ++y)
+      for (int x = std::max(0, cx - kMaxNeighbourRing);
+           x <= std::min(field.width - 1, cx + kMaxNeighbourRing); ++x) {
+        if (!HasModel(field.points[y * field.width + x])) continue;
+        const double ex = x + 0.5 - x_px, ey = y + 0.5 - y_px, d2 = ex * ex + ey * ey;
+        if (d2 < best_d2) {  // raster order: a tie keeps the lower index
+          best = y * field.width + x;
+          best_d2 = d2;
+        }
       }
+    if (best >= 0) used.push_back({best, 1.0});
     total = 1.0;
   }
   for (SpotNeighbour& n : used) n.weight /= total;

@@ -58,13 +58,15 @@ struct SpotNeighbour {
 
 // The lit points whose models a spot at (x_px, y_px) uses (the header comment): the fitted ones
 // among the four surrounding pixel centres with their renormalised bilinear weights; without
-// any, the first fitted point of the 3 x 3 pixels around the spot's pixel (raster order), with
-// weight 1; empty when there is none. A spot at a pixel centre uses that pixel's model alone
-// when it has one.
+// any (between the lit pixels of a sparse sweep, or where fits failed), the fitted point nearest
+// to the spot within kMaxNeighbourRing pixels of its pixel (ties to the lower index), with
+// weight 1; empty when there is none. A spot at a pixel centre uses one point: that pixel's
+// model when it has one.
+inline constexpr int kMaxNeighbourRing = 8;
 std::vector<SpotNeighbour> SpotNeighbours(const FittedField& field, double x_px, double y_px);
 
 // The predicted frame for a spot at (x_px, y_px) (SPEC.md §1 pixel units). DataError when no
-// lit point lies within one pixel of the spot's surrounding pixel centres.
+// fitted lit point lies within kMaxNeighbourRing pixels of the spot's pixel.
 Frame PredictSpot(const FittedField& field, double x_px, double y_px);
 
 // The held-out error (SPEC.md §4) of a variant over a synthetic sweep's held-out frames

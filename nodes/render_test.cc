@@ -165,6 +165,36 @@ TEST(RenderDiffuse, IsTheSumOfPredictedSpotsWithTheStatedSelfTerm) {
     EXPECT_NEAR(diffuse.pixels[i], sum[i], 1e-5 * sum[i]) << "value " << i;
 }
 
+TEST(PredictSpot, BetweenTheLitPixelsOfASparseSweepUsesTheNearestLitPoint) {
+  // A 32 x 32 field fitted only at every fourth pixel from 2 (a sparse sweep, configs/scenes/
+  // veins.yaml's layout): a spot 1.4-2.8 px from every lit pixel takes the nearest one's model
+  // (it used to be refused: `lucent demo` of that scene failed on its held-out spots).
+  FittedField field = MakeField(32, 32, 1, [](int x, int y) {
+    return MakeIsotropicModel({ExpProfile{{1.0 + x + 100.0 * y}, {5.0}}});
+  });
+  for (int y = 0; y < 32; ++y)
+    for (int x = 0; x < 32; ++x)
+      if (x % 4 != 2 || y % 4 != 2) field.points[y * 32 + x].status = PointStatus::kNotDone;
+  // (26.36, 4.07): lit pixels (26, 2) at 1.58 px, (26, 6) at 2.43 px.
+  const std::vector<SpotNeighbour> used = SpotNeighbours(field, 26.36, 4.07);
+  ASSERT_EQ(used.size(), 1u);
+  EXPECT_EQ(used[0].point, 2 * 32 + 26);
+  EXPECT_EQ(used[0].weight, 1.0);
+  const Frame spot = PredictSpot(field, 26.36, 4.07);
+  const double r_mm = kPitchMm * std::hypot(10.5 - 26.36, 20.5 - 4.07);
+  EXPECT_NEAR(spot.at(10, 20, 0), (1.0 + 26 + 200.0) * std::exp(-5.0 * r_mm), 1e-9);
+  // In the middle of four lit pixels, a tie: the lowest index.
+  EXPECT_EQ(SpotNeighbours(field, 8.5, 8.5).at(0).point, 6 * 32 + 6);
+  // Farther than kMaxNeighbourRing pixels from every lit pixel: nothing to predict from.
+  FittedField lone = MakeField(32, 32, 1, [](int, int) {
+    return MakeIsotropicModel({ExpProfile{{1.0}, {5.0}}});
+  });
+  for (size_t p = 1; p < lone.points.size(); ++p) lone.points[p].status = PointStatus::kNotDone;
+  EXPECT_EQ(SpotNeighbours(lone, 8.0, 8.0).size(), 1u);
+  EXPECT_TRUE(SpotNeighbours(lone, 9.6, 1.0).empty());
+  EXPECT_THROW(PredictSpot(lone, 9.6, 1.0), DataError);
+}
+
 TEST(RenderDiffuse, DoesNotDependOnTheThreadCount) {
   const FittedField field = UniformField(24, 1.0, 3.0);
   RenderOptions one;

@@ -1,10 +1,11 @@
 # Skin1 with veins of ketchup (both of Jensen et al. 2001's measured media, model/dipole.h) along
 # 30 degrees: the veins absorb green and blue, so the subsurface highlight is elongated along them.
-# Every fourth pixel is lit (a sparse sweep of 8 x 8 spots over 32 x 32 px of 0.1 mm, which the fit
-# interpolates), two thirds repeated slightly off-centre, and a few frames without a spot. The grid
-# reaches 3 diffusion lengths of ketchup's red (4.76 mm; skin1's red 3.68 mm) beyond the 3.2 mm
-# field on every side and as deep (synth/scene.h VolumeCoversItsLight: beyond the grid its
-# outermost voxels would repeat); marble, whose red reaches 8.5 mm, would need 54 mm of grid.
+# Every fourth pixel is lit (a sparse sweep of 7 x 7 spots over 32 x 32 px of 0.1 mm; a spot
+# between them is predicted with the nearest lit point's model), two thirds repeated slightly
+# off-centre, and a few frames without a spot. The grid reaches 3 diffusion lengths of ketchup's
+# red (4.76 mm; skin1's red 3.68 mm) beyond the 3.2 mm field on every side and as deep
+# (synth/scene.h VolumeCoversItsLight: beyond the grid its outermost voxels would repeat);
+# marble, whose red reaches 8.5 mm, would need 54 mm of grid.
 seed: 2
 volume:
   generator: veins
