@@ -244,8 +244,10 @@ SweepPlan PlanSweep(const SweepOptions& o) {
   if (o.shuffle) Shuffle(&plan.frames, o.seed, kOrder);
   for (size_t i = 0; i < plan.frames.size(); ++i) plan.frames[i].index = static_cast<int>(i);
 
-  // Held-out spots anywhere inside the margins, far enough from every spot of the sweep. The
-  // spots are bucketed by pixel; a held-out spot need only look at the 3 x 3 pixels around it.
+  // Held-out spots anywhere in the pixels the lit grid spans (inside the margins, and not beyond
+  // the last lit row or column of a sparse sweep, where the fit has no model to predict them
+  // with), far enough from every spot of the sweep. The spots are bucketed by pixel; a held-out
+  // spot need only look at the 3 x 3 pixels around it.
   const double min_d2 = o.heldout_min_distance_px * o.heldout_min_distance_px;
   std::vector<std::vector<std::pair<double, double>>> bucket(static_cast<size_t>(o.width_px) *
                                                              o.height_px);
@@ -254,7 +256,13 @@ SweepPlan PlanSweep(const SweepOptions& o) {
     const int r = std::clamp(static_cast<int>(std::floor(f.y_px)), 0, o.height_px - 1);
     bucket[static_cast<size_t>(r) * o.width_px + c].emplace_back(f.x_px, f.y_px);
   }
-  const double span_x = o.width_px - 2.0 * o.margin_px, span_y = o.height_px - 2.0 * o.margin_px;
+  // The last lit column (row) is margin + step k for the largest k inside the margins.
+  auto span = [&](int size) {
+    const int inner = size - 2 * o.margin_px;
+    return inner < 1 ? static_cast<double>(inner)
+                     : static_cast<double>((inner - 1) / o.step_px * o.step_px + 1);
+  };
+  const double span_x = span(o.width_px), span_y = span(o.height_px);
   uint64_t counter = 0;
   for (int id = 0; id < o.heldout; ++id) {
     bool placed = false;

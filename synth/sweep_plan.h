@@ -22,8 +22,10 @@
 // are spread evenly in a random order among the spot frames. Only frames with exactly one laser
 // spot inside the field (kind kSpot) have has_spot set.
 //
-// Held-out spots are sub-pixel positions inside the margins that are at least
-// heldout_min_distance_px from every spot of the sweep: the honest test of SPEC.md §4.
+// Held-out spots are sub-pixel positions inside the margins, within the pixels the lit grid spans
+// (a sparse sweep's last lit row and column end it: beyond them the fit has no lit point to
+// predict from), that are at least heldout_min_distance_px from every spot of the sweep: the
+// honest test of SPEC.md §4.
 //
 // Everything is drawn from counter-based random numbers of the seed: the same options give the
 // same plan.

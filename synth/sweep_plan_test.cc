@@ -169,6 +169,31 @@ TEST(SweepPlan, HeldOutSpotsStayAwayFromEverySweepSpot) {
   }
 }
 
+TEST(SweepPlan, HeldOutSpotsOfASparseSweepStayWithinItsLitGrid) {
+  // 32 x 32 px, margin 2, every fourth pixel: lit columns and rows 2, 6, ..., 26, so the lit grid
+  // spans the pixels [2, 27) and a held-out spot at 29 px (which the margins allow) would have no
+  // lit point to be predicted from (`lucent demo` of configs/scenes/veins.yaml failed on one).
+  for (uint64_t seed = 1; seed <= 20; ++seed) {
+    SweepOptions o = Dense();
+    o.width_px = o.height_px = 32;
+    o.step_px = 4;
+    o.margin_px = 2;
+    o.seed = seed;
+    o.heldout = 16;
+    const SweepPlan plan = PlanSweep(o);
+    double last = 0.0;
+    for (const SweepFrame& f : plan.frames) last = std::max(last, std::floor(f.x_px));
+    ASSERT_EQ(last, 26.0) << plan;
+    ASSERT_EQ(plan.heldout.size(), 16u) << plan;
+    for (const HeldoutSpot& h : plan.heldout) {
+      EXPECT_GE(h.x_px, 2.0) << h << " seed " << seed;
+      EXPECT_LT(h.x_px, 27.0) << h << " seed " << seed;
+      EXPECT_GE(h.y_px, 2.0) << h << " seed " << seed;
+      EXPECT_LT(h.y_px, 27.0) << h << " seed " << seed;
+    }
+  }
+}
+
 TEST(SweepPlan, BadFramesOfEveryKindAreWhereTheirKindSays) {
   for (uint64_t seed : {1u, 7u, 42u}) {
     SweepOptions o = Dense();
