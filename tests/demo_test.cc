@@ -72,12 +72,41 @@ TEST(Demo, SynthesizesFitsAndScoresTheHeldOutSpots) {
   for (const char* name :
        {"iso_channel", "iso_shared", "seg8_shared", "seg12_channel", "dipole_jensen"})
     EXPECT_EQ(heldout.count(name), 1u) << name;
-  // The paper's finding, which the README's demo table shows: the sums of exponentials predict
-  // unseen spots better than the dipole (there 0.127 and 0.127 against 0.283).
+  // The paper's finding: the sums of exponentials predict unseen spots better than the dipole
+  // (on the README's default scene, at the physical reflection, iso_channel 0.093 against the
+  // dipole's 0.095: nearly a tie there).
   EXPECT_LT(heldout.at("iso_channel"), heldout.at("dipole_jensen"));
   EXPECT_LT(heldout.at("seg12_channel"), heldout.at("dipole_jensen"));
   std::filesystem::remove_all(dir);
   std::filesystem::remove_all(dir.string() + "_scene");
+}
+
+TEST(Demo, ScoresTheHeldOutSpotsOfASparseSweep) {
+  // Every fourth pixel lit (as configs/scenes/veins.yaml): held-out spots fall between the lit
+  // pixels, up to 2 px from the nearest, and are predicted from it; the demo used to stop at the
+  // first one ("no fitted lit point near it").
+  const auto dir = TempDir("sparse");
+  const auto scene_dir = std::filesystem::path(dir.string() + "_scene");
+  std::filesystem::create_directories(scene_dir);
+  const auto scene = scene_dir / "sparse.yaml";
+  std::ofstream(scene) << "seed: 5\n"
+                          "volume: {generator: veins, medium: skin1, second_medium: ketchup,\n"
+                          "         voxel_mm: 0.2, origin_mm: [-14.5, -14.5],\n"
+                          "         extent_mm: [30.5, 30.5, 14.5]}\n"
+                          "transport: {paths: 3000}\n"
+                          "camera: {read_noise: 1.0e-4}\n"
+                          "sweep: {width_px: 15, height_px: 15, pixel_pitch_mm: 0.1, step_px: 4,\n"
+                          "        margin_px: 1, heldout: 6}\n";
+  const RunResult r = RunLucent({"demo", "--out", dir.string(), "--scene", scene.string()});
+  ASSERT_EQ(r.exit_code, 0) << r;
+  std::ifstream in(dir / "demo_table.json");
+  const nlohmann::json table = nlohmann::json::parse(in);
+  for (const auto& v : table["variants"]) {
+    EXPECT_GT(v["heldout_scored"].get<int>(), 0) << v.dump();
+    EXPECT_LT(v["heldout_log_rms"].get<double>(), 1.0) << v.dump();
+  }
+  std::filesystem::remove_all(dir);
+  std::filesystem::remove_all(scene_dir);
 }
 
 TEST(Demo, UnwritableOutputIsADataErrorNotACrash) {
