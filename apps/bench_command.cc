@@ -108,8 +108,11 @@ BenchScene MakeScene(const std::string& generator, int size_px, int paths, int h
   // The grid reaches 3 diffusion lengths of the media's red (0.97 mm) beyond the field
   // (synth/scene.h VolumeCoversItsLight).
   char extent[128];
-  std::snprintf(extent, sizeof extent,
-                "  origin_mm: [-3.0, -3.0]\n  extent_mm: [%.2f, %.2f, 3.0]\n", extent_mm, extent_mm);
+  std::snprintf(extent,
+                sizeof extent,
+                "  origin_mm: [-3.0, -3.0]\n  extent_mm: [%.2f, %.2f, 3.0]\n",
+                extent_mm,
+                extent_mm);
   volume += extent;
   if (generator == "veins")
     volume +=

@@ -4,10 +4,7 @@
 
 namespace lucent {
 
-SegmentRows::SegmentRows(const double* r_mm,
-                         const double* theta,
-                         int num_samples,
-                         int num_segments)
+SegmentRows::SegmentRows(const double* r_mm, const double* theta, int num_samples, int num_segments)
     : num_samples_(num_samples),
       rows_(std::max(num_segments, 1)),
       r_(rows_.size()),
@@ -64,7 +61,8 @@ void EvalPointModel(const PointModel& model, const SegmentRows& rows, double* rd
                    &set_rd);
     if (model.shared_falloff) {
       for (int i = 0; i < n; ++i)
-        for (int ch = 0; ch < channels; ++ch) rd[i * channels + ch] = model.channel_scale[ch] * set_rd[i];
+        for (int ch = 0; ch < channels; ++ch)
+          rd[i * channels + ch] = model.channel_scale[ch] * set_rd[i];
     } else {
       for (int i = 0; i < n; ++i) rd[i * channels + set] = set_rd[i];
     }

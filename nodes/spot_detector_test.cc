@@ -423,7 +423,8 @@ TEST(SpotDetector, SweepBeamSigmaIsTheMedianOfCleanSpots) {
   EXPECT_DOUBLE_EQ(SweepMinReflectionFlux(not_counted), min_flux);
   std::vector<SpotDetection> with_edge = spots;
   for (int i = 0; i < 9; ++i) with_edge.push_back(by_the_edge);
-  EXPECT_EQ(SweepMinReflectionFlux(with_edge), -1.0) << "half the spots' flux 1e-6: no constant reflection";
+  EXPECT_EQ(SweepMinReflectionFlux(with_edge), -1.0)
+      << "half the spots' flux 1e-6: no constant reflection";
   // ... a reflection that varies from frame to frame more than kMaxReflectionSpread gives none
   // (fluxes 10 e^d for d = -x (4 spots), 0, +x (4): the median absolute deviation of ln flux x,
   // the spread 1.4826 x) ...

@@ -58,7 +58,8 @@ std::string LibraryMessage(const std::string& path, std::string message) {
          at = message.find(quoted, at))
       message.erase(at, quoted.size());
   }
-  std::replace_if(message.begin(), message.end(), [](char c) { return c == '\n' || c == '\r'; }, ' ');
+  std::replace_if(
+      message.begin(), message.end(), [](char c) { return c == '\n' || c == '\r'; }, ' ');
   return message;
 }
 

@@ -30,10 +30,6 @@ std::ostream& operator<<(std::ostream& os, const DenseGrid& grid) {
             << grid.background << "}";
 }
 
-void WriteVdbGrids(const std::string& path, const std::vector<DenseGrid>& grids) {
-  WriteVdbGrids(path, static_cast<int>(grids.size()), [&](int i) { return grids[i]; });
-}
-
 void WriteVdbGrids(const std::string& path,
                    int count,
                    const std::function<DenseGrid(int)>& make_grid) {

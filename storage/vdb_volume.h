@@ -43,11 +43,9 @@ struct DenseGrid {
 
 std::ostream& operator<<(std::ostream& os, const DenseGrid& grid);
 
-// Writes the grids into one .vdb file (replacing it); throws DataError "PATH: WHAT" on failure.
-void WriteVdbGrids(const std::string& path, const std::vector<DenseGrid>& grids);
-
-// The same for the grids make_grid(0) .. make_grid(count - 1), each made, turned into a sparse
-// grid and dropped before the next is made (one dense grid in memory at a time).
+// Writes the grids make_grid(0) .. make_grid(count - 1) into one .vdb file (replacing it), each
+// made, turned into a sparse grid and dropped before the next is made (one dense grid in memory
+// at a time); throws DataError "PATH: WHAT" on failure.
 void WriteVdbGrids(const std::string& path,
                    int count,
                    const std::function<DenseGrid(int)>& make_grid);

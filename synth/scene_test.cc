@@ -154,8 +154,8 @@ TEST(Scene, AVolumeReachesThreeDiffusionLengthsBeyondTheField) {
     return os.str();
   };
   const double d = 0.01;  // a hundredth of a mm more or less than needed
-  EXPECT_NO_THROW(Parse(VeinsScene(grid(-reach - d, -reach - d, 3 + 2 * reach + 2 * d,
-                                        3 + 2 * reach + 2 * d, reach + d))));
+  EXPECT_NO_THROW(Parse(VeinsScene(
+      grid(-reach - d, -reach - d, 3 + 2 * reach + 2 * d, 3 + 2 * reach + 2 * d, reach + d))));
   // Short on any side, or in depth, by a hundredth of a mm: refused, naming the key and the reach.
   for (const std::string& short_grid :
        {grid(-reach + d, -reach - d, 3 + 2 * reach + 2 * d, 3 + 2 * reach + 2 * d, reach + d),
@@ -165,7 +165,10 @@ TEST(Scene, AVolumeReachesThreeDiffusionLengthsBeyondTheField) {
         grid(-reach - d, -reach - d, 3 + 2 * reach + 2 * d, 3 + 2 * reach + 2 * d, reach - d),
         grid(0, 0, 3, 3, 2)}) {
     const std::string e = ConfigErrorOf(VeinsScene(short_grid));
-    EXPECT_EQ(e.rfind("scene.yaml: key 'volume.extent_mm': the grid must reach 3 diffusion lengths", 0), 0u) << e;
+    EXPECT_EQ(
+        e.rfind("scene.yaml: key 'volume.extent_mm': the grid must reach 3 diffusion lengths", 0),
+        0u)
+        << e;
     EXPECT_NE(e.find("ketchup's R"), std::string::npos) << e;
     EXPECT_NE(e.find("14.3 mm deep"), std::string::npos) << e;
     // The grid it suggests does.
@@ -175,16 +178,19 @@ TEST(Scene, AVolumeReachesThreeDiffusionLengthsBeyondTheField) {
   }
   EXPECT_NO_THROW(Parse(VeinsScene(grid(-14.3, -14.3, 31.6, 31.6, 14.3))));
   // A finite slab needs its own depth only.
-  EXPECT_NO_THROW(Parse(VeinsScene("  thickness_mm: 2.0\n" +
-                                   grid(-reach - d, -reach - d, 3 + 2 * reach + 2 * d,
-                                        3 + 2 * reach + 2 * d, 2.0))));
+  EXPECT_NO_THROW(Parse(
+      VeinsScene("  thickness_mm: 2.0\n" +
+                 grid(-reach - d, -reach - d, 3 + 2 * reach + 2 * d, 3 + 2 * reach + 2 * d, 2.0))));
   // Inclusions like veins; a homogeneous volume needs no grid, a layered one only its layer.
-  EXPECT_NE(ConfigErrorOf("volume: {generator: inclusions, medium: skin1, second_medium: ketchup}\n")
-                .find("key 'volume.extent_mm'"),
-            std::string::npos);
-  EXPECT_NO_THROW(Parse("volume: {generator: homogeneous, medium: marble, extent_mm: [1, 1, 1]}\n"));
-  EXPECT_NO_THROW(Parse("volume: {generator: layered, medium: marble, second_medium: ketchup,\n"
-                        "  layered: {layer_thickness_mm: 0.2}, extent_mm: [1, 1, 0.2]}\n"));
+  EXPECT_NE(
+      ConfigErrorOf("volume: {generator: inclusions, medium: skin1, second_medium: ketchup}\n")
+          .find("key 'volume.extent_mm'"),
+      std::string::npos);
+  EXPECT_NO_THROW(
+      Parse("volume: {generator: homogeneous, medium: marble, extent_mm: [1, 1, 1]}\n"));
+  EXPECT_NO_THROW(
+      Parse("volume: {generator: layered, medium: marble, second_medium: ketchup,\n"
+            "  layered: {layer_thickness_mm: 0.2}, extent_mm: [1, 1, 0.2]}\n"));
   EXPECT_EQ(ConfigErrorOf("volume: {generator: layered, medium: marble, second_medium: ketchup,\n"
                           "  layered: {layer_thickness_mm: 0.5}, extent_mm: [1, 1, 0.4]}\n"),
             "scene.yaml: key 'volume.extent_mm': the grid (0.4 mm deep) must hold the whole top "

@@ -1,15 +1,15 @@
 #include "synth/volume.h"
-#include "synth/split_mix.h"
 
 #include "model/dipole.h"
 #include "storage/errors.h"
 #include "storage/vdb_volume.h"
 #include "synth/scene_volumes.h"
+#include "synth/split_mix.h"
 
 #include <algorithm>
 #include <array>
-#include <cstdint>
 #include <cmath>
+#include <cstdint>
 #include <filesystem>
 #include <limits>
 #include <map>
@@ -410,8 +410,10 @@ class MixField {
         const std::array<double, 3> c{s.x - o.origin_mm[0], s.y - o.origin_mm[1], -s.z};
         std::array<int, 3> lo, hi;
         for (int a = 0; a < 3; ++a) {
-          lo[a] = std::clamp(static_cast<int>(std::floor((c[a] - s.r) / cell_mm_)), 0, cells_[a] - 1);
-          hi[a] = std::clamp(static_cast<int>(std::floor((c[a] + s.r) / cell_mm_)), 0, cells_[a] - 1);
+          lo[a] =
+              std::clamp(static_cast<int>(std::floor((c[a] - s.r) / cell_mm_)), 0, cells_[a] - 1);
+          hi[a] =
+              std::clamp(static_cast<int>(std::floor((c[a] + s.r) / cell_mm_)), 0, cells_[a] - 1);
         }
         for (int k = lo[2]; k <= hi[2]; ++k)
           for (int j = lo[1]; j <= hi[1]; ++j)
@@ -535,7 +537,8 @@ void Compress(size_t n, EntryOf entry_of, const std::string& where, Volume::Impl
   size_t i = 0;
   for (int z = 0; z < impl->nz; ++z)
     for (int y = 0; y < impl->ny; ++y)
-      for (int x = 0; x < impl->nx; ++x, ++i) impl->index[impl->Offset(x, y, z)] = entry_of(i, palette);
+      for (int x = 0; x < impl->nx; ++x, ++i)
+        impl->index[impl->Offset(x, y, z)] = entry_of(i, palette);
   FinishIndex(palette.size(), where, impl);
 }
 
@@ -546,7 +549,8 @@ void Compress(const DenseVoxels& dense, const std::string& where, Volume::Impl* 
       [&](size_t i, PaletteBuilder& palette) {
         return palette.Entry([&](int c) { return dense[c][i]; });
       },
-      where, impl);
+      where,
+      impl);
 }
 
 // The rest of Compress, once the index holds num_entries distinct entries.
@@ -586,8 +590,7 @@ void FinishIndex(size_t num_entries, const std::string& where, Volume::Impl* imp
       const Voxel& v = impl->palette[p * channels + c];
       const double st = v.sigma_t, sa = st * (1.0 - v.albedo), ss = st - sa;
       impl->max_sigma_t[c] = std::max(impl->max_sigma_t[c], st);
-      impl->min_sigma_tr[c] =
-          std::min(impl->min_sigma_tr[c], SigmaTr(ss, sa, v.g));
+      impl->min_sigma_tr[c] = std::min(impl->min_sigma_tr[c], SigmaTr(ss, sa, v.g));
     }
   }
   for (int c = 0; c < channels; ++c) {
@@ -637,7 +640,8 @@ void BuildProcedural(const VolumeOptions& o, Volume::Impl* impl) {
           const double x = impl->origin_mm[0] + (i + 0.5) * o.voxel_mm;
           level[(static_cast<size_t>(k) * impl->ny + j) * impl->nx + i] =
               static_cast<uint8_t>(std::lround(
-                  std::clamp(static_cast<double>(static_cast<float>(field(x, y, z))), 0.0, 1.0) * 255.0));
+                  std::clamp(static_cast<double>(static_cast<float>(field(x, y, z))), 0.0, 1.0) *
+                  255.0));
         }
       }
     }
@@ -661,7 +665,8 @@ void BuildProcedural(const VolumeOptions& o, Volume::Impl* impl) {
         if (entry < 0) entry = palette.Entry([&](int c) { return voxel(level[i], c); });
         return static_cast<uint16_t>(entry);
       },
-      "volume", impl);
+      "volume",
+      impl);
 }
 
 void BuildFromFile(const VolumeOptions& o, Volume::Impl* impl) {

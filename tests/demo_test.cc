@@ -26,18 +26,36 @@ std::filesystem::path TempDir(const std::string& name) {
   return dir;
 }
 
-// A small scene with veins (a few seconds of Monte Carlo): the demo on it runs every stage.
-std::filesystem::path WriteTinyScene(const std::filesystem::path& dir) {
+// A small scene of skin1 with ketchup veins (a few seconds of Monte Carlo), on a grid that reaches
+// 3 diffusion lengths around its field, written as DIR/NAME: `extent` is the grid's lateral size
+// in mm, `sweep` the sweep section's keys.
+std::filesystem::path WriteVeinsScene(const std::filesystem::path& dir,
+                                      const std::string& name,
+                                      int seed,
+                                      const std::string& extent,
+                                      int paths,
+                                      const std::string& sweep) {
   std::filesystem::create_directories(dir);
-  const auto path = dir / "tiny.yaml";
-  std::ofstream(path) << "seed: 3\n"
-                         "volume: {generator: veins, medium: skin1, second_medium: ketchup,\n"
+  const auto path = dir / name;
+  std::ofstream(path) << "seed: " << seed << "\n"
+                      << "volume: {generator: veins, medium: skin1, second_medium: ketchup,\n"
                          "         voxel_mm: 0.2, origin_mm: [-14.5, -14.5],\n"
-                         "         extent_mm: [30, 30, 14.5]}\n"
-                         "transport: {paths: 4000}\n"
-                         "camera: {read_noise: 1.0e-4}\n"
-                         "sweep: {width_px: 10, height_px: 10, pixel_pitch_mm: 0.1, heldout: 3}\n";
+                         "         extent_mm: ["
+                      << extent << ", " << extent << ", 14.5]}\n"
+                      << "transport: {paths: " << paths << "}\n"
+                      << "camera: {read_noise: 1.0e-4}\n"
+                      << "sweep: {" << sweep << "}\n";
   return path;
+}
+
+// The demo's scene: it runs every stage on it.
+std::filesystem::path WriteTinyScene(const std::filesystem::path& dir) {
+  return WriteVeinsScene(dir,
+                         "tiny.yaml",
+                         3,
+                         "30",
+                         4000,
+                         "width_px: 10, height_px: 10, pixel_pitch_mm: 0.1, heldout: 3");
 }
 
 TEST(Demo, SynthesizesFitsAndScoresTheHeldOutSpots) {
@@ -87,16 +105,13 @@ TEST(Demo, ScoresTheHeldOutSpotsOfASparseSweep) {
   // first one ("no fitted lit point near it").
   const auto dir = TempDir("sparse");
   const auto scene_dir = std::filesystem::path(dir.string() + "_scene");
-  std::filesystem::create_directories(scene_dir);
-  const auto scene = scene_dir / "sparse.yaml";
-  std::ofstream(scene) << "seed: 5\n"
-                          "volume: {generator: veins, medium: skin1, second_medium: ketchup,\n"
-                          "         voxel_mm: 0.2, origin_mm: [-14.5, -14.5],\n"
-                          "         extent_mm: [30.5, 30.5, 14.5]}\n"
-                          "transport: {paths: 3000}\n"
-                          "camera: {read_noise: 1.0e-4}\n"
-                          "sweep: {width_px: 15, height_px: 15, pixel_pitch_mm: 0.1, step_px: 4,\n"
-                          "        margin_px: 1, heldout: 6}\n";
+  const auto scene = WriteVeinsScene(
+      scene_dir,
+      "sparse.yaml",
+      5,
+      "30.5",
+      3000,
+      "width_px: 15, height_px: 15, pixel_pitch_mm: 0.1, step_px: 4, margin_px: 1, heldout: 6");
   const RunResult r = RunLucent({"demo", "--out", dir.string(), "--scene", scene.string()});
   ASSERT_EQ(r.exit_code, 0) << r;
   std::ifstream in(dir / "demo_table.json");
