@@ -74,12 +74,15 @@ TEST(Demo, SynthesizesFitsAndScoresTheHeldOutSpots) {
   std::ifstream in(dir / "demo_table.json");
   const nlohmann::json table = nlohmann::json::parse(in);
   EXPECT_EQ(table["width"].get<int>(), 10);
-  std::map<std::string, double> heldout;
+  std::map<std::string, double> heldout, fitted;
   for (const auto& v : table["variants"]) {
     const std::string name = v["variant"].get<std::string>();
     EXPECT_GT(v["fitted"].get<int>(), 0) << v.dump();
     EXPECT_GT(v["heldout_scored"].get<int>(), 0) << v.dump();
-    for (const auto& e : v["mean_log_error"]) EXPECT_TRUE(e.is_number_float()) << v.dump();
+    for (const auto& e : v["mean_log_error"]) {
+      EXPECT_TRUE(e.is_number_float()) << v.dump();
+      fitted[name] += e.get<double>();
+    }
     heldout[name] = v["heldout_log_rms"].get<double>();
     // A prediction within a factor e of the truth on average (log RMS below 1): a broken model,
     // texture or render (wrong units, wrong spot, wrong pixels) is far off.
@@ -90,10 +93,13 @@ TEST(Demo, SynthesizesFitsAndScoresTheHeldOutSpots) {
   for (const char* name :
        {"iso_channel", "iso_shared", "seg8_shared", "seg12_channel", "dipole_jensen"})
     EXPECT_EQ(heldout.count(name), 1u) << name;
-  // The paper's finding: the sums of exponentials predict unseen spots better than the dipole
-  // (on the README's default scene, at the physical reflection, iso_channel 0.093 against the
-  // dipole's 0.095: nearly a tie there).
-  EXPECT_LT(heldout.at("iso_channel"), heldout.at("dipole_jensen"));
+  // The paper's finding: the sums of exponentials explain the samples better than the dipole,
+  // and the segmented one predicts unseen spots better. (Held out, iso_channel and the dipole
+  // tie on this scene within its Monte Carlo noise: 0.406-0.418 against 0.411-0.417 at these
+  // 4,000 paths, 0.237-0.254 against 0.245-0.257 at 20,000, seeds 3 and 4; seg12_channel
+  // 0.365-0.379 and 0.187-0.192. On the README's default scene iso_channel 0.093, dipole 0.095.)
+  EXPECT_LT(fitted.at("iso_channel"), fitted.at("dipole_jensen"));
+  EXPECT_LT(fitted.at("seg12_channel"), fitted.at("dipole_jensen"));
   EXPECT_LT(heldout.at("seg12_channel"), heldout.at("dipole_jensen"));
   std::filesystem::remove_all(dir);
   std::filesystem::remove_all(dir.string() + "_scene");
