@@ -4,12 +4,12 @@
 #include "storage/errors.h"
 #include "synth/scene_volumes.h"
 
-#include <tbb/blocked_range.h>
-#include <tbb/parallel_for.h>
+#include <tbb/parallel_pipeline.h>
 #include <tbb/task_arena.h>
 
 #include <algorithm>
 #include <array>
+#include <atomic>
 #include <chrono>
 #include <cmath>
 #include <stdexcept>
@@ -24,19 +24,16 @@ constexpr double kPi = 3.14159265358979323846;
 // Paths per block: the unit of the deterministic partition and reduction.
 constexpr uint64_t kBlockPaths = 256;
 // Blocks per round: early stopping is checked after each round (a thread-independent count).
-// Fewer for large frames, so that the per-block frame buffers of a round stay under
-// kRoundBufferBytes.
 constexpr uint64_t kRoundBlocks = 64;
-constexpr size_t kRoundBufferBytes = size_t{16} << 20;
 // A free flight longer than this (mm) has left any sample for good.
 constexpr double kEscapeMm = 1e4;
 // How often (in real collisions) the field-of-view cut-off is tested.
 constexpr int kFovCheckEvery = 4;
-// Offset of the walk index for the random streams of the next-event transmittances.
+// Offset of the walk index for the random streams of the next-event roulette.
 constexpr uint64_t kNeeStream = uint64_t{1} << 32;
 // Next-event estimates whose transmittance is bounded by less than this (deep vertices) are
-// tracked with probability bound / kNeeRouletteT and then weighted up: unbiased, and most deep
-// vertices skip the ratio tracking.
+// made with probability bound / kNeeRouletteT and then weighted up: unbiased, and most deep
+// vertices skip their long column.
 constexpr double kNeeRouletteT = 0.02;
 // The most split levels (TransportOptions::split_levels).
 constexpr int kMaxSplitLevels = 12;
@@ -109,12 +106,15 @@ double SampleHg(double g, double u) {
 // Henyey-Greenstein phase function times 4 pi, for the cosine mu between the directions of
 // travel before and after scattering.
 inline double HgTimes4Pi(double g, double mu) {
+  if (g == 0.0) return 1.0;  // isotropic (the measured media's default)
   const double q = 1.0 + g * g - 2.0 * g * mu;
   return (1.0 - g * g) / (q * std::sqrt(q));
 }
 
-// What one block of paths produced.
-struct BlockResult {
+// What one block of paths produced. Blocks walked at once on different threads sit side by side
+// in RenderSpot's buffers and their counters change at every event: a cache line (two, for the
+// adjacent-line prefetcher) each.
+struct alignas(128) BlockResult {
   // Sum of the block's contributions per pixel and channel group: frame[pixel * groups + group],
   // in exit units (flux; next-event contributions carry a factor pi to share the scale).
   std::vector<double> frame;
@@ -149,7 +149,7 @@ struct WalkSetup {
   // Next-event estimator: F(1) and pi (1 - F(1)) / (4 pi eta^2), the factor of a vertex's
   // contribution besides w albedo p_HG * 4 pi and T (pi: the exit estimator's scale).
   double f_normal, nee_scale;
-  // Per channel: the smallest sigma_t anywhere (the control of residual ratio tracking).
+  // Per channel: the smallest sigma_t anywhere (the next-event roulette's bound).
   const double* min_sigma_t;
   // Splitting: every split_mm of lateral distance from the spot, up to split_levels times.
   double split_mm;
@@ -168,40 +168,6 @@ struct WalkSetup {
   // Area source: the beam on the pixel's centre instead of a uniform point in it.
   bool pixel_centres = true;
 };
-
-// Transmittance along the vertical at (x, y) from z0 to z1 (z0 < z1 or z0 > z1) for channel
-// `channel`: residual ratio tracking with the control sigma_c (<= sigma_t everywhere) against
-// the majorant, exp(-sigma_c |z1 - z0|) times prod (1 - (sigma_t - sigma_c) / (majorant -
-// sigma_c)) over tentative collisions at rate majorant - sigma_c; unbiased. IndexT as in Walk.
-template <typename IndexT>
-double VerticalTransmittance(const Volume::Impl& vol,
-                             const IndexT* index,
-                             const Voxel* palette,
-                             int stride,
-                             double majorant,
-                             double sigma_c,
-                             double x,
-                             double y,
-                             double z0,
-                             double z1,
-                             PathRng& rng,
-                             uint64_t* steps) {
-  const double length = std::abs(z1 - z0);
-  double t = std::exp(-sigma_c * length);
-  const double residual = majorant - sigma_c;
-  if (!(residual > 0.0)) return t;
-  const double inv_residual = 1.0 / residual;
-  const double dir = z1 > z0 ? 1.0 : -1.0;
-  double s = 0.0;
-  while (true) {
-    s += FreeFlight(rng) * inv_residual;
-    if (s >= length) return t;
-    const Voxel& v = palette[vol.Entry(x, y, z0 + dir * s, index) * stride];
-    ++*steps;
-    t *= 1.0 - (v.sigma_t - sigma_c) * inv_residual;
-    if (t <= 0.0) return 0.0;
-  }
-}
 
 // Traces one walk of one channel (group) and adds what it produced to *out; IndexT is the type
 // of the volume's palette index (Volume::Impl::index8 or index).
@@ -223,6 +189,10 @@ void Walk(const WalkSetup& s,
   const double inv_majorant = 1.0 / majorant;
   const double sigma_tr = vol.min_sigma_tr[channel];
   const double sigma_c = s.min_sigma_t[channel];
+  // Below this depth the transmittance's bound exp(sigma_c z) is under kNeeRouletteT.
+  const double roulette_depth = s.thickness <= 0.0 && sigma_c > 0.0
+                                    ? std::log(kNeeRouletteT) / sigma_c
+                                    : -HUGE_VAL;
   double* frame = out->frame.data();
 
   // Entry point on the surface: the spot's centre, or a point drawn over the field.
@@ -302,18 +272,21 @@ void Walk(const WalkSetup& s,
       bool collided = false;
       // The voxel of the real collision (found by the tracking).
       const Voxel* voxel = palette;
-      // Distance to the boundary along d (infinite when none).
-      const double t_boundary = d.z > 0.0                        ? -z / d.z
-                                : (thickness > 0.0 && d.z < 0.0) ? (-thickness - z) / d.z
-                                                                 : HUGE_VAL;
+      // Whether a flight of length t along d would reach the top (or the bottom of a slab):
+      // tested on the depth it would reach, so the distance to the boundary (a division) is
+      // only worked out where the path gets there.
+      const double z_limit = d.z > 0.0 ? 0.0 : (thickness > 0.0 && d.z < 0.0) ? -thickness
+                                                                              : -HUGE_VAL;
+      const double z_sign = d.z > 0.0 ? 1.0 : -1.0;
+      auto beyond = [&](double length) { return z_sign * (z + length * d.z - z_limit) >= 0.0; };
       if (homogeneous) {
         t = FreeFlight(rng) * inv_majorant;
-        collided = t < t_boundary;
+        collided = !beyond(t);
       } else {
         t = 0.0;
         while (true) {
           t += FreeFlight(rng) * inv_majorant;
-          if (t >= t_boundary) break;
+          if (beyond(t)) break;
           if (t > kEscapeMm) {
             // Only through a void (sigma_t = 0) that the clamped grid extends without end.
             out->lost += w;
@@ -329,6 +302,7 @@ void Walk(const WalkSetup& s,
       }
       if (!collided) {
         // Reached the top surface or the bottom of the slab: the Fresnel-transmitted part leaves.
+        const double t_boundary = (z_limit - z) / d.z;
         x += t_boundary * d.x;
         y += t_boundary * d.y;
         const bool top = d.z > 0.0;
@@ -377,54 +351,19 @@ void Walk(const WalkSetup& s,
           } else {
             uint64_t steps = 0;
             // Roulette on deep vertices (kNeeRouletteT), semi-infinite volumes only.
-            const double bound = std::exp(sigma_c * z);
             double keep = 1.0;
-            if (thickness <= 0.0 && bound < kNeeRouletteT) {
+            if (z < roulette_depth) {
+              const double bound = std::exp(sigma_c * z);
               keep = nee_rng.Next() * kNeeRouletteT < bound ? kNeeRouletteT / bound : 0.0;
             }
-            up = keep > 0.0 ? keep * HgTimes4Pi(v.g, d.z) *
-                                  VerticalTransmittance(vol,
-                                                        index,
-                                                        palette,
-                                                        stride,
-                                                        majorant,
-                                                        sigma_c,
-                                                        x,
-                                                        y,
-                                                        z,
-                                                        0.0,
-                                                        nee_rng,
-                                                        &steps)
-                            : 0.0;
+            auto transmittance = [&](double z0, double z1) {
+              return std::exp(-vol.ColumnOpticalDepth(index, channel, x, y, z0, z1, &steps));
+            };
+            up = keep > 0.0 ? keep * HgTimes4Pi(v.g, d.z) * transmittance(z, 0.0) : 0.0;
             if (thickness > 0.0 && s.f_normal > 0.0) {
-              const double p_down = HgTimes4Pi(v.g, -d.z);
-              const double t_down = VerticalTransmittance(vol,
-                                                          index,
-                                                          palette,
-                                                          stride,
-                                                          majorant,
-                                                          sigma_c,
-                                                          x,
-                                                          y,
-                                                          z,
-                                                          -thickness,
-                                                          nee_rng,
-                                                          &steps);
-              if (t_down > 0.0) {
-                down = p_down * t_down * s.f_normal *
-                       VerticalTransmittance(vol,
-                                             index,
-                                             palette,
-                                             stride,
-                                             majorant,
-                                             sigma_c,
-                                             x,
-                                             y,
-                                             -thickness,
-                                             0.0,
-                                             nee_rng,
-                                             &steps);
-              }
+              // Down to the bottom, reflected there, and up through the whole slab.
+              down = HgTimes4Pi(v.g, -d.z) * s.f_normal * transmittance(z, -thickness) *
+                     transmittance(-thickness, 0.0);
             }
             out->transmittance_steps += steps;
           }
@@ -768,63 +707,36 @@ Frame Render(const Volume& volume,
   std::vector<double> block_flux;  // frame total per block, for the noise estimate
 
   const uint64_t num_blocks = (options.paths + kBlockPaths - 1) / kBlockPaths;
-  const size_t block_bytes = num_pixels * groups * sizeof(double);
-  const uint64_t round_blocks =
-      std::clamp<uint64_t>(kRoundBufferBytes / std::max<size_t>(block_bytes, 1), 1, kRoundBlocks);
   tbb::task_arena arena(options.threads > 0 ? options.threads : tbb::task_arena::automatic);
   uint64_t paths_done = 0;
-  // Reused from round to round, so that the frame buffers keep their memory.
-  std::vector<BlockResult> results(std::min(num_blocks, round_blocks));
-  for (uint64_t round_start = 0; round_start < num_blocks; round_start += round_blocks) {
-    const uint64_t round_end = std::min(num_blocks, round_start + round_blocks);
-    for (BlockResult& r : results) {
-      std::vector<double> keep = std::move(r.frame);
-      keep.assign(num_pixels * groups, 0.0);
-      r = BlockResult{};
-      r.frame = std::move(keep);
-    }
-    arena.execute([&] {
-      tbb::parallel_for(tbb::blocked_range<uint64_t>(round_start, round_end, 1),
-                        [&](const tbb::blocked_range<uint64_t>& range) {
-                          for (uint64_t b = range.begin(); b != range.end(); ++b) {
-                            BlockResult& out = results[b - round_start];
-                            const uint64_t first = b * kBlockPaths;
-                            const uint64_t last = std::min(options.paths, first + kBlockPaths);
-                            for (uint64_t p = first; p < last; ++p) {
-                              for (int gi = 0; gi < groups; ++gi) {
-                                // The walk's stream is the same for both estimators; the
-                                // transmittance estimates draw from a stream of their own.
-                                PathRng rng(seed, p, static_cast<uint64_t>(gi));
-                                PathRng nee_rng(seed, p, static_cast<uint64_t>(gi) + kNeeStream);
-                                const int ch = group_channel[gi];
-                                const uint32_t group = static_cast<uint32_t>(gi);
-                                if (!vol.index8.empty()) {
-                                  Walk(s, vol.index8.data(), ch, group, rng, nee_rng, &out);
-                                } else {
-                                  Walk(s, vol.index.data(), ch, group, rng, nee_rng, &out);
-                                }
-                              }
-                            }
-                          }
-                        });
-    });
-    // Deterministic reduction: blocks in index order.
-    for (uint64_t b = round_start; b < round_end; ++b) {
-      const BlockResult& r = results[b - round_start];
-      for (size_t i = 0; i < sums.size(); ++i) sums[i] += r.frame[i];
-      total.scattering_events += r.events;
-      total.null_collisions += r.nulls;
-      total.transmittance_steps += r.transmittance_steps;
-      total.specular += r.specular;
-      total.reflected += r.reflected;
-      total.transmitted += r.transmitted;
-      total.absorbed += r.absorbed;
-      total.lost += r.lost;
-      total.in_frame += r.in_frame;
-      block_flux.push_back(r.signal);
-      paths_done += std::min(options.paths, (b + 1) * kBlockPaths) - b * kBlockPaths;
-    }
-    // Relative standard error of the mean frame total per block.
+  // Blocks stream through a pipeline: handed out in order, walked in parallel, added into the
+  // frame in order. At most `slots` are in flight, and block b uses buffer b % slots: while b is
+  // in flight so are b + 1 ... b + slots - 1 (they cannot be added before it), so b + slots is
+  // not handed out yet. The frame buffers are reused warm, a few per thread, whatever the paths.
+  const size_t slots = static_cast<size_t>(std::min<uint64_t>(
+      num_blocks, 8 * static_cast<uint64_t>(std::max(1, arena.max_concurrency()))));
+  std::vector<BlockResult> results(slots);
+  uint64_t next_block = 0;
+  // Set by the last stage once the frame may stop early; blocks handed out past it are dropped.
+  std::atomic<bool> stop{false};
+  uint64_t end_block = num_blocks;
+  auto add = [&](uint64_t b) {
+    if (b >= end_block) return;
+    const BlockResult& r = results[b % slots];
+    for (size_t i = 0; i < sums.size(); ++i) sums[i] += r.frame[i];
+    total.scattering_events += r.events;
+    total.null_collisions += r.nulls;
+    total.transmittance_steps += r.transmittance_steps;
+    total.specular += r.specular;
+    total.reflected += r.reflected;
+    total.transmitted += r.transmitted;
+    total.absorbed += r.absorbed;
+    total.lost += r.lost;
+    total.in_frame += r.in_frame;
+    block_flux.push_back(r.signal);
+    paths_done += std::min(options.paths, (b + 1) * kBlockPaths) - b * kBlockPaths;
+    if ((b + 1) % kRoundBlocks != 0 && b + 1 != num_blocks) return;
+    // After each round: the relative standard error of the mean frame total per block.
     const double n = static_cast<double>(block_flux.size());
     double mean = 0.0, var = 0.0;
     for (double f : block_flux) mean += f;
@@ -832,12 +744,52 @@ Frame Render(const Volume& volume,
     for (double f : block_flux) var += (f - mean) * (f - mean);
     var = n > 1 ? var / (n - 1) : 0.0;
     total.rel_noise = mean > 0.0 && n > 1 ? std::sqrt(var / n) / mean : 1.0;
-    if (options.target_rel_noise > 0.0 && round_end < num_blocks && n > 1 &&
+    if (options.target_rel_noise > 0.0 && b + 1 < num_blocks && n > 1 &&
         total.rel_noise <= options.target_rel_noise) {
       total.stopped_early = true;
-      break;
+      end_block = b + 1;
+      stop = true;
     }
-  }
+  };
+  auto walk = [&](uint64_t b) {
+    BlockResult& out = results[b % slots];
+    std::vector<double> keep = std::move(out.frame);
+    keep.assign(num_pixels * groups, 0.0);
+    out = BlockResult{};
+    out.frame = std::move(keep);
+    const uint64_t first = b * kBlockPaths;
+    const uint64_t last = std::min(options.paths, first + kBlockPaths);
+    for (uint64_t p = first; p < last; ++p) {
+      for (int gi = 0; gi < groups; ++gi) {
+        // The walk's stream is the same for both estimators; the next-event roulette draws
+        // from a stream of its own.
+        PathRng rng(seed, p, static_cast<uint64_t>(gi));
+        PathRng nee_rng(seed, p, static_cast<uint64_t>(gi) + kNeeStream);
+        const int ch = group_channel[gi];
+        const uint32_t group = static_cast<uint32_t>(gi);
+        if (!vol.index8.empty()) {
+          Walk(s, vol.index8.data(), ch, group, rng, nee_rng, &out);
+        } else {
+          Walk(s, vol.index.data(), ch, group, rng, nee_rng, &out);
+        }
+      }
+    }
+    return b;
+  };
+  arena.execute([&] {
+    tbb::parallel_pipeline(
+        slots,
+        tbb::make_filter<void, uint64_t>(tbb::filter_mode::serial_in_order,
+                                         [&](tbb::flow_control& fc) -> uint64_t {
+                                           if (next_block >= num_blocks || stop) {
+                                             fc.stop();
+                                             return 0;
+                                           }
+                                           return next_block++;
+                                         }) &
+            tbb::make_filter<uint64_t, uint64_t>(tbb::filter_mode::parallel, walk) &
+            tbb::make_filter<uint64_t, void>(tbb::filter_mode::serial_in_order, add));
+  });
 
   Frame frame = Frame::Zeros(geometry.width, geometry.height, volume.channel_names());
   const double pixel_area = geometry.pixel_pitch_mm * geometry.pixel_pitch_mm;

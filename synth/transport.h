@@ -31,7 +31,9 @@
 //     the walk adds, in the pixel directly above v,
 //       w albedo(v) p_HG(d . z) T(v -> surface along +z) (1 - F(1)) / eta^2 / pixel area,
 //     w the weight arriving at v, d its direction of travel, T the transmittance (closed form
-//     in a homogeneous volume, residual ratio tracking in a heterogeneous one), F(1) the
+//     in a homogeneous volume; in a heterogeneous one exp of the optical depth summed over the
+//     voxels of the column, exact for the piecewise constant grid: synth/scene_volumes.h
+//     ColumnOpticalDepth), F(1) the
 //     Fresnel reflectance at normal exit and 1 / eta^2 the radiance change on refraction into
 //     the lower index (L / n^2 is invariant). On a finite slab the path down to the bottom,
 //     reflected there (F(1)) and up through the slab is added too (closed form with every
@@ -39,8 +41,8 @@
 //     a relative error <= F(1)^2 = 3e-4 at eta 1.3). The walk itself goes on as before; its
 //     exits only feed the stats. Every vertex under the field contributes, not just the few
 //     paths that leave through a far pixel: transport_test measured 9x lower per-pixel variance
-//     1-3 mm from the spot for the same paths, at about twice the cost per event (ratio
-//     tracking) in heterogeneous volumes. Exitant light is not Lambertian, so this radiance
+//     1-3 mm from the spot for the same paths, at 1.3x the cost per event of the exit
+//     estimator in the veins of transport_benchmark. Exitant light is not Lambertian, so this radiance
 //     differs from the exit estimator's pi-scaled exitance: 10 % below it within 1 mean free
 //     path of the spot, 3-4 % above it at 2-5 (albedo 0.99, eta 1.3; transport_test prints it).
 // Both are unbiased for their quantity; transport_test checks that they agree (next_event
@@ -157,7 +159,7 @@ struct TransportStats {
   // Real scattering events and null (fictitious) collisions of delta tracking.
   uint64_t scattering_events = 0;
   uint64_t null_collisions = 0;
-  // Steps of the next-event estimator's ratio tracking (heterogeneous volumes only).
+  // Bricks and voxels visited by the next-event estimator's columns (heterogeneous volumes only).
   uint64_t transmittance_steps = 0;
   // Wall-clock seconds spent.
   double seconds = 0.0;

@@ -31,6 +31,20 @@
 // depth, each a voxel lookup), which falls well short of the 20 M/s target; the variance per
 // pixel is ~9x lower for the same paths (transport_test), which more than pays for it.
 // With two free cores the wall rate is ~2x the CPU rate (the reduction is serial but tiny).
+// 2026-12-22 (issue 14 item 4; quiet machine, load ~1, Release; the commit before and after
+// alternating, two runs each): next-event transmittances summed exactly over the voxel columns
+// (synth/scene_volumes.h ColumnOpticalDepth: the brick table, and a table of the optical depth
+// above each brick) instead of ratio tracking, the blocks' frame buffers in a pipeline that
+// reuses them warm, and each block's counters on their own cache lines (two threads updated
+// neighbouring blocks' counters at every event):
+//   scene        events/s wall, 2 threads   events/CPU-s, 1 thread   column steps/event
+//   homogeneous  35.0 M -> 41.4 M            -                        0
+//   veins        12.6 M -> 21.8 M            7.15 M -> 11.15 M        6.2 (no table) -> 1.5
+//   inclusions   27.3 M -> 33.5 M            -                        -
+//   veins_exit   30.8 M (the exit estimator: what the walk costs without next-event estimates)
+// Tried and dropped: skipping the acceptance number where a voxel is at the majorant (fewer
+// random numbers, but 12 % slower on configs/scenes/veins.yaml), the depth table alone without
+// the brick table (17.4 M/s).
 // lookup/: dense copy 9 ns, ValueAccessor 85 ns, trilinear BoxSampler 87 ns (CPU per lookup).
 // perf record of veins, 2 threads, exit estimator: Walk 58 % (of that the voxel lookups
 // ~15-20 %: the brick table and, in mixed bricks, the byte index), Rotate (HG direction) 14 %,
@@ -46,7 +60,8 @@
 //
 // Counters: events_per_s (real scattering events per wall-clock second), events_per_cpu_s (per
 // CPU second of the whole process, all threads), nulls_per_event (the
-// fictitious collisions of delta tracking per real one), events_per_walk.
+// fictitious collisions of delta tracking per real one), events_per_walk, steps_per_event (bricks
+// and voxels the next-event columns visit per real event).
 
 #include "storage/vdb_volume.h"
 #include "synth/scene.h"
@@ -82,15 +97,19 @@ VolumeOptions Scene(const std::string& name) {
   return o;
 }
 
-void Transport(benchmark::State& state, const std::string& scene, int threads) {
+void Transport(benchmark::State& state,
+               const std::string& scene,
+               int threads,
+               TransportEstimator estimator = TransportEstimator::kNextEvent) {
   const Volume volume = Volume::Build(Scene(scene));
   LaserOptions laser;
   laser.sigma_mm = 0.05;
   TransportOptions options;
   options.paths = 8192;
   options.threads = threads;
+  options.estimator = estimator;
   const SpotGeometry geometry{64.0, 64.0, 128, 128, 0.1};
-  uint64_t events = 0, nulls = 0, walks = 0;
+  uint64_t events = 0, nulls = 0, walks = 0, steps = 0;
   uint64_t seed = 1;
   const std::clock_t cpu_start = std::clock();
   for (auto _ : state) {
@@ -99,6 +118,7 @@ void Transport(benchmark::State& state, const std::string& scene, int threads) {
     events += stats.scattering_events;
     nulls += stats.null_collisions;
     walks += stats.walks;
+    steps += stats.transmittance_steps;
   }
   state.counters["events_per_s"] =
       benchmark::Counter(static_cast<double>(events), benchmark::Counter::kIsRate);
@@ -108,6 +128,7 @@ void Transport(benchmark::State& state, const std::string& scene, int threads) {
   state.counters["events_per_cpu_s"] = static_cast<double>(events) / cpu_s;
   state.counters["nulls_per_event"] = static_cast<double>(nulls) / static_cast<double>(events);
   state.counters["events_per_walk"] = static_cast<double>(events) / static_cast<double>(walks);
+  state.counters["steps_per_event"] = static_cast<double>(steps) / static_cast<double>(events);
 }
 
 // The scene file of scene_noise and truth_noise: LUCENT_SCENE, else configs/scenes/default.yaml
@@ -173,7 +194,7 @@ void TruthNoise(benchmark::State& state) {
 // pixels (lit pixel excluded) where both exceed 3 noise floors (3 x the camera's read noise, or
 // its noise_floor when larger); the noise of one render is that / sqrt(2). shot_noise is the
 // camera's relative shot noise, 1 / sqrt(value * exposure * gain * photons_per_unit), averaged
-// over the same pixels. frame_cpu_s: CPU seconds per frame.
+// over the same pixels. frame_cpu_s: CPU seconds per frame; events_per_cpu_s: its rate.
 void SceneNoise(benchmark::State& state) {
   const SceneOptions scene = LoadScene(BenchmarkScenePath());
   const Volume volume = Volume::Build(scene.volume);
@@ -183,6 +204,7 @@ void SceneNoise(benchmark::State& state) {
   const SpotGeometry geometry{w / 2 + 0.3, h / 2 + 0.3, w, h, scene.sweep.pixel_pitch_mm};
   const double threshold = 3.0 * std::max(scene.camera.read_noise, scene.camera.noise_floor);
   double sum_sq = 0.0, shot = 0.0, cpu_s = 0.0;
+  uint64_t events = 0;
   // The same per distance from the spot: rings of 0.5 mm.
   constexpr int kRings = 5;
   double ring_sq[kRings] = {}, ring_value[kRings] = {};
@@ -192,8 +214,10 @@ void SceneNoise(benchmark::State& state) {
   uint64_t seed = 1;
   for (auto _ : state) {
     const std::clock_t start = std::clock();
-    const Frame a = RenderSpot(volume, scene.laser, transport, geometry, seed++, nullptr);
-    const Frame b = RenderSpot(volume, scene.laser, transport, geometry, seed++, nullptr);
+    TransportStats sa, sb;
+    const Frame a = RenderSpot(volume, scene.laser, transport, geometry, seed++, &sa);
+    const Frame b = RenderSpot(volume, scene.laser, transport, geometry, seed++, &sb);
+    events += sa.scattering_events + sb.scattering_events;
     cpu_s += static_cast<double>(std::clock() - start) / CLOCKS_PER_SEC;
     frames += 2;
     const int lit_x = static_cast<int>(geometry.x_px), lit_y = static_cast<int>(geometry.y_px);
@@ -222,6 +246,7 @@ void SceneNoise(benchmark::State& state) {
   state.counters["pixel_share"] =
       static_cast<double>(pixels) / (static_cast<double>(frames) / 2.0 * w * h * a_channels);
   state.counters["frame_cpu_s"] = cpu_s / frames;
+  state.counters["events_per_cpu_s"] = static_cast<double>(events) / cpu_s;
   for (int i = 0; i < kRings; ++i) {
     const std::string ring = "r" + std::to_string(i) + "_";  // r0_: 0-0.5 mm, ... r4_: >= 2 mm
     state.counters[ring + "log_e"] = std::sqrt(ring_sq[i] / std::max(ring_n[i], 1));
@@ -298,6 +323,8 @@ BENCHMARK_CAPTURE(Transport, transport/veins/threads:2, "veins", 2)
 BENCHMARK_CAPTURE(Transport, transport/inclusions/threads:2, "inclusions", 2)
     ->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK_CAPTURE(Transport, transport/veins/threads:1, "veins", 1)
+    ->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK_CAPTURE(Transport, transport/veins_exit/threads:2, "veins", 2, TransportEstimator::kExit)
     ->Unit(benchmark::kMillisecond)->UseRealTime();
 // clang-format on
 BENCHMARK(TruthNoise)->Name("truth_noise")->Iterations(1)->Unit(benchmark::kSecond)->UseRealTime();

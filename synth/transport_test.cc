@@ -407,7 +407,8 @@ TEST(NextEvent, AgreesWithANarrowExitConeOnAHomogeneousMedium) {
   ExpectRingsAgree(c, 0.5, 1.0);
 }
 
-// The same on a veined (heterogeneous) volume, where next_event tracks ratios through the grid.
+// The same on a veined (heterogeneous) volume, where next_event sums optical depths through the
+// grid's columns.
 TEST(NextEvent, AgreesWithANarrowExitConeOnAHeterogeneousVolume) {
   VolumeOptions o;
   o.generator = VolumeGenerator::kVeins;

@@ -593,6 +593,42 @@ void FinishIndex(size_t num_entries, const std::string& where, Volume::Impl* imp
       impl->min_sigma_tr[c] = std::min(impl->min_sigma_tr[c], SigmaTr(ss, sa, v.g));
     }
   }
+  impl->depth_above.clear();
+  impl->uniform_above.clear();
+  if (!impl->homogeneous) {
+    // From the top brick down, per column: the depth above a brick is the one above the brick
+    // over it plus that brick's own (its top voxel ends at z = 0, where the grid may reach beyond).
+    impl->depth_above.assign(bricks * 16 * channels, 0.0f);
+    const int layers = (impl->nz + 3) / 4;
+    const size_t layer = static_cast<size_t>(impl->bricks_x) * impl->bricks_y;
+    impl->uniform_above.assign(bricks, 0);
+    for (size_t column = 0; column < layer; ++column) {
+      const uint16_t top = impl->brick_entry[(layers - 1) * layer + column];
+      for (int bz = layers - 1; bz >= 0 && impl->brick_entry[bz * layer + column] == top &&
+                                top != Volume::Impl::kMixedBrick;
+           --bz) {
+        impl->uniform_above[bz * layer + column] = 1;
+      }
+    }
+    for (int j = 0; j < impl->ny; ++j) {
+      for (int i = 0; i < impl->nx; ++i) {
+        const size_t column = static_cast<size_t>(j >> 2) * impl->bricks_x + (i >> 2);
+        for (int c = 0; c < channels; ++c) {
+          double depth = 0.0;
+          for (int bz = layers - 1; bz >= 0; --bz) {
+            const size_t b = bz * layer + column;
+            impl->depth_above[(b * 16 + Volume::Impl::Column(i, j)) * channels + c] =
+                static_cast<float>(depth);
+            for (int k = 4 * bz; k < std::min(4 * bz + 4, impl->nz); ++k) {
+              const double bottom = impl->origin_mm[2] + k * impl->voxel_mm;
+              const double top = k == impl->nz - 1 ? 0.0 : bottom + impl->voxel_mm;
+              depth += impl->At(impl->Offset(i, j, k), c).sigma_t * std::max(0.0, top - bottom);
+            }
+          }
+        }
+      }
+    }
+  }
   for (int c = 0; c < channels; ++c) {
     if (!(impl->max_sigma_t[c] > 0.0)) {
       throw DataError(where + ": channel " + ChannelNames(channels)[c] +

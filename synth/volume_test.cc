@@ -1,12 +1,14 @@
 #include "synth/volume.h"
 
 #include "storage/errors.h"
+#include "synth/scene_volumes.h"
 
 #include <gtest/gtest.h>
 
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <random>
 
 namespace lucent {
 namespace {
@@ -144,6 +146,59 @@ TEST(Volume, VeinsAreSeededAndRunAlongTheirDirection) {
   }
   EXPECT_GT(across, 40);
   EXPECT_GT(across, 3 * along) << "across " << across << " along " << along;
+}
+
+// The vertical optical depth of the next-event transmittances (Volume::Impl::ColumnOpticalDepth:
+// the brick table, the table of depths above each brick) against the integral of Sample()'s
+// sigma_t by the midpoint rule, whose error is at most sigma_max times a step per voxel edge.
+// Grids of sizes that are not multiples of a brick, whose top voxel reaches above the surface;
+// columns inside, beside and below the grid; up to the surface and between two depths.
+TEST(Volume, ColumnOpticalDepthIsTheIntegralOfSigmaT) {
+  for (const uint64_t seed : {3u, 11u}) {
+    VolumeOptions o;
+    o.generator = seed == 3 ? VolumeGenerator::kVeins : VolumeGenerator::kInclusions;
+    o.second_medium = NamedMedium("skin1");
+    o.inclusions.count = 30;
+    o.veins.period_mm = 0.6;
+    o.voxel_mm = 0.1;
+    o.extent_mm = {2.3 + 0.1 * seed, 1.9, 1.25};
+    o.origin_mm = {-0.4, 0.3};
+    o.seed = seed;
+    const Volume volume = Volume::Build(o);
+    ASSERT_FALSE(volume.homogeneous()) << volume;
+    const Volume::Impl& impl = volume.impl();
+    std::mt19937_64 rng(seed);
+    std::uniform_real_distribution<double> u(0.0, 1.0);
+    int mixed = 0;
+    for (int n = 0; n < 300; ++n) {
+      const double x = -1.0 + u(rng) * 4.5, y = u(rng) * 3.0;
+      const double z0 = -1.6 * u(rng);
+      const double z1 = n % 2 == 0 ? 0.0 : -1.6 * u(rng);
+      for (int c = 0; c < volume.num_channels(); ++c) {
+        uint64_t steps = 0;
+        const double depth = impl.ColumnOpticalDepth(impl.index8.data(), c, x, y, z0, z1, &steps);
+        const double lo = std::min(z0, z1), hi = std::max(z0, z1);
+        const double h = impl.voxel_mm / 256.0;
+        const int m = std::max(1, static_cast<int>(std::ceil((hi - lo) / h)));
+        double integral = 0.0, sigma_max = 0.0;
+        for (int i = 0; i < m; ++i) {
+          const double sigma = volume.Sample(c, x, y, lo + (i + 0.5) * (hi - lo) / m).sigma_t_per_mm;
+          integral += sigma * (hi - lo) / m;
+          sigma_max = std::max(sigma_max, sigma);
+        }
+        const double edges = (hi - lo) / impl.voxel_mm + 2.0;
+        EXPECT_NEAR(depth, integral, edges * sigma_max * (hi - lo) / m + 1e-6)
+            << "column (" << x << ", " << y << ") from " << z0 << " to " << z1 << ", channel " << c;
+        // The 16-bit index gives the same.
+        uint64_t wide_steps = 0;
+        EXPECT_EQ(depth, impl.ColumnOpticalDepth(impl.index.data(), c, x, y, z0, z1, &wide_steps));
+        EXPECT_LE(steps, static_cast<uint64_t>(edges) + 1);
+        mixed += std::abs(integral - sigma_max * (hi - lo)) > 0.05;
+      }
+    }
+    // A third of the columns cross both media (else a misplaced voxel would go unseen).
+    EXPECT_GT(mixed, 300) << "seed " << seed;
+  }
 }
 
 TEST(Volume, LayeredAndInclusionsPlaceTheSecondMedium) {
