@@ -50,7 +50,8 @@ struct Volume::Impl {
   // 31 MB of plain per-channel voxels cost ~45 ns each (measured before this layout).
   std::vector<uint16_t> index;
   // The same as bytes when the palette has at most 256 entries (always for the procedural
-  // generators), else empty: half the footprint again, which the walk prefers.
+  // generators), else empty: half the footprint again, which the walk prefers. Once built,
+  // only one of the two is kept (`index` is emptied when `index8` holds the entries).
   std::vector<uint8_t> index8;
   // Bricks along x and y.
   int bricks_x = 1, bricks_y = 1;
@@ -86,7 +87,9 @@ struct Volume::Impl {
     return static_cast<size_t>(bricks_x) * bricks_y * ((nz + 3) / 4) * 64;
   }
   // The properties of channel c at offset o of `index`.
-  const Voxel& At(size_t o, int c) const { return palette[index[o] * channels + c]; }
+  const Voxel& At(size_t o, int c) const {
+    return palette[(index8.empty() ? index[o] : index8[o]) * channels + c];
+  }
 
   // The voxel (i, j, k) containing (x, y, z) in mm, clamped to the grid.
   void Cell(double x, double y, double z, int* i, int* j, int* k) const {

@@ -636,6 +636,8 @@ void FinishIndex(size_t num_entries, const std::string& where, Volume::Impl* imp
     }
   }
   impl->inv_voxel = 1.0 / impl->voxel_mm;
+  // The bytes say all that the 16-bit entries do: keep one copy.
+  if (!impl->index8.empty()) std::vector<uint16_t>().swap(impl->index);
 }
 
 Voxel MakeVoxel(double sigma_s, double sigma_a, double g) {

@@ -189,9 +189,6 @@ TEST(Volume, ColumnOpticalDepthIsTheIntegralOfSigmaT) {
         const double edges = (hi - lo) / impl.voxel_mm + 2.0;
         EXPECT_NEAR(depth, integral, edges * sigma_max * (hi - lo) / m + 1e-6)
             << "column (" << x << ", " << y << ") from " << z0 << " to " << z1 << ", channel " << c;
-        // The 16-bit index gives the same.
-        uint64_t wide_steps = 0;
-        EXPECT_EQ(depth, impl.ColumnOpticalDepth(impl.index.data(), c, x, y, z0, z1, &wide_steps));
         EXPECT_LE(steps, static_cast<uint64_t>(edges) + 1);
         mixed += std::abs(integral - sigma_max * (hi - lo)) > 0.05;
       }
