@@ -41,10 +41,11 @@
 //     a relative error <= F(1)^2 = 3e-4 at eta 1.3). The walk itself goes on as before; its
 //     exits only feed the stats. Every vertex under the field contributes, not just the few
 //     paths that leave through a far pixel: transport_test measured 9x lower per-pixel variance
-//     1-3 mm from the spot for the same paths, at 1.3x the cost per event of the exit
-//     estimator in the veins of transport_benchmark. Exitant light is not Lambertian, so this radiance
-//     differs from the exit estimator's pi-scaled exitance: 10 % below it within 1 mean free
-//     path of the spot, 3-4 % above it at 2-5 (albedo 0.99, eta 1.3; transport_test prints it).
+//     1-3 mm from the spot for the same paths, at 1.4x the cost per event of the exit
+//     estimator in the veins of transport_benchmark. Exitant light is not Lambertian, so this
+//     radiance differs from the exit estimator's pi-scaled exitance: 10 % below it within 1 mean
+//     free path of the spot, 3-4 % above it at 2-5 (albedo 0.99, eta 1.3; transport_test prints
+//     it).
 // Both are unbiased for their quantity; transport_test checks that they agree (next_event
 // against a narrow exit cone) on homogeneous and heterogeneous volumes.
 

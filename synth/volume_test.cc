@@ -182,7 +182,8 @@ TEST(Volume, ColumnOpticalDepthIsTheIntegralOfSigmaT) {
         const int m = std::max(1, static_cast<int>(std::ceil((hi - lo) / h)));
         double integral = 0.0, sigma_max = 0.0;
         for (int i = 0; i < m; ++i) {
-          const double sigma = volume.Sample(c, x, y, lo + (i + 0.5) * (hi - lo) / m).sigma_t_per_mm;
+          const double z = lo + (i + 0.5) * (hi - lo) / m;
+          const double sigma = volume.Sample(c, x, y, z).sigma_t_per_mm;
           integral += sigma * (hi - lo) / m;
           sigma_max = std::max(sigma_max, sigma);
         }
