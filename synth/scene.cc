@@ -9,6 +9,7 @@
 #include <fstream>
 #include <limits>
 #include <numbers>
+#include <optional>
 #include <sstream>
 
 namespace lucent {
@@ -99,9 +100,7 @@ SceneOptions ParseScene(const YamlMap& scene) {
   scene.CheckAllUsed();
   std::string why;
   if (!s.Check(&why)) throw ConfigError(scene.where() + ": " + why);
-  if (!VolumeCoversItsLight(s, &why)) {
-    throw ConfigError(scene.where() + ": key 'volume.extent_mm': " + why);
-  }
+  if (!VolumeCoversItsLight(s, &why)) throw ConfigError(scene.where() + ": " + why);
   return s;
 }
 
@@ -118,6 +117,56 @@ double DiffusionLengthMm(const MediumOptions& medium, int channel, std::string* 
   return sigma_tr > 0.0 ? 1.0 / sigma_tr : std::numeric_limits<double>::infinity();
 }
 
+namespace {
+
+// Whether the grid box x [x0, x1), y [y0, y1), z [-depth_mm, 0) reaches kCoveredDiffusionLengths
+// of `length` (the longest diffusion length, of `longest`) beyond the scene's field on every side
+// and as deep (or the whole finite slab). Otherwise *why says so, with what the grid has
+// (`have`) and, from would_do(margin, depth), what would do.
+template <class WouldDo>
+bool BoxCoversLight(const SceneOptions& scene,
+                    double x0,
+                    double y0,
+                    double x1,
+                    double y1,
+                    double depth_mm,
+                    double length,
+                    const std::string& longest,
+                    const std::string& key,
+                    const std::string& have,
+                    WouldDo would_do,
+                    std::string* why) {
+  const VolumeOptions& v = scene.volume;
+  const double reach = kCoveredDiffusionLengths * length;
+  const double field_x = scene.sweep.width_px * scene.sweep.pixel_pitch_mm;
+  const double field_y = scene.sweep.height_px * scene.sweep.pixel_pitch_mm;
+  const double depth = v.thickness_mm > 0.0 ? std::min(reach, v.thickness_mm) : reach;
+  constexpr double kSlackMm = 1e-6;
+  const bool covered = x0 <= -reach + kSlackMm && y0 <= -reach + kSlackMm &&
+                       x1 >= field_x + reach - kSlackMm && y1 >= field_y + reach - kSlackMm &&
+                       depth_mm >= depth - kSlackMm;
+  if (covered) return true;
+  std::ostringstream os;
+  os << "key '" << key << "': ";
+  if (!std::isfinite(reach)) {
+    os << longest << " does not absorb, so its light reaches beyond any grid (give it some "
+       << "absorption, or use the homogeneous generator)";
+  } else {
+    // What would do, rounded outwards to 0.1 mm.
+    auto up = [](double mm) { return std::ceil(mm * 10.0 - 1e-9) / 10.0; };
+    os.precision(3);
+    os << "the grid must reach " << kCoveredDiffusionLengths << " diffusion lengths ("
+       << kCoveredDiffusionLengths << " x " << length << " mm, " << longest << ") beyond the "
+       << field_x << " x " << field_y << " mm field on every side and " << depth << " mm deep; "
+       << have << " (beyond the grid the outermost voxels repeat); "
+       << would_do(up(reach), up(depth), field_x, field_y) << " would do";
+  }
+  *why = os.str();
+  return false;
+}
+
+}  // namespace
+
 bool VolumeCoversItsLight(const SceneOptions& scene, std::string* why) {
   const VolumeOptions& v = scene.volume;
   // A homogeneous volume is the same everywhere, a layered one the same along the surface and,
@@ -125,12 +174,51 @@ bool VolumeCoversItsLight(const SceneOptions& scene, std::string* why) {
   if (v.generator == VolumeGenerator::kLayered) {
     if (v.extent_mm[2] + 1e-9 < v.layered.layer_thickness_mm) {
       std::ostringstream os;
-      os << "the grid (" << v.extent_mm[2] << " mm deep) must hold the whole top layer ("
-         << v.layered.layer_thickness_mm << " mm)";
+      os << "key 'volume.extent_mm': the grid (" << v.extent_mm[2]
+         << " mm deep) must hold the whole top layer (" << v.layered.layer_thickness_mm
+         << " mm)";
       *why = os.str();
       return false;
     }
     return true;
+  }
+  if (v.generator == VolumeGenerator::kFile) {
+    // The grid and the media are the file's: read them (a second read of the file, as the
+    // scene is checked before any work).
+    std::optional<Volume> read;
+    try {
+      read.emplace(Volume::Build(v));
+    } catch (const DataError& e) {
+      *why = std::string("key 'volume.path': ") + e.what();
+      return false;
+    }
+    const Volume& volume = *read;
+    double length = 0.0;
+    std::string longest;
+    const std::vector<std::string> names = volume.channel_names();
+    for (int c = 0; c < volume.num_channels(); ++c) {
+      const double sigma_tr = volume.min_sigma_tr_per_mm(c);
+      const double l = sigma_tr > 0.0 ? 1.0 / sigma_tr : std::numeric_limits<double>::infinity();
+      if (l > length) {
+        length = l;
+        longest = "its media's " + names[c];
+      }
+    }
+    const Volume::GridBox box = volume.grid_box();
+    std::ostringstream have;
+    have.precision(3);
+    have << "'" << v.path << "' covers x [" << box.x0 << ", " << box.x1 << "), y [" << box.y0
+         << ", " << box.y1 << ") mm and " << -box.z0 << " mm deep";
+    return BoxCoversLight(
+        scene, box.x0, box.y0, box.x1, box.y1, -box.z0, length, longest, "volume.path",
+        have.str(),
+        [](double margin, double depth, double field_x, double field_y) {
+          std::ostringstream os;
+          os << "a grid over x [" << -margin << ", " << field_x + margin << "), y [" << -margin
+             << ", " << field_y + margin << ") mm and " << depth << " mm deep";
+          return os.str();
+        },
+        why);
   }
   if (v.generator != VolumeGenerator::kVeins && v.generator != VolumeGenerator::kInclusions)
     return true;
@@ -149,36 +237,21 @@ bool VolumeCoversItsLight(const SceneOptions& scene, std::string* why) {
       }
     }
   }
-  const double reach = kCoveredDiffusionLengths * length;
-  const double field_x = scene.sweep.width_px * scene.sweep.pixel_pitch_mm;
-  const double field_y = scene.sweep.height_px * scene.sweep.pixel_pitch_mm;
-  const double depth = v.thickness_mm > 0.0 ? std::min(reach, v.thickness_mm) : reach;
-  constexpr double kSlackMm = 1e-6;
-  const bool covered = v.origin_mm[0] <= -reach + kSlackMm && v.origin_mm[1] <= -reach + kSlackMm &&
-                       v.origin_mm[0] + v.extent_mm[0] >= field_x + reach - kSlackMm &&
-                       v.origin_mm[1] + v.extent_mm[1] >= field_y + reach - kSlackMm &&
-                       v.extent_mm[2] >= depth - kSlackMm;
-  if (covered) return true;
-  std::ostringstream os;
-  if (!std::isfinite(reach)) {
-    os << longest << " does not absorb, so its light reaches beyond any grid (give it some "
-       << "absorption, or use the homogeneous generator)";
-  } else {
-    // The grid that would do, rounded outwards to 0.1 mm.
-    auto up = [](double mm) { return std::ceil(mm * 10.0 - 1e-9) / 10.0; };
-    const double margin = up(reach);
-    os.precision(3);
-    os << "the grid must reach " << kCoveredDiffusionLengths << " diffusion lengths ("
-       << kCoveredDiffusionLengths << " x " << length << " mm, " << longest << ") beyond the "
-       << field_x << " x " << field_y << " mm field on every side and " << depth
-       << " mm deep; it has origin_mm [" << v.origin_mm[0] << ", " << v.origin_mm[1]
-       << "], extent_mm [" << v.extent_mm[0] << ", " << v.extent_mm[1] << ", " << v.extent_mm[2]
-       << "] (beyond the grid the outermost voxels repeat); origin_mm: [" << -margin << ", "
-       << -margin << "], extent_mm: [" << field_x + 2.0 * margin << ", "
-       << field_y + 2.0 * margin << ", " << up(depth) << "] would do";
-  }
-  *why = os.str();
-  return false;
+  std::ostringstream have;
+  have.precision(3);
+  have << "it has origin_mm [" << v.origin_mm[0] << ", " << v.origin_mm[1] << "], extent_mm ["
+       << v.extent_mm[0] << ", " << v.extent_mm[1] << ", " << v.extent_mm[2] << "]";
+  return BoxCoversLight(
+      scene, v.origin_mm[0], v.origin_mm[1], v.origin_mm[0] + v.extent_mm[0],
+      v.origin_mm[1] + v.extent_mm[1], v.extent_mm[2], length, longest, "volume.extent_mm",
+      have.str(),
+      [](double margin, double depth, double field_x, double field_y) {
+        std::ostringstream os;
+        os << "origin_mm: [" << -margin << ", " << -margin << "], extent_mm: ["
+           << field_x + 2.0 * margin << ", " << field_y + 2.0 * margin << ", " << depth << "]";
+        return os.str();
+      },
+      why);
 }
 
 SceneOptions LoadScene(const std::string& path) { return ParseScene(YamlMap::LoadFile(path)); }

@@ -85,8 +85,9 @@ SceneOptions ParseScene(const YamlMap& scene);
 // along the surface (veins, inclusions) needs a grid that reaches kCoveredDiffusionLengths of the
 // longest-reaching channel of its two media beyond the field (x in [0, width_px * pitch], y
 // likewise) on every side and as deep (or the whole finite slab). Homogeneous volumes need no
-// grid, a layered one only its top layer; a file's grid is what it is. False with the reason,
-// naming the grid that would do, otherwise.
+// grid, a layered one only its top layer; a `file` volume's grid and media are read from its
+// .vdb and held to the same reach. False with the reason (starting "key 'volume.extent_mm': ",
+// or 'volume.path' for a file), naming the grid that would do, otherwise.
 inline constexpr double kCoveredDiffusionLengths = 3.0;
 bool VolumeCoversItsLight(const SceneOptions& scene, std::string* why);
 

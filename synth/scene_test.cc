@@ -202,6 +202,50 @@ TEST(Scene, AVolumeReachesThreeDiffusionLengthsBeyondTheField) {
             std::string::npos);
 }
 
+// A `file` volume is held to the same reach: its grid and media are read from the .vdb.
+TEST(Scene, AFileVolumeReachesThreeDiffusionLengthsBeyondTheField) {
+  const std::filesystem::path dir =
+      std::filesystem::temp_directory_path() / ("lucent_scene_file_" + std::to_string(getpid()));
+  std::filesystem::remove_all(dir);
+  // Ketchup with skin1 veins (the base, ketchup, in every grid: its red reaches 3 x 4.757 mm;
+  // the reach is that of the media the voxels hold), saved on a grid of `extent`.
+  auto save = [&](const std::string& name, double origin, double extent, double depth) {
+    VolumeOptions o;
+    o.generator = VolumeGenerator::kVeins;
+    o.medium = NamedMedium("ketchup");
+    o.second_medium = NamedMedium("skin1");
+    o.voxel_mm = 1.0;
+    o.origin_mm = {origin, origin};
+    o.extent_mm = {extent, extent, depth};
+    const std::filesystem::path sub = dir / name;
+    return Volume::Build(o).Save(sub.string());
+  };
+  auto scene = [](const std::string& vdb) {
+    return "volume: {generator: file, path: '" + vdb +
+           "'}\nsweep: {width_px: 12, height_px: 12, pixel_pitch_mm: 0.25}\n";
+  };
+  const std::string small = save("small", 0.0, 3.0, 2.0);
+  const std::string e = ConfigErrorOf(scene(small));
+  EXPECT_EQ(e.rfind("scene.yaml: key 'volume.path': the grid must reach 3 diffusion lengths "
+                    "(3 x 4.76 mm, its media's R)",
+                    0),
+            0u)
+      << e;
+  EXPECT_NE(e.find("'" + small + "' covers x [0, 3), y [0, 3) mm and 2 mm deep"),
+            std::string::npos)
+      << e;
+  EXPECT_NE(e.find("a grid over x [-14.3, 17.3), y [-14.3, 17.3) mm and 14.3 mm deep would do"),
+            std::string::npos)
+      << e;
+  // The grid it suggests does (whole voxels of 1 mm: 32 x 32 x 15).
+  EXPECT_NO_THROW(Parse(scene(save("enough", -14.3, 31.6, 14.3))));
+  // An unreadable grid names the key.
+  std::ofstream(dir / "broken.vdb") << "not a vdb";
+  EXPECT_NE(ConfigErrorOf(scene((dir / "broken.vdb").string())).find("key 'volume.path'"),
+            std::string::npos);
+  std::filesystem::remove_all(dir);
+}
+
 TEST(Scene, WriterOptionsCarryTheFresnelReflectionOfTheBeam) {
   const SceneOptions s = Parse(kScene);
   const SweepWriterOptions w = SceneWriterOptions(s);

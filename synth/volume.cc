@@ -839,6 +839,15 @@ double Volume::max_sigma_t_per_mm(int channel) const { return impl_->max_sigma_t
 double Volume::min_sigma_tr_per_mm(int channel) const { return impl_->min_sigma_tr[channel]; }
 const VolumeOptions& Volume::options() const { return impl_->options; }
 
+Volume::GridBox Volume::grid_box() const {
+  const Impl& m = *impl_;
+  return {m.origin_mm[0],
+          m.origin_mm[1],
+          m.origin_mm[2],
+          m.origin_mm[0] + m.nx * m.voxel_mm,
+          m.origin_mm[1] + m.ny * m.voxel_mm};
+}
+
 bool Volume::same_channels(int a, int b) const {
   const int channels = impl_->channels;
   for (size_t p = 0; p < impl_->palette.size(); p += channels) {

@@ -178,6 +178,13 @@ class Volume {
   // The smallest effective transport coefficient sqrt(3 sigma_a sigma_t') of a channel anywhere
   // (a lower bound on how fast diffuse light decays with distance).
   double min_sigma_tr_per_mm(int channel) const;
+  // The box the grid's voxels cover in mm (from the file for the `file` generator): x in
+  // [x0, x1), y in [y0, y1), z from z0 (< 0) up to the surface; beyond it the outermost voxels
+  // repeat. A homogeneous volume has no grid (its box is a single voxel).
+  struct GridBox {
+    double x0, y0, z0, x1, y1;
+  };
+  GridBox grid_box() const;
   // Properties of a channel at (x, y, z) in mm, z <= 0 (nearest voxel, clamped to the grid).
   VolumeSample Sample(int channel, double x_mm, double y_mm, double z_mm) const;
   // The options it was built from.

@@ -1,12 +1,14 @@
-# A volume read from a .vdb (the `file` generator): data/small_marble.vdb, a coarse (0.2 mm
-# voxels, 16 x 16 x 8) marble with veins of skin1 written by Volume::Save (what `lucent synth`
-# leaves in truth/volume.vdb). The path is relative to this file. 16 x 16 px of 0.2 mm. Its grid
-# covers only the field (marble's light reaches 8.5 mm), so beyond it the outermost voxels
-# repeat: a .vdb is taken as it is, not held to synth/scene.h's VolumeCoversItsLight.
+# A volume read from a .vdb (the `file` generator): data/small_veins.vdb, a coarse grid (0.4 mm
+# voxels, 23 x 23 x 8) of the default scene's marble-like media with veins, written by
+# Volume::Save (what `lucent synth` leaves in truth/volume.vdb). The path is relative to this
+# file. 16 x 16 px of 0.2 mm. Like every grid it reaches 3 diffusion lengths of its media's
+# longest-reaching channel (red, 0.97 mm) beyond the field on every side and as deep
+# (synth/scene.h VolumeCoversItsLight reads the .vdb to check it): x and y [-3, 6.2) mm, 3.2 mm
+# deep.
 seed: 5
 volume:
   generator: file
-  path: data/small_marble.vdb
+  path: data/small_veins.vdb
   eta: 1.3
 transport:
   paths: 30000
