@@ -580,6 +580,16 @@ TEST(Transport, StopsEarlyAtTheTargetNoise) {
   EXPECT_TRUE(stats.stopped_early) << stats;
   EXPECT_LT(stats.paths, 1000000u);
   EXPECT_LE(stats.rel_noise, 0.01) << stats;
+  // At the same round, whatever the threads (blocks walked past the stop are dropped).
+  TransportStats one, two;
+  t.threads = 1;
+  const Frame a = RenderSpot(volume, Pencil(), t, {8, 8, 16, 16, 0.5}, 3, &one);
+  t.threads = 2;
+  const Frame b = RenderSpot(volume, Pencil(), t, {8, 8, 16, 16, 0.5}, 3, &two);
+  EXPECT_TRUE(one.stopped_early) << one;
+  EXPECT_EQ(one.paths, two.paths);
+  EXPECT_EQ(one.scattering_events, two.scattering_events);
+  EXPECT_EQ(a.pixels, b.pixels);
 }
 
 // The field-of-view cut-off ends paths that wander off and keeps the light in the frame. The
