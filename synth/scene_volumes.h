@@ -1,7 +1,8 @@
 #pragma once
 
 // The inside of a Volume (synth/volume.h): the dense voxel grids that the generators of
-// synth/volume.cc fill and that synth/transport.cc samples. Only those two files include it.
+// synth/volume.cc fill and that synth/transport.cc samples. Only those two files include it
+// (and synth/volume_test.cc, which checks ColumnOpticalDepth).
 // A dense copy rather than OpenVDB ValueAccessors: the walk looks a voxel up at every tentative
 // collision, and a random lookup here costs ~9 ns of CPU where a ValueAccessor costs ~85 ns and
 // a trilinear GridSampler ~87 ns (transport_benchmark lookup/, on the veins grid, loaded 2-core

@@ -149,8 +149,10 @@ struct WalkSetup {
   // Next-event estimator: F(1) and pi (1 - F(1)) / (4 pi eta^2), the factor of a vertex's
   // contribution besides w albedo p_HG * 4 pi and T (pi: the exit estimator's scale).
   double f_normal, nee_scale;
-  // Per channel: the smallest sigma_t anywhere (the next-event roulette's bound).
+  // Per channel: the smallest sigma_t anywhere (the next-event roulette's bound), and the depth
+  // below which that bound exp(sigma_c z) is under kNeeRouletteT (-inf: no roulette).
   const double* min_sigma_t;
+  const double* roulette_depth;
   // Splitting: every split_mm of lateral distance from the spot, up to split_levels times.
   double split_mm;
   int split_levels;
@@ -189,10 +191,7 @@ void Walk(const WalkSetup& s,
   const double inv_majorant = 1.0 / majorant;
   const double sigma_tr = vol.min_sigma_tr[channel];
   const double sigma_c = s.min_sigma_t[channel];
-  // Below this depth the transmittance's bound exp(sigma_c z) is under kNeeRouletteT.
-  const double roulette_depth = s.thickness <= 0.0 && sigma_c > 0.0
-                                    ? std::log(kNeeRouletteT) / sigma_c
-                                    : -HUGE_VAL;
+  const double roulette_depth = s.roulette_depth[channel];
   double* frame = out->frame.data();
 
   // Entry point on the surface: the spot's centre, or a point drawn over the field.
@@ -656,6 +655,14 @@ Frame Render(const Volume& volume,
     min_sigma_t[c] = std::max(0.0, std::min(min_sigma_t[c], vol.max_sigma_t[c]));
   }
   s.min_sigma_t = min_sigma_t.data();
+  // The next-event roulette's depth, semi-infinite volumes only.
+  std::vector<double> roulette_depth(channels, -HUGE_VAL);
+  for (int c = 0; c < channels; ++c) {
+    if (s.thickness <= 0.0 && min_sigma_t[c] > 0.0) {
+      roulette_depth[c] = std::log(kNeeRouletteT) / min_sigma_t[c];
+    }
+  }
+  s.roulette_depth = roulette_depth.data();
   s.split_mm = options.split_distance_mm;
   s.split_levels = options.split_distance_mm > 0.0 ? options.split_levels : 0;
   s.spot_x = geometry.x_px * geometry.pixel_pitch_mm;
